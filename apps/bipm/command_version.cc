@@ -1,0 +1,20 @@
+// `bipm version`: build facts a bug report needs.
+#include <opencv2/core/version.hpp>
+#include <iostream>
+
+#include "command.h"
+
+namespace bipm::app {
+namespace {
+
+Command RegisterVersion(CLI::App& parent) {
+  CLI::App* command = parent.add_subcommand("version", "Print version and library versions");
+  SetExample(command, "bipm version");
+  return {command, [] {
+            std::cout << "bipm 0.1.0\nOpenCV " << CV_VERSION << "\n";
+          }};
+}
+
+}  // namespace
+BIPM_REGISTER_COMMAND(99, RegisterVersion);
+}  // namespace bipm::app

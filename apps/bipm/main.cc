@@ -1,0 +1,65 @@
+#include <algorithm>
+#include <iostream>
+
+#include "command.h"
+#include "core/error.h"
+#include "core/log.h"
+#include "core/parallel.h"
+
+namespace bipm::app {
+
+std::vector<std::pair<int, CommandRegistrar>>& Registry() {
+  static std::vector<std::pair<int, CommandRegistrar>> registry;
+  return registry;
+}
+
+bool RegisterCommand(int order, CommandRegistrar registrar) {
+  Registry().emplace_back(order, std::move(registrar));
+  return true;
+}
+
+void SetExample(CLI::App* command, const std::string& example) {
+  command->footer("Example:\n  " + example);
+}
+
+}  // namespace bipm::app
+
+int main(int argc, char** argv) {
+  CLI::App app{
+      "bipm: Boosted IPM dataset toolchain. Turns Oxford RobotCar logs into bird's-eye-view\n"
+      "training pairs (stitched labels from future frames) and evaluates BEV generators."};
+  app.require_subcommand(1);
+  int threads = 0;
+  std::string log_level = "info";
+  app.add_option("--threads", threads, "Worker threads (0 = all cores)")
+      ->check(CLI::NonNegativeNumber);
+  app.add_option("--log-level", log_level, "debug|info|warning|error|quiet");
+  app.set_version_flag("--version", "bipm 0.1.0");
+  app.footer("Run 'bipm <command> --help' for a command's options and an example.");
+
+  auto& registry = bipm::app::Registry();
+  std::stable_sort(registry.begin(), registry.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  std::vector<bipm::app::Command> commands;
+  for (auto& entry : registry) commands.push_back(entry.second(app));
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e);
+  }
+  try {
+    bipm::SetLogLevel(bipm::ParseLogLevel(log_level));
+    bipm::SetThreadCount(threads);
+    for (const auto& command : commands) {
+      if (command.app->parsed()) command.run();
+    }
+  } catch (const bipm::Error& e) {
+    std::cerr << "bipm: error: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "bipm: error: " << e.what() << "\n";
+    return 1;
+  }
+  return 0;
+}

@@ -1,0 +1,3 @@
+bipm_add_library(NAME core
+  SOURCES error.cc log.cc files.cc hash.cc progress.cc parallel.cc
+  DEPS TBB::tbb)

@@ -1,0 +1,60 @@
+#include "testing/test_util.h"
+
+#include <unistd.h>
+
+#include <array>
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <vector>
+#include <sys/wait.h>
+
+#include "core/error.h"
+
+namespace bipm::testing {
+
+TempDir::TempDir(const std::string& prefix) {
+  static std::atomic<int> counter{0};
+  path_ = std::filesystem::temp_directory_path() /
+          Concat(prefix, "_", ::getpid(), "_", counter.fetch_add(1));
+  std::filesystem::remove_all(path_);
+  std::filesystem::create_directories(path_);
+}
+
+TempDir::~TempDir() {
+  if (std::getenv("BIPM_KEEP_TEST_DIRS") == nullptr) {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
+}
+
+std::optional<std::filesystem::path> SdkReferenceDir() {
+  std::vector<std::filesystem::path> candidates;
+  if (const char* env = std::getenv("BIPM_SHARED_DIR")) candidates.emplace_back(env);
+  candidates.emplace_back(std::filesystem::path(BIPM_SOURCE_DIR) / ".." / "shared");
+  for (const auto& shared : candidates) {
+    const auto dir = shared / "robotcar-sdk-reference";
+    if (std::filesystem::exists(dir / "models")) return dir;
+  }
+  return std::nullopt;
+}
+
+std::string BipmExecutable() {
+  if (const char* env = std::getenv("BIPM_EXE")) return env;
+  return std::string(BIPM_BINARY_DIR) + "/apps/bipm";
+}
+
+int RunCommand(const std::string& command, std::string* output) {
+  const std::string full = command + " 2>&1";
+  FILE* pipe = ::popen(full.c_str(), "r");
+  if (pipe == nullptr) return -1;
+  std::array<char, 4096> buffer;
+  std::string text;
+  size_t n;
+  while ((n = std::fread(buffer.data(), 1, buffer.size(), pipe)) > 0) text.append(buffer.data(), n);
+  const int status = ::pclose(pipe);
+  if (output) *output = text;
+  return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+}
+
+}  // namespace bipm::testing

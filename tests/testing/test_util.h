@@ -1,0 +1,33 @@
+// Shared test helpers: temporary directories and the optional ../shared data.
+#pragma once
+
+#include <filesystem>
+#include <optional>
+#include <string>
+
+namespace bipm::testing {
+
+// A fresh directory under the system temp dir, removed when the object dies.
+class TempDir {
+ public:
+  explicit TempDir(const std::string& prefix = "bipm_test");
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
+};
+
+// ../shared/robotcar-sdk-reference beside the project, if present.
+std::optional<std::filesystem::path> SdkReferenceDir();
+
+// Path to the built bipm executable (from the BIPM_EXE environment variable
+// that CTest sets).
+std::string BipmExecutable();
+
+// Runs a shell command, returns its exit status; stdout+stderr into *output.
+int RunCommand(const std::string& command, std::string* output);
+
+}  // namespace bipm::testing
