@@ -1,0 +1,561 @@
+#include "calib/photometric.h"
+
+#include <ceres/ceres.h>
+#include <ceres/cubic_interpolation.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <memory>
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+#include "core/log.h"
+
+namespace bipm {
+namespace {
+
+using Interpolator = ceres::BiCubicInterpolator<ceres::Grid2D<float, 1>>;
+constexpr double kPi = 3.14159265358979323846;
+
+// Fixed geometry of one pair at one pyramid level (all doubles; the plane
+// and the yaw offset are the only unknowns).
+struct PairGeometry {
+  Eigen::Matrix3d R_vc;  // vehicle_from_camera rotation (before the yaw offset)
+  Eigen::Vector3d t_vc;  // camera centre in the vehicle frame
+  Eigen::Matrix3d R_kj;  // target_from_reference vehicle rotation
+  Eigen::Vector3d t_kj;
+  Eigen::Matrix3d image_from_camera_vehicle;  // R_ic * R_vc^T
+  double fx, fy, cx, cy;
+  int width, height;
+};
+
+// Road-plane transfer of a reference ray into target pixel coordinates.
+// ray_in_vehicle_unrotated = R_vc * ray_in_camera. Returns false where the
+// ray misses the road or the point is behind the target camera.
+template <typename T>
+bool TransferThroughPlane(const PairGeometry& g, const Eigen::Vector3d& ray_in_vehicle_unrotated,
+                          const T* plane, const T* yaw, T* u, T* v, T* point_in_reference) {
+  using std::cos;
+  using std::sin;
+  const T sp = sin(plane[1]), cp = cos(plane[1]);
+  const T sr = sin(plane[2]), cr = cos(plane[2]);
+  // Road normal (down) in the vehicle frame: third row of Ry(pitch) * Rx(roll).
+  const T n[3] = {-sp, cp * sr, cp * cr};
+  const T cz = cos(yaw[0]), sz = sin(yaw[0]);
+  const Eigen::Vector3d& e = ray_in_vehicle_unrotated;
+  const T d[3] = {cz * e[0] - sz * e[1], sz * e[0] + cz * e[1], T(e[2])};
+  const T n_dot_d = n[0] * d[0] + n[1] * d[1] + n[2] * d[2];
+  if (!(n_dot_d > T(1e-6))) return false;
+  const T n_dot_o = n[0] * g.t_vc[0] + n[1] * g.t_vc[1] + n[2] * g.t_vc[2];
+  const T lambda = (plane[0] - n_dot_o) / n_dot_d;
+  if (!(lambda > T(0))) return false;
+  T p[3];
+  for (int i = 0; i < 3; ++i) p[i] = g.t_vc[i] + lambda * d[i];
+  if (point_in_reference != nullptr) {
+    for (int i = 0; i < 3; ++i) point_in_reference[i] = p[i];
+  }
+  T q[3];
+  for (int i = 0; i < 3; ++i) {
+    q[i] = g.R_kj(i, 0) * p[0] + g.R_kj(i, 1) * p[1] + g.R_kj(i, 2) * p[2] + g.t_kj[i] - g.t_vc[i];
+  }
+  // Undo the yaw offset: Rz^T * q.
+  const T w[3] = {cz * q[0] + sz * q[1], -sz * q[0] + cz * q[1], q[2]};
+  const Eigen::Matrix3d& M = g.image_from_camera_vehicle;
+  T x[3];
+  for (int i = 0; i < 3; ++i) x[i] = M(i, 0) * w[0] + M(i, 1) * w[1] + M(i, 2) * w[2];
+  if (!(x[2] > T(0.1))) return false;
+  *u = g.fx * x[0] / x[2] + g.cx;
+  *v = g.fy * x[1] / x[2] + g.cy;
+  return true;
+}
+
+struct PhotometricResidual {
+  const PairGeometry* geometry;
+  const Interpolator* target;
+  Eigen::Vector3d ray;  // R_vc * ray_in_camera
+  double reference_value;
+
+  template <typename T>
+  bool operator()(const T* plane, const T* yaw, const T* exposure, T* residual) const {
+    T u, v;
+    const bool ok =
+        TransferThroughPlane(*geometry, ray, plane, yaw, &u, &v, static_cast<T*>(nullptr));
+    // A pixel that leaves the image drops out (zero residual, zero gradient);
+    // selection margins keep this rare.
+    if (!ok || !(u >= T(0)) || !(v >= T(0)) || !(u <= T(geometry->width - 1)) ||
+        !(v <= T(geometry->height - 1))) {
+      residual[0] = T(0);
+      return true;
+    }
+    T value;
+    target->Evaluate(v, u, &value);
+    using std::exp;
+    residual[0] = exp(exposure[0]) * value + exposure[1] - T(reference_value);
+    return true;
+  }
+};
+
+struct Sample {
+  Eigen::Vector3d ray;
+  double value;
+  float gradient;
+  int index;  // v * width + u, for a deterministic order
+};
+
+struct Level {
+  std::vector<cv::Mat> grey;      // per frame, CV_32FC1, continuous
+  std::vector<cv::Mat> gradient;  // per frame, CV_32FC1
+  cv::Mat mask;                   // CV_8UC1
+  Eigen::Matrix3d K;
+  int width = 0, height = 0;
+};
+
+std::unique_ptr<ceres::LossFunction> MakeLoss(const PhotometricOptions& options) {
+  if (options.loss == "huber") return std::make_unique<ceres::HuberLoss>(options.loss_scale);
+  return std::make_unique<ceres::CauchyLoss>(options.loss_scale);
+}
+
+cv::Mat GradientMagnitude(const cv::Mat& grey) {
+  cv::Mat gx, gy, magnitude;
+  cv::Sobel(grey, gx, CV_32F, 1, 0, 3, 1.0 / 8.0);
+  cv::Sobel(grey, gy, CV_32F, 0, 1, 3, 1.0 / 8.0);
+  cv::magnitude(gx, gy, magnitude);
+  return magnitude;
+}
+
+std::vector<Level> BuildPyramid(const std::vector<AlignmentFrame>& frames,
+                                const AlignmentCamera& camera, int levels) {
+  std::vector<Level> pyramid(levels);
+  cv::Mat full_mask = camera.usable_mask.empty()
+                          ? cv::Mat(camera.height, camera.width, CV_8UC1, cv::Scalar(255))
+                          : camera.usable_mask;
+  for (int l = 0; l < levels; ++l) {
+    Level& level = pyramid[l];
+    level.grey.resize(frames.size());
+    level.gradient.resize(frames.size());
+    const double scale = std::ldexp(1.0, -l);
+    // cv::pyrDown keeps pixel centre 2x of the finer level at x of the coarser one.
+    level.K = camera.K;
+    level.K.row(0) *= scale;
+    level.K.row(1) *= scale;
+    // A level pixel is usable when its whole footprint in the full image is.
+    const int radius = (1 << l) + 1;
+    cv::Mat eroded;
+    cv::erode(full_mask, eroded,
+              cv::getStructuringElement(cv::MORPH_RECT, cv::Size(2 * radius + 1, 2 * radius + 1)),
+              cv::Point(-1, -1), 1, cv::BORDER_CONSTANT, cv::Scalar(0));
+    level.width = (camera.width + (1 << l) - 1) >> l;
+    level.height = (camera.height + (1 << l) - 1) >> l;
+    level.mask = cv::Mat(level.height, level.width, CV_8UC1, cv::Scalar(0));
+    for (int v = 0; v < level.height; ++v) {
+      for (int u = 0; u < level.width; ++u) {
+        const int fu = u << l, fv = v << l;
+        if (fu < camera.width && fv < camera.height) {
+          level.mask.at<uint8_t>(v, u) = eroded.at<uint8_t>(fv, fu);
+        }
+      }
+    }
+  }
+  tbb::parallel_for(size_t{0}, frames.size(), [&](size_t f) {
+    cv::Mat current = frames[f].grey;
+    for (int l = 0; l < levels; ++l) {
+      if (l > 0) {
+        cv::Mat down;
+        cv::pyrDown(current, down, cv::Size(pyramid[l].width, pyramid[l].height));
+        current = down;
+      }
+      pyramid[l].grey[f] = current.isContinuous() ? current : current.clone();
+      pyramid[l].gradient[f] = GradientMagnitude(current);
+    }
+  });
+  return pyramid;
+}
+
+PairGeometry MakeGeometry(const AlignmentCamera& camera, const Level& level,
+                          const Pose& target_from_reference) {
+  PairGeometry g;
+  g.R_vc = camera.vehicle_from_camera.linear();
+  g.t_vc = camera.vehicle_from_camera.translation();
+  g.R_kj = target_from_reference.linear();
+  g.t_kj = target_from_reference.translation();
+  g.image_from_camera_vehicle = camera.image_from_camera.linear() * g.R_vc.transpose();
+  g.fx = level.K(0, 0);
+  g.fy = level.K(1, 1);
+  g.cx = level.K(0, 2);
+  g.cy = level.K(1, 2);
+  g.width = level.width;
+  g.height = level.height;
+  return g;
+}
+
+// Picks the strongest-gradient usable road pixel of every cell.
+std::vector<Sample> SelectPixels(const Level& level, int reference, const PairGeometry& g,
+                                 const AlignmentCamera& camera, const PlaneParameters& estimate,
+                                 const PhotometricOptions& options) {
+  const cv::Mat& grey = level.grey[reference];
+  const cv::Mat& gradient = level.gradient[reference];
+  const Eigen::Matrix3d K_inv = level.K.inverse();
+  const Eigen::Matrix3d camera_from_image = camera.image_from_camera.linear().transpose();
+  const double plane[3] = {estimate.plane.height, estimate.plane.pitch, estimate.plane.roll};
+  const double yaw[1] = {estimate.yaw_offset};
+  const double margin = options.border_margin;
+  const int cell = options.cell_size;
+  std::vector<Sample> samples;
+  for (int cv0 = 1; cv0 < level.height - 1; cv0 += cell) {
+    for (int cu0 = 1; cu0 < level.width - 1; cu0 += cell) {
+      Sample best;
+      best.gradient = static_cast<float>(options.min_gradient);
+      bool found = false;
+      for (int v = cv0; v < std::min(cv0 + cell, level.height - 1); ++v) {
+        for (int u = cu0; u < std::min(cu0 + cell, level.width - 1); ++u) {
+          const float grad = gradient.at<float>(v, u);
+          if (!(grad >= best.gradient) || (found && grad == best.gradient)) continue;
+          if (level.mask.at<uint8_t>(v, u) == 0) continue;
+          const Eigen::Vector3d ray =
+              g.R_vc * (camera_from_image * (K_inv * Eigen::Vector3d(u, v, 1.0))).normalized();
+          double tu, tv, p[3];
+          if (!TransferThroughPlane(g, ray, plane, yaw, &tu, &tv, p)) continue;
+          if (p[0] < options.min_forward || p[0] > options.max_forward ||
+              std::abs(p[1]) > options.max_lateral) {
+            continue;
+          }
+          if (tu < margin || tv < margin || tu > level.width - 1 - margin ||
+              tv > level.height - 1 - margin) {
+            continue;
+          }
+          if (level.mask.at<uint8_t>(static_cast<int>(std::lround(tv)),
+                                     static_cast<int>(std::lround(tu))) == 0) {
+            continue;
+          }
+          best = {ray, grey.at<float>(v, u), grad, v * level.width + u};
+          found = true;
+        }
+      }
+      if (found) samples.push_back(best);
+    }
+  }
+  if (static_cast<int>(samples.size()) > options.max_pixels_per_pair) {
+    std::stable_sort(samples.begin(), samples.end(),
+                     [](const Sample& a, const Sample& b) { return a.gradient > b.gradient; });
+    samples.resize(options.max_pixels_per_pair);
+    std::sort(samples.begin(), samples.end(),
+              [](const Sample& a, const Sample& b) { return a.index < b.index; });
+  }
+  return samples;
+}
+
+// One level's least-squares problem; owns everything Ceres points into.
+struct LevelProblem {
+  std::vector<PairGeometry> geometry;
+  std::vector<std::unique_ptr<ceres::Grid2D<float, 1>>> grids;
+  std::vector<std::unique_ptr<Interpolator>> interpolators;
+  std::unique_ptr<ceres::LossFunction> loss;
+  std::unique_ptr<ceres::Problem> problem;
+  std::vector<int> pair_residuals;
+  int num_residuals = 0;
+  int num_pairs = 0;
+};
+
+double RawRms(ceres::Problem* problem) {
+  ceres::Problem::EvaluateOptions evaluate;
+  evaluate.apply_loss_function = false;
+  double cost = 0;
+  problem->Evaluate(evaluate, &cost, nullptr, nullptr, nullptr);
+  const int n = problem->NumResiduals();
+  return n > 0 ? std::sqrt(2.0 * cost / n) : 0.0;
+}
+
+double RobustCost(ceres::Problem* problem) {
+  double cost = 0;
+  problem->Evaluate(ceres::Problem::EvaluateOptions(), &cost, nullptr, nullptr, nullptr);
+  return cost;
+}
+
+}  // namespace
+
+void PhotometricOptions::Validate() const {
+  BIPM_CHECK(pyramid_levels >= 1 && pyramid_levels <= 6,
+             "calibrate: pyramid_levels must be in [1, 6], got ", pyramid_levels);
+  BIPM_CHECK(finest_level >= 0 && finest_level < pyramid_levels,
+             "calibrate: finest_level must be in [0, pyramid_levels), got ", finest_level);
+  BIPM_CHECK(cell_size >= 1 && cell_size <= 64, "calibrate: cell_size must be in [1, 64], got ",
+             cell_size);
+  BIPM_CHECK(max_pixels_per_pair >= 10 && max_pixels_per_pair <= 1000000,
+             "calibrate: max_pixels_per_pair must be in [10, 1e6], got ", max_pixels_per_pair);
+  BIPM_CHECK(std::isfinite(min_gradient) && min_gradient >= 0,
+             "calibrate: min_gradient must be >= 0");
+  BIPM_CHECK(std::isfinite(min_forward) && std::isfinite(max_forward) && min_forward >= 0 &&
+                 max_forward > min_forward,
+             "calibrate: need 0 <= min_forward < max_forward, got ", min_forward, ", ",
+             max_forward);
+  BIPM_CHECK(std::isfinite(max_lateral) && max_lateral > 0, "calibrate: max_lateral must be > 0");
+  BIPM_CHECK(std::isfinite(border_margin) && border_margin >= 0,
+             "calibrate: border_margin must be >= 0");
+  BIPM_CHECK(loss == "cauchy" || loss == "huber", "calibrate: loss must be cauchy|huber, got '",
+             loss, "'");
+  BIPM_CHECK(std::isfinite(loss_scale) && loss_scale > 0, "calibrate: loss_scale must be > 0");
+  BIPM_CHECK(max_iterations >= 1 && max_iterations <= 1000,
+             "calibrate: max_iterations must be in [1, 1000]");
+  BIPM_CHECK(threads >= 1 && threads <= 1024, "calibrate: threads must be in [1, 1024], got ",
+             threads);
+  BIPM_CHECK(min_total_pixels >= 1 && min_pairs >= 1 && min_pixels_per_pair >= 1,
+             "calibrate: min_total_pixels, min_pairs, min_pixels_per_pair must be >= 1");
+  BIPM_CHECK(std::isfinite(max_height_stddev) && max_height_stddev > 0 &&
+                 std::isfinite(max_angle_stddev_deg) && max_angle_stddev_deg > 0,
+             "calibrate: stddev thresholds must be > 0");
+}
+
+Pose ApplyYawOffset(const Pose& vehicle_from_camera, double yaw_offset) {
+  Pose out = vehicle_from_camera;
+  out.linear() = RotationZ(yaw_offset) * vehicle_from_camera.linear();
+  return out;
+}
+
+Eigen::Matrix3d TargetFromReferenceHomography(const AlignmentCamera& camera,
+                                              const PlaneParameters& parameters,
+                                              const Pose& target_from_reference_vehicle) {
+  const Pose vehicle_from_camera =
+      ApplyYawOffset(camera.vehicle_from_camera, parameters.yaw_offset);
+  const Eigen::Matrix3d R = vehicle_from_camera.linear();
+  const Eigen::Vector3d t = vehicle_from_camera.translation();
+  const Eigen::Vector3d n = parameters.plane.RoadFromVehicle().linear().row(2).transpose();
+  // Plane in the reference camera frame: n_c . p_c = d_c.
+  const Eigen::Vector3d n_c = R.transpose() * n;
+  const double d_c = parameters.plane.height - n.dot(t);
+  const Pose camera_k_from_camera_j =
+      vehicle_from_camera.inverse() * target_from_reference_vehicle * vehicle_from_camera;
+  const Eigen::Matrix3d H_c = camera_k_from_camera_j.linear() +
+                              camera_k_from_camera_j.translation() * n_c.transpose() / d_c;
+  const Eigen::Matrix3d R_ic = camera.image_from_camera.linear();
+  return camera.K * R_ic * H_c * R_ic.transpose() * camera.K.inverse();
+}
+
+PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
+                                 const std::vector<FramePair>& pairs, const AlignmentCamera& camera,
+                                 const PlaneParameters& initial,
+                                 const PhotometricOptions& options) {
+  const auto start = std::chrono::steady_clock::now();
+  options.Validate();
+  initial.plane.Validate();
+  BIPM_CHECK(camera.width > 0 && camera.height > 0, "calibrate: bad camera size");
+  BIPM_CHECK(camera.usable_mask.empty() ||
+                 (camera.usable_mask.type() == CV_8UC1 && camera.usable_mask.cols == camera.width &&
+                  camera.usable_mask.rows == camera.height),
+             "calibrate: usable mask must be CV_8UC1 of the camera size");
+  for (const auto& frame : frames) {
+    BIPM_CHECK(frame.grey.type() == CV_32FC1 && frame.grey.cols == camera.width &&
+                   frame.grey.rows == camera.height,
+               "calibrate: frame ", frame.timestamp, " is not a CV_32FC1 ", camera.width, "x",
+               camera.height, " image");
+  }
+  for (const auto& pair : pairs) {
+    BIPM_CHECK(pair.reference >= 0 && pair.target >= 0 &&
+                   pair.reference < static_cast<int>(frames.size()) &&
+                   pair.target < static_cast<int>(frames.size()) && pair.reference != pair.target,
+               "calibrate: bad frame pair (", pair.reference, ", ", pair.target, ")");
+  }
+
+  PhotometricResult result;
+  result.initial = initial;
+  result.final = initial;
+  if (pairs.empty()) {
+    result.failure = "no frame pairs with enough motion: the data cannot determine the plane";
+    return result;
+  }
+
+  const std::vector<Level> pyramid = BuildPyramid(frames, camera, options.pyramid_levels);
+  PlaneParameters estimate = initial;
+  double plane_block[3] = {initial.plane.height, initial.plane.pitch, initial.plane.roll};
+  double yaw_block[1] = {initial.yaw_offset};
+  std::vector<std::array<double, 2>> exposure(pairs.size(), {0.0, 0.0});
+  std::unique_ptr<LevelProblem> finest;
+
+  for (int l = options.pyramid_levels - 1; l >= options.finest_level; --l) {
+    const Level& level = pyramid[l];
+    auto lp = std::make_unique<LevelProblem>();
+    lp->geometry.resize(pairs.size());
+    std::vector<std::vector<Sample>> samples(pairs.size());
+    tbb::parallel_for(size_t{0}, pairs.size(), [&](size_t p) {
+      const Pose target_from_reference = frames[pairs[p].target].world_from_vehicle.inverse() *
+                                         frames[pairs[p].reference].world_from_vehicle;
+      lp->geometry[p] = MakeGeometry(camera, level, target_from_reference);
+      samples[p] =
+          SelectPixels(level, pairs[p].reference, lp->geometry[p], camera, estimate, options);
+    });
+    lp->grids.resize(frames.size());
+    lp->interpolators.resize(frames.size());
+    lp->loss = MakeLoss(options);
+    ceres::Problem::Options problem_options;
+    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    lp->problem = std::make_unique<ceres::Problem>(problem_options);
+    lp->problem->AddParameterBlock(plane_block, 3);
+    lp->problem->AddParameterBlock(yaw_block, 1);
+    if (!options.estimate_yaw) lp->problem->SetParameterBlockConstant(yaw_block);
+    // Keep the solver inside the region where the plane model makes sense.
+    lp->problem->SetParameterLowerBound(plane_block, 0, 0.1);
+    lp->problem->SetParameterUpperBound(plane_block, 0, 10.0);
+    for (int i = 1; i < 3; ++i) {
+      lp->problem->SetParameterLowerBound(plane_block, i, -1.0);
+      lp->problem->SetParameterUpperBound(plane_block, i, 1.0);
+    }
+    lp->problem->SetParameterLowerBound(yaw_block, 0, -0.3);
+    lp->problem->SetParameterUpperBound(yaw_block, 0, 0.3);
+    const int min_pixels =
+        l == options.finest_level
+            ? options.min_pixels_per_pair
+            : std::max(10, options.min_pixels_per_pair >> (2 * (l - options.finest_level)));
+    lp->pair_residuals.assign(pairs.size(), 0);
+    for (size_t p = 0; p < pairs.size(); ++p) {
+      if (static_cast<int>(samples[p].size()) < min_pixels) continue;
+      const int target = pairs[p].target;
+      if (!lp->interpolators[target]) {
+        const cv::Mat& image = level.grey[target];
+        lp->grids[target] = std::make_unique<ceres::Grid2D<float, 1>>(image.ptr<float>(), 0,
+                                                                      image.rows, 0, image.cols);
+        lp->interpolators[target] = std::make_unique<Interpolator>(*lp->grids[target]);
+      }
+      lp->problem->AddParameterBlock(exposure[p].data(), 2);
+      if (!options.estimate_exposure) {
+        lp->problem->SetParameterBlockConstant(exposure[p].data());
+      } else {
+        // Log gain within [1/e, e], bias within half the grey range: keeps a
+        // pair seen mostly through outliers from "explaining" them by exposure.
+        lp->problem->SetParameterLowerBound(exposure[p].data(), 0, -1.0);
+        lp->problem->SetParameterUpperBound(exposure[p].data(), 0, 1.0);
+        lp->problem->SetParameterLowerBound(exposure[p].data(), 1, -0.5);
+        lp->problem->SetParameterUpperBound(exposure[p].data(), 1, 0.5);
+      }
+      for (const Sample& s : samples[p]) {
+        auto* cost = new ceres::AutoDiffCostFunction<PhotometricResidual, 1, 3, 1, 2>(
+            new PhotometricResidual{&lp->geometry[p], lp->interpolators[target].get(), s.ray,
+                                    s.value});
+        lp->problem->AddResidualBlock(cost, lp->loss.get(), plane_block, yaw_block,
+                                      exposure[p].data());
+      }
+      lp->pair_residuals[p] = static_cast<int>(samples[p].size());
+      lp->num_residuals += static_cast<int>(samples[p].size());
+      ++lp->num_pairs;
+    }
+
+    LevelSummary summary;
+    summary.level = l;
+    summary.num_pairs = lp->num_pairs;
+    summary.num_residuals = lp->num_residuals;
+    const bool is_finest = l == options.finest_level;
+    if (is_finest &&
+        (lp->num_residuals < options.min_total_pixels || lp->num_pairs < options.min_pairs)) {
+      result.failure =
+          Concat("too few textured road pixels: ", lp->num_residuals, " in ", lp->num_pairs,
+                 " usable pairs (need ", options.min_total_pixels, " in ", options.min_pairs,
+                 "); the data cannot determine the plane (untextured road, night, "
+                 "or too little of the road in view?)");
+      return result;
+    }
+    if (lp->num_pairs == 0) {
+      LogInfo("calibrate: level ", l, ": no usable pixels, skipped");
+      continue;
+    }
+
+    if (is_finest) {
+      // The "before" cost: the initial plane, same residuals, with the
+      // exposure of the coarse solution (so only geometry differs).
+      const double keep[4] = {plane_block[0], plane_block[1], plane_block[2], yaw_block[0]};
+      plane_block[0] = initial.plane.height;
+      plane_block[1] = initial.plane.pitch;
+      plane_block[2] = initial.plane.roll;
+      yaw_block[0] = initial.yaw_offset;
+      result.initial_cost = RobustCost(lp->problem.get());
+      result.initial_rms = RawRms(lp->problem.get());
+      plane_block[0] = keep[0];
+      plane_block[1] = keep[1];
+      plane_block[2] = keep[2];
+      yaw_block[0] = keep[3];
+    }
+
+    ceres::Solver::Options solver_options;
+    solver_options.linear_solver_type = ceres::DENSE_QR;
+    solver_options.max_num_iterations = options.max_iterations;
+    solver_options.num_threads = options.threads;
+    solver_options.function_tolerance = 1e-8;
+    solver_options.parameter_tolerance = 1e-10;
+    solver_options.logging_type = ceres::SILENT;
+    ceres::Solver::Summary ceres_summary;
+    ceres::Solve(solver_options, lp->problem.get(), &ceres_summary);
+    if (!ceres_summary.IsSolutionUsable()) {
+      result.failure = Concat("Ceres failed at pyramid level ", l, ": ", ceres_summary.message);
+      return result;
+    }
+    estimate.plane.height = plane_block[0];
+    estimate.plane.pitch = plane_block[1];
+    estimate.plane.roll = plane_block[2];
+    estimate.yaw_offset = yaw_block[0];
+    summary.initial_cost = ceres_summary.initial_cost;
+    summary.final_cost = ceres_summary.final_cost;
+    summary.iterations = static_cast<int>(ceres_summary.iterations.size());
+    summary.estimate = estimate;
+    result.levels.push_back(summary);
+    LogInfo("calibrate: level ", l, " (", level.width, "x", level.height, "): ", lp->num_residuals,
+            " pixels in ", lp->num_pairs, " pairs, cost ", ceres_summary.initial_cost, " -> ",
+            ceres_summary.final_cost, ", height ", estimate.plane.height, " m, pitch ",
+            estimate.plane.pitch * 180 / kPi, " deg, roll ", estimate.plane.roll * 180 / kPi,
+            " deg, yaw offset ", estimate.yaw_offset * 180 / kPi, " deg");
+    if (is_finest) {
+      result.final_cost = ceres_summary.final_cost;
+      result.final_rms = RawRms(lp->problem.get());
+      result.num_residuals = lp->num_residuals;
+      result.num_pairs_used = lp->num_pairs;
+      finest = std::move(lp);
+    }
+  }
+  result.final = estimate;
+  BIPM_CHECK(finest != nullptr, "calibrate: internal error: no finest level");
+
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;
+  covariance_options.num_threads = options.threads;
+  ceres::Covariance covariance(covariance_options);
+  std::vector<std::pair<const double*, const double*>> blocks = {{plane_block, plane_block}};
+  if (options.estimate_yaw) blocks.emplace_back(yaw_block, yaw_block);
+  if (!covariance.Compute(blocks, finest->problem.get())) {
+    result.failure =
+        "the covariance of the plane parameters is rank-deficient: the data cannot determine the "
+        "plane (too little motion or texture)";
+    return result;
+  }
+  const int num_parameters =
+      3 + (options.estimate_yaw ? 1 : 0) + (options.estimate_exposure ? 2 * finest->num_pairs : 0);
+  const double dof = std::max(1, finest->num_residuals - num_parameters);
+  const double variance = 2.0 * result.final_cost / dof;
+  double plane_cov[9];
+  covariance.GetCovarianceBlock(plane_block, plane_block, plane_cov);
+  for (int i = 0; i < 3; ++i)
+    result.stddev[i] = std::sqrt(std::max(0.0, plane_cov[4 * i] * variance));
+  if (options.estimate_yaw) {
+    double yaw_cov = 0;
+    covariance.GetCovarianceBlock(yaw_block, yaw_block, &yaw_cov);
+    result.stddev[3] = std::sqrt(std::max(0.0, yaw_cov * variance));
+  }
+  const double max_angle = options.max_angle_stddev_deg * kPi / 180.0;
+  if (!(result.stddev[0] <= options.max_height_stddev) || !(result.stddev[1] <= max_angle) ||
+      !(result.stddev[2] <= max_angle) || !(result.stddev[3] <= max_angle)) {
+    result.failure = Concat(
+        "the data cannot determine the plane well enough (std dev height ", result.stddev[0],
+        " m, pitch ", result.stddev[1] * 180 / kPi, " deg, roll ", result.stddev[2] * 180 / kPi,
+        " deg, yaw ", result.stddev[3] * 180 / kPi, " deg; limits ", options.max_height_stddev,
+        " m, ", options.max_angle_stddev_deg, " deg)");
+    return result;
+  }
+  try {
+    result.final.plane.Validate();
+  } catch (const Error& e) {
+    result.failure = Concat("the estimate is implausible: ", e.what());
+    return result;
+  }
+  result.success = true;
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+}  // namespace bipm

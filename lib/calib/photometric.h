@@ -1,0 +1,158 @@
+// Photometric road-plane alignment: the Ceres core of `bipm calibrate`.
+//
+// With the ego-motion known (VO), a road pixel u of a reference frame j lies
+// on the road plane; its 3D point, moved into a later frame k and projected,
+// must show the same grey level there. The residual
+//   r(u) = exp(a_jk) * I_k(project(T_kj * intersect(ray_j(u), plane))) + b_jk - I_j(u)
+// is minimised over the plane (height, pitch, roll of the vehicle frame above
+// the road, lib/geometry/road_plane.h), optionally a small yaw offset of the
+// camera about the vehicle z axis, and a per-pair exposure gain/bias (a, b).
+// Height is observable only through the metric VO translation, pitch and roll
+// through the perspective.
+//
+// Images are undistorted (pinhole K), so the lens is handled once, outside
+// the optimisation. I_k is interpolated with ceres::BiCubicInterpolator and
+// differentiated with Jets; each pixel is its own residual block so that the
+// robust loss down-weights single pixels (moving objects, non-road texture).
+#pragma once
+
+#include <Eigen/Core>
+#include <array>
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+#include "geometry/pose.h"
+#include "geometry/road_plane.h"
+
+namespace bipm {
+
+// One frame ready for alignment.
+struct AlignmentFrame {
+  int64_t timestamp = 0;
+  cv::Mat grey;  // undistorted image, CV_32FC1, grey levels in [0, 1]
+  Pose world_from_vehicle = Pose::Identity();
+};
+
+// Indices into the frame list; target is the later frame.
+struct FramePair {
+  int reference = 0;
+  int target = 0;
+};
+
+// What the alignment estimates.
+struct PlaneParameters {
+  RoadPlane plane;
+  // Rotation of the camera about the vehicle z axis (radians), applied as
+  // vehicle_from_camera' = [Rz(yaw_offset) * R_vc | t_vc].
+  double yaw_offset = 0.0;
+};
+
+// The camera at full resolution, in undistorted pixels.
+struct AlignmentCamera {
+  Eigen::Matrix3d K = Eigen::Matrix3d::Identity();  // undistorted intrinsics
+  Pose image_from_camera = Pose::Identity();        // optical frame from camera frame
+  Pose vehicle_from_camera = Pose::Identity();
+  int width = 0;
+  int height = 0;
+  // CV_8UC1 width x height in undistorted pixels, nonzero = may be used
+  // (outside the ego vehicle and the lens' valid area). Empty = all usable.
+  cv::Mat usable_mask;
+};
+
+struct PhotometricOptions {
+  // Coarse-to-fine: image pyramid levels (1 = full resolution only). Default 3.
+  int pyramid_levels = 3;
+  // Levels finer than this are skipped (0 = solve up to full resolution). Default 0.
+  int finest_level = 0;
+  // Pixel selection grid: at most one pixel per cell_size x cell_size cell of
+  // each level, the one with the strongest gradient. Default 6.
+  int cell_size = 6;
+  // At most this many pixels per pair and level (strongest gradients kept). Default 1500.
+  int max_pixels_per_pair = 1500;
+  // Minimum grey-level gradient magnitude (per pixel of the level, of [0,1]
+  // grey levels) for a pixel to be used. Default 0.01.
+  double min_gradient = 0.01;
+  // Road region (vehicle frame, metres) a reference pixel's plane point must
+  // lie in: forward distance and lateral half-width. Defaults 3, 20, 6.
+  double min_forward = 3.0;
+  double max_forward = 20.0;
+  double max_lateral = 6.0;
+  // Pixels whose reprojection lands within this many level pixels of the
+  // image border are not used. Default 4.
+  double border_margin = 4.0;
+  // Robust loss: "cauchy" (default, redescending: ignores moving objects) or "huber".
+  std::string loss = "cauchy";
+  // Loss scale in grey levels of [0, 1]. Default 0.05.
+  double loss_scale = 0.05;
+  // Estimate the yaw offset too. Default false.
+  bool estimate_yaw = false;
+  // Estimate a per-pair exposure gain and bias. Default true.
+  bool estimate_exposure = true;
+  // Ceres iterations per level. Default 50.
+  int max_iterations = 50;
+  // Ceres threads (Solver::Options::num_threads). Default 1.
+  int threads = 1;
+  // Failure thresholds: fewer pixels than this in total at the finest level,
+  // or fewer usable pairs (each with >= min_pixels_per_pair pixels), means
+  // the data cannot determine the plane. Defaults 1000, 2, 100.
+  int min_total_pixels = 1000;
+  int min_pairs = 2;
+  int min_pixels_per_pair = 100;
+  // Failure thresholds on the estimated standard deviations. Defaults 0.05 m, 0.5 deg.
+  double max_height_stddev = 0.05;
+  double max_angle_stddev_deg = 0.5;
+  void Validate() const;
+};
+
+struct LevelSummary {
+  int level = 0;
+  int num_pairs = 0;  // pairs with enough pixels at this level
+  int num_residuals = 0;
+  double initial_cost = 0;  // Ceres cost (0.5 * sum of robustified squares)
+  double final_cost = 0;
+  int iterations = 0;
+  PlaneParameters estimate;
+};
+
+struct PhotometricResult {
+  bool success = false;
+  std::string failure;  // why the data cannot determine the plane (when !success)
+  PlaneParameters initial;
+  PlaneParameters final;
+  // Finest level, same residuals, at the initial and the final parameters.
+  double initial_cost = 0;
+  double final_cost = 0;
+  // RMS of the raw (non-robustified) residuals over the same set, grey levels.
+  double initial_rms = 0;
+  double final_rms = 0;
+  int num_residuals = 0;
+  int num_pairs_used = 0;
+  // Standard deviations of height (m), pitch, roll, yaw offset (rad; yaw 0
+  // when not estimated) from ceres::Covariance, scaled by the residual
+  // variance 2*cost/(N - parameters). Optimistic: neighbouring pixels are
+  // not independent.
+  std::array<double, 4> stddev = {0, 0, 0, 0};
+  std::vector<LevelSummary> levels;
+  double seconds = 0;
+};
+
+// Runs the coarse-to-fine alignment. Never throws for data that cannot
+// determine the plane (returns success = false with a reason); throws Error
+// for invalid arguments (bad options, image sizes, pair indices).
+PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
+                                 const std::vector<FramePair>& pairs, const AlignmentCamera& camera,
+                                 const PlaneParameters& initial, const PhotometricOptions& options);
+
+// vehicle_from_camera with the yaw offset applied (see PlaneParameters).
+Pose ApplyYawOffset(const Pose& vehicle_from_camera, double yaw_offset);
+
+// Full-resolution homography mapping undistorted pixels of the reference
+// frame to undistorted pixels of the target frame through the road plane
+// (for overlays and tests): p_target ~ H * p_reference.
+Eigen::Matrix3d TargetFromReferenceHomography(const AlignmentCamera& camera,
+                                              const PlaneParameters& parameters,
+                                              const Pose& target_from_reference_vehicle);
+
+}  // namespace bipm
