@@ -1,0 +1,275 @@
+#include "bev/stitch.h"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "core/error.h"
+
+namespace bipm {
+
+FusionPolicy ParseFusionPolicy(const std::string& name) {
+  if (name == "latest") return FusionPolicy::kLatest;
+  if (name == "best") return FusionPolicy::kBest;
+  if (name == "robust") return FusionPolicy::kRobust;
+  throw Error(Concat("unknown fusion policy '", name, "' (expected latest|best|robust)"));
+}
+
+std::string FusionPolicyName(FusionPolicy policy) {
+  switch (policy) {
+    case FusionPolicy::kLatest:
+      return "latest";
+    case FusionPolicy::kBest:
+      return "best";
+    case FusionPolicy::kRobust:
+      return "robust";
+  }
+  return "?";
+}
+
+void StitchOptions::Validate() const {
+  BIPM_CHECK(robust_views >= 2 && robust_views <= 16, "robust_views must be in [2, 16], got ",
+             robust_views);
+  BIPM_CHECK(min_overlap_cells >= 10, "min_overlap_cells must be >= 10, got ", min_overlap_cells);
+  BIPM_CHECK(std::isfinite(max_gain) && max_gain >= 1.0 && max_gain <= 100.0,
+             "max_gain must be in [1, 100], got ", max_gain);
+  BIPM_CHECK(std::isfinite(min_density) && min_density >= 0.0, "min_density must be >= 0, got ",
+             min_density);
+}
+
+std::string StitchOptions::Describe() const {
+  std::ostringstream out;
+  out.precision(17);
+  out << "policy=" << FusionPolicyName(policy) << ";robust_views=" << robust_views
+      << ";exposure_compensation=" << (exposure_compensation ? 1 : 0)
+      << ";min_overlap_cells=" << min_overlap_cells << ";max_gain=" << max_gain
+      << ";min_density=" << min_density;
+  return out.str();
+}
+
+namespace {
+
+// Dark samples carry sensor noise, saturated ones no ratio information.
+constexpr float kMinUsable = 8.0f;
+constexpr float kMaxUsable = 247.0f;
+// Enough cells for a stable median; more only costs time.
+constexpr int kMaxGainCells = 20000;
+
+cv::Mat ToFloat3(const cv::Mat& bgr) {
+  if (bgr.type() == CV_32FC3) return bgr;
+  BIPM_CHECK(bgr.type() == CV_8UC3, "stitch: view image must be CV_8UC3 or CV_32FC3");
+  cv::Mat out;
+  bgr.convertTo(out, CV_32FC3);
+  return out;
+}
+
+double Median(std::vector<float>* values) {
+  auto middle = values->begin() + values->size() / 2;
+  std::nth_element(values->begin(), middle, values->end());
+  return *middle;
+}
+
+}  // namespace
+
+bool EstimateExposureGain(const cv::Mat& view, const cv::Mat& view_valid, const cv::Mat& reference,
+                          const cv::Mat& reference_valid, int min_cells, double gains[3]) {
+  BIPM_CHECK(view.type() == CV_32FC3 && reference.type() == CV_32FC3 &&
+                 view.size() == reference.size() && view_valid.size() == view.size() &&
+                 reference_valid.size() == view.size(),
+             "EstimateExposureGain: inconsistent inputs");
+  int common = 0;
+  for (int r = 0; r < view.rows; ++r) {
+    const uint8_t* a = view_valid.ptr<uint8_t>(r);
+    const uint8_t* b = reference_valid.ptr<uint8_t>(r);
+    for (int c = 0; c < view.cols; ++c) common += (a[c] && b[c]) ? 1 : 0;
+  }
+  if (common < min_cells) return false;
+  const int step = std::max(1, common / kMaxGainCells);
+  std::vector<float> ratios[3];
+  int seen = 0;
+  for (int r = 0; r < view.rows; ++r) {
+    const uint8_t* a = view_valid.ptr<uint8_t>(r);
+    const uint8_t* b = reference_valid.ptr<uint8_t>(r);
+    const cv::Vec3f* v = view.ptr<cv::Vec3f>(r);
+    const cv::Vec3f* ref = reference.ptr<cv::Vec3f>(r);
+    for (int c = 0; c < view.cols; ++c) {
+      if (!(a[c] && b[c])) continue;
+      if (seen++ % step != 0) continue;
+      for (int k = 0; k < 3; ++k) {
+        const float x = v[c][k], y = ref[c][k];
+        if (x < kMinUsable || x > kMaxUsable || y < kMinUsable || y > kMaxUsable) continue;
+        ratios[k].push_back(std::log(y / x));
+      }
+    }
+  }
+  const size_t needed = static_cast<size_t>(std::max(10, min_cells / (2 * step)));
+  for (int k = 0; k < 3; ++k) {
+    if (ratios[k].size() < needed) return false;
+  }
+  for (int k = 0; k < 3; ++k) gains[k] = std::exp(Median(&ratios[k]));
+  return true;
+}
+
+LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
+    : rows_(rows), cols_(cols), options_(options) {
+  options_.Validate();
+  BIPM_CHECK(rows > 0 && cols > 0, "LabelStitcher: empty grid");
+  slots_ = options_.policy == FusionPolicy::kRobust ? options_.robust_views : 1;
+  samples_.resize(static_cast<size_t>(rows) * cols * slots_);
+  counts_.assign(static_cast<size_t>(rows) * cols, 0);
+}
+
+void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset) {
+  Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
+  uint8_t& count = counts_[index];
+  const Sample sample{bgr, density, offset};
+  switch (options_.policy) {
+    case FusionPolicy::kLatest:
+      cell[0] = sample;
+      count = 1;
+      return;
+    case FusionPolicy::kBest:
+      // Ties go to the later frame, as in kLatest.
+      if (count == 0 || density >= cell[0].density) cell[0] = sample;
+      count = 1;
+      return;
+    case FusionPolicy::kRobust: {
+      // Keep the slots_ densest, sorted by decreasing density.
+      int pos = count;
+      if (count == slots_) {
+        if (density < cell[slots_ - 1].density) return;
+        pos = slots_ - 1;
+      } else {
+        ++count;
+      }
+      while (pos > 0 && cell[pos - 1].density <= density) {
+        cell[pos] = cell[pos - 1];
+        --pos;
+      }
+      cell[pos] = sample;
+      return;
+    }
+  }
+}
+
+void LabelStitcher::CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const {
+  bgr->create(rows_, cols_, CV_32FC3);
+  valid->create(rows_, cols_, CV_8UC1);
+  for (int r = 0; r < rows_; ++r) {
+    cv::Vec3f* out = bgr->ptr<cv::Vec3f>(r);
+    uint8_t* ok = valid->ptr<uint8_t>(r);
+    for (int c = 0; c < cols_; ++c) {
+      const int index = r * cols_ + c;
+      ok[c] = counts_[index] > 0 ? 1 : 0;
+      out[c] = ok[c] ? samples_[static_cast<size_t>(index) * slots_].bgr : cv::Vec3f(0, 0, 0);
+    }
+  }
+}
+
+void LabelStitcher::Add(const BevView& view) {
+  BIPM_CHECK(
+      view.bgr.rows == rows_ && view.bgr.cols == cols_ && view.valid.size() == view.bgr.size(),
+      "LabelStitcher::Add: view size ", view.bgr.cols, "x", view.bgr.rows,
+      " does not match the grid ", cols_, "x", rows_);
+  BIPM_CHECK(view.valid.type() == CV_8UC1, "LabelStitcher::Add: valid must be CV_8UC1");
+  BIPM_CHECK(view.density.empty() ||
+                 (view.density.type() == CV_32FC1 && view.density.size() == view.bgr.size()),
+             "LabelStitcher::Add: density must be CV_32FC1 of the grid size");
+  BIPM_CHECK(view.frame_offset >= 0 && view.frame_offset < kNoProvenance,
+             "LabelStitcher::Add: frame offset out of range: ", view.frame_offset);
+  BIPM_CHECK(offsets_.empty() || view.frame_offset > offsets_.back(),
+             "LabelStitcher::Add: views must come in increasing frame offset");
+  const cv::Mat bgr = ToFloat3(view.bgr);
+
+  double gains[3] = {1.0, 1.0, 1.0};
+  if (options_.exposure_compensation && !offsets_.empty()) {
+    cv::Mat reference, reference_valid;
+    CurrentEstimate(&reference, &reference_valid);
+    for (int k = 0; k < 3; ++k) gains[k] = last_gains_[k];
+    double estimated[3];
+    if (EstimateExposureGain(bgr, view.valid, reference, reference_valid,
+                             options_.min_overlap_cells, estimated)) {
+      for (int k = 0; k < 3; ++k) {
+        gains[k] = std::clamp(estimated[k], 1.0 / options_.max_gain, options_.max_gain);
+      }
+    }
+  }
+  for (int k = 0; k < 3; ++k) last_gains_[k] = gains[k];
+  const cv::Vec3f gain(static_cast<float>(gains[0]), static_cast<float>(gains[1]),
+                       static_cast<float>(gains[2]));
+
+  const auto offset = static_cast<uint16_t>(view.frame_offset);
+  const float min_density = static_cast<float>(options_.min_density);
+  for (int r = 0; r < rows_; ++r) {
+    const cv::Vec3f* in = bgr.ptr<cv::Vec3f>(r);
+    const uint8_t* ok = view.valid.ptr<uint8_t>(r);
+    const float* density = view.density.empty() ? nullptr : view.density.ptr<float>(r);
+    for (int c = 0; c < cols_; ++c) {
+      if (!ok[c]) continue;
+      const float d = density ? density[c] : 1.0f;
+      if (!(d > 0.0f) || d < min_density) continue;
+      const cv::Vec3f value(in[c][0] * gain[0], in[c][1] * gain[1], in[c][2] * gain[2]);
+      Insert(r * cols_ + c, value, d, offset);
+    }
+  }
+  offsets_.push_back(view.frame_offset);
+  gains_.push_back((gains[0] + gains[1] + gains[2]) / 3.0);
+}
+
+StitchResult LabelStitcher::Finish() const {
+  StitchResult result;
+  result.label = cv::Mat(rows_, cols_, CV_8UC3, cv::Scalar::all(0));
+  result.coverage = cv::Mat(rows_, cols_, CV_8UC1, cv::Scalar::all(0));
+  result.provenance = cv::Mat(rows_, cols_, CV_16UC1, cv::Scalar::all(kNoProvenance));
+  result.density = cv::Mat(rows_, cols_, CV_32FC1, cv::Scalar::all(0));
+  result.offsets = offsets_;
+  result.gains = gains_;
+  std::vector<uint8_t> used(offsets_.empty() ? 0 : offsets_.back() + 1, 0);
+  int64_t covered = 0;
+  double density_sum = 0.0;
+  for (int r = 0; r < rows_; ++r) {
+    cv::Vec3b* label = result.label.ptr<cv::Vec3b>(r);
+    uint8_t* coverage = result.coverage.ptr<uint8_t>(r);
+    uint16_t* provenance = result.provenance.ptr<uint16_t>(r);
+    float* density = result.density.ptr<float>(r);
+    for (int c = 0; c < cols_; ++c) {
+      const int index = r * cols_ + c;
+      const int count = counts_[index];
+      if (count == 0) continue;
+      const Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
+      int chosen = 0;
+      if (options_.policy == FusionPolicy::kRobust && count > 2) {
+        // Density-weighted medoid: the sample closest (L1) to the weighted
+        // majority. A mover or glare seen in a minority of views loses.
+        double best_cost = 0.0;
+        for (int a = 0; a < count; ++a) {
+          double cost = 0.0;
+          for (int b = 0; b < count; ++b) {
+            const cv::Vec3f d = cell[a].bgr - cell[b].bgr;
+            cost += cell[b].density * (std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]));
+          }
+          if (a == 0 || cost < best_cost) {
+            best_cost = cost;
+            chosen = a;
+          }
+        }
+      }
+      const Sample& s = cell[chosen];
+      label[c] =
+          cv::Vec3b(cv::saturate_cast<uint8_t>(s.bgr[0]), cv::saturate_cast<uint8_t>(s.bgr[1]),
+                    cv::saturate_cast<uint8_t>(s.bgr[2]));
+      coverage[c] = 255;
+      provenance[c] = s.offset;
+      density[c] = s.density;
+      used[s.offset] = 1;
+      ++covered;
+      density_sum += s.density;
+    }
+  }
+  for (uint8_t u : used) result.frames_used += u;
+  result.coverage_fraction = static_cast<double>(covered) / (static_cast<double>(rows_) * cols_);
+  result.mean_density = covered > 0 ? density_sum / covered : 0.0;
+  return result;
+}
+
+}  // namespace bipm

@@ -1,0 +1,97 @@
+// Stitching one BEV training label from the views of several frames.
+//
+// Each candidate frame j of label frame i contributes a "view": its pixels
+// resampled onto frame i's BEV grid (by the caller, through the road-plane
+// homography and the lens model), with a validity mask and the sampling
+// density of every cell (raw image pixels per cell: larger = closer, sharper).
+// The stitcher fuses the views per cell by one policy, optionally after
+// compensating each frame's exposure against the label built so far, and
+// records which frame every cell came from (provenance).
+#pragma once
+
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <string>
+#include <vector>
+
+namespace bipm {
+
+enum class FusionPolicy {
+  kLatest,  // the paper's rule: later frames overwrite earlier ones
+  kBest,    // the view with the highest sampling density wins
+  kRobust,  // density-weighted medoid of the K densest views (drops movers, glare)
+};
+FusionPolicy ParseFusionPolicy(const std::string& name);  // latest|best|robust
+std::string FusionPolicyName(FusionPolicy policy);
+
+struct StitchOptions {
+  FusionPolicy policy = FusionPolicy::kLatest;  // default: the paper's rule
+  int robust_views = 5;                         // K densest views kept per cell for kRobust (2..16)
+  bool exposure_compensation = true;            // per-frame gains from overlaps (default on)
+  int min_overlap_cells = 500;   // fewer common cells: the frame keeps the previous gain
+  double max_gain = 3.0;         // gains are clamped to [1/max_gain, max_gain]
+  double min_density = 0.0;      // samples with a lower density are ignored
+  void Validate() const;         // throws Error
+  std::string Describe() const;  // canonical text for hashing and the dataset.yaml
+};
+
+// One frame's samples on the label grid. All three images are rows x cols.
+struct BevView {
+  int frame_offset = 0;  // j - i, >= 0, increasing across Add() calls
+  cv::Mat bgr;           // CV_8UC3 or CV_32FC3 (0..255)
+  cv::Mat valid;         // CV_8UC1, nonzero where the frame sees the cell
+  cv::Mat density;       // CV_32FC1, raw pixels per cell; empty = 1 everywhere
+};
+
+// Marks a cell with no sample in the provenance map.
+constexpr uint16_t kNoProvenance = 0xFFFF;
+
+struct StitchResult {
+  cv::Mat label;              // CV_8UC3 BGR, black where uncovered
+  cv::Mat coverage;           // CV_8UC1, 255 where covered
+  cv::Mat provenance;         // CV_16UC1, frame offset of the chosen sample, kNoProvenance if none
+  cv::Mat density;            // CV_32FC1, density of the chosen sample (0 where uncovered)
+  std::vector<int> offsets;   // per added view
+  std::vector<double> gains;  // per added view: mean of the channel gains applied
+  int frames_used = 0;        // views that supplied at least one cell of the label
+  double coverage_fraction = 0.0;  // covered cells / all cells
+  double mean_density = 0.0;       // over covered cells
+};
+
+// Estimates the per-channel gain that maps `view` onto `reference` (both
+// CV_32FC3 in 0..255) from the cells valid in both: the median of the log
+// ratios, so that moving objects and glare in a minority of cells do not bias
+// it. Dark and saturated samples are ignored. Returns false (gains untouched)
+// with fewer than min_cells usable cells.
+bool EstimateExposureGain(const cv::Mat& view, const cv::Mat& view_valid, const cv::Mat& reference,
+                          const cv::Mat& reference_valid, int min_cells, double gains[3]);
+
+class LabelStitcher {
+ public:
+  LabelStitcher(int rows, int cols, const StitchOptions& options);
+  // Views must come in increasing frame_offset; the first one is the
+  // exposure reference (gain 1).
+  void Add(const BevView& view);
+  StitchResult Finish() const;
+
+ private:
+  struct Sample {
+    cv::Vec3f bgr;
+    float density;
+    uint16_t offset;
+  };
+  void Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset);
+  // Current per-cell estimate used as the exposure reference.
+  void CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const;
+
+  int rows_, cols_;
+  StitchOptions options_;
+  int slots_;                    // samples kept per cell
+  std::vector<Sample> samples_;  // rows*cols*slots_, sorted by density (kRobust)
+  std::vector<uint8_t> counts_;  // samples per cell
+  std::vector<int> offsets_;
+  std::vector<double> gains_;
+  double last_gains_[3] = {1.0, 1.0, 1.0};
+};
+
+}  // namespace bipm

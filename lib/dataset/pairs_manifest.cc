@@ -1,0 +1,147 @@
+#include "dataset/pairs_manifest.h"
+
+#include <yaml-cpp/yaml.h>
+
+#include <cstdio>
+
+#include "core/error.h"
+
+namespace bipm {
+namespace {
+
+std::string Number(double value, int digits) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", digits, value);
+  return buffer;
+}
+
+std::string Quote(const std::string& text) { return "\"" + JsonEscape(text) + "\""; }
+
+// CSV field: quoted when it holds a separator or a quote.
+std::string CsvField(const std::string& text) {
+  if (text.find_first_of(",\"\n") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"') out += '"';
+    out += c;
+  }
+  return out + "\"";
+}
+
+}  // namespace
+
+std::string JsonEscape(const std::string& text) {
+  std::string out;
+  for (unsigned char c : text) {
+    switch (c) {
+      case '"':
+        out += "\\\"";
+        break;
+      case '\\':
+        out += "\\\\";
+        break;
+      case '\n':
+        out += "\\n";
+        break;
+      case '\t':
+        out += "\\t";
+        break;
+      default:
+        if (c < 0x20) {
+          char buffer[8];
+          std::snprintf(buffer, sizeof(buffer), "\\u%04x", c);
+          out += buffer;
+        } else {
+          out += static_cast<char>(c);
+        }
+    }
+  }
+  return out;
+}
+
+std::string FormatRecordJson(const PairRecord& r) {
+  std::string files;
+  for (const auto& file : r.files) files += (files.empty() ? "" : ",") + Quote(file);
+  return Concat(
+      "{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
+      ",\"timestamp\":", r.timestamp, ",\"frame_index\":", r.frame_index,
+      ",\"split\":", Quote(r.split), ",\"status\":", Quote(r.status),
+      ",\"reason\":", Quote(r.reason), ",\"frames_considered\":", r.frames_considered,
+      ",\"frames_used\":", r.frames_used, ",\"frames_missing\":", r.frames_missing,
+      ",\"coverage\":", Number(r.coverage, 6), ",\"mean_density\":", Number(r.mean_density, 6),
+      ",\"has_position\":", r.has_position ? "true" : "false",
+      ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
+      ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files, "]}");
+}
+
+PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
+  PairRecord r;
+  try {
+    const YAML::Node node = YAML::Load(text);
+    if (!node.IsMap()) throw InputError(source, 1, "item record is not a JSON object");
+    r.id = node["id"].as<std::string>();
+    r.traversal = node["traversal"].as<std::string>();
+    r.timestamp = node["timestamp"].as<int64_t>();
+    r.frame_index = node["frame_index"].as<int64_t>();
+    r.split = node["split"].as<std::string>();
+    r.status = node["status"].as<std::string>();
+    r.reason = node["reason"].as<std::string>();
+    r.frames_considered = node["frames_considered"].as<int>();
+    r.frames_used = node["frames_used"].as<int>();
+    r.frames_missing = node["frames_missing"].as<int>();
+    r.coverage = node["coverage"].as<double>();
+    r.mean_density = node["mean_density"].as<double>();
+    r.has_position = node["has_position"].as<bool>();
+    r.latitude = node["latitude"].as<double>();
+    r.longitude = node["longitude"].as<double>();
+    r.tile = node["tile"].as<std::string>();
+    r.hash = node["hash"].as<std::string>();
+    for (const auto& file : node["files"]) r.files.push_back(file.as<std::string>());
+  } catch (const YAML::Exception& e) {
+    throw InputError(source, 1, Concat("bad item record: ", e.what()));
+  }
+  if (r.status != "ok" && r.status != "skipped") {
+    throw InputError(source, 1, Concat("bad item status '", r.status, "'"));
+  }
+  return r;
+}
+
+std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
+  std::string out =
+      "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
+      "coverage,mean_density,latitude,longitude,tile,hash\n";
+  for (const auto& r : records) {
+    out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
+                  r.status, ",", CsvField(r.reason), ",", r.frames_considered, ",", r.frames_used,
+                  ",", r.frames_missing, ",", Number(r.coverage, 6), ",", Number(r.mean_density, 6),
+                  ",", r.has_position ? Number(r.latitude, 9) : "", ",",
+                  r.has_position ? Number(r.longitude, 9) : "", ",", CsvField(r.tile), ",", r.hash,
+                  "\n");
+  }
+  return out;
+}
+
+std::string FormatManifestJsonl(const std::vector<PairRecord>& records) {
+  std::string out;
+  for (const auto& r : records) out += FormatRecordJson(r) + "\n";
+  return out;
+}
+
+std::string FormatGeoJson(const std::vector<PairRecord>& records) {
+  std::string out = "{\"type\":\"FeatureCollection\",\"features\":[";
+  bool first = true;
+  for (const auto& r : records) {
+    if (r.status != "ok" || !r.has_position) continue;
+    out += first ? "\n" : ",\n";
+    first = false;
+    out += Concat("{\"type\":\"Feature\",\"geometry\":{\"type\":\"Point\",\"coordinates\":[",
+                  Number(r.longitude, 9), ",", Number(r.latitude, 9),
+                  "]},\"properties\":{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
+                  ",\"timestamp\":", r.timestamp, ",\"split\":", Quote(r.split),
+                  ",\"coverage\":", Number(r.coverage, 6), "}}");
+  }
+  out += "\n]}\n";
+  return out;
+}
+
+}  // namespace bipm

@@ -1,0 +1,51 @@
+// One record per label of a `bipm pairs` dataset, and the manifest files made
+// from them (CSV, JSON lines, GeoJSON).
+//
+// Each item's record is also stored alone as DATASET/.items/<id>.json; it is
+// written last, after every image of the item, so it marks the item complete
+// (resume) and carries the hash of everything that produced it (regenerate
+// exactly the items whose inputs changed).
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace bipm {
+
+struct PairRecord {
+  std::string id;             // "<traversal>_<timestamp>", unique in the dataset
+  std::string traversal;      // directory name of the traversal
+  int64_t timestamp = 0;      // label (origin) frame, microseconds
+  int64_t frame_index = 0;    // index of the origin frame in the camera stream
+  std::string split;          // e.g. "train"; the tile decides
+  std::string status;         // "ok" or "skipped"
+  std::string reason;         // why skipped (empty when ok)
+  int frames_considered = 0;  // candidate frames (origin included)
+  int frames_used = 0;        // frames that supplied label cells
+  int frames_missing = 0;     // candidates that could not be read
+  double coverage = 0.0;      // covered cells / grid cells
+  double mean_density = 0.0;  // raw pixels per BEV pixel over covered cells
+  bool has_position = false;  // latitude/longitude from INS
+  double latitude = 0.0, longitude = 0.0;
+  std::string tile;                // TileKey::ToString()
+  std::string hash;                // options + calibration + inputs of this item
+  std::vector<std::string> files;  // dataset-relative paths of the item's files
+};
+
+// One JSON object on one line (no trailing newline). Numbers have fixed
+// precision, so formatting a parsed record gives the same bytes again.
+std::string FormatRecordJson(const PairRecord& record);
+// Throws InputError naming `source` when the text is not a valid record.
+PairRecord ParseRecordJson(const std::string& text, const std::string& source);
+
+// Header + one row per record ("ok" and "skipped" alike), in the given order.
+std::string FormatManifestCsv(const std::vector<PairRecord>& records);
+std::string FormatManifestJsonl(const std::vector<PairRecord>& records);
+// FeatureCollection of the written pairs that have a position (Point, [lon, lat]).
+std::string FormatGeoJson(const std::vector<PairRecord>& records);
+
+// Escapes a string for a JSON string literal (without the quotes).
+std::string JsonEscape(const std::string& text);
+
+}  // namespace bipm

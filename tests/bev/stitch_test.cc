@@ -1,0 +1,202 @@
+// Fusion policies and exposure compensation on synthetic per-frame views.
+#include "bev/stitch.h"
+
+#include <gtest/gtest.h>
+
+#include <opencv2/imgproc.hpp>
+#include <random>
+
+#include "core/error.h"
+
+namespace bipm {
+namespace {
+
+constexpr int kRows = 40, kCols = 30;
+
+// A textured "road": deterministic, with enough contrast for gain estimation.
+cv::Mat Texture(uint32_t seed = 7) {
+  cv::Mat bgr(kRows, kCols, CV_32FC3);
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> dist(40.f, 200.f);
+  for (int r = 0; r < kRows; ++r)
+    for (int c = 0; c < kCols; ++c) bgr.at<cv::Vec3f>(r, c) = {dist(rng), dist(rng), dist(rng)};
+  return bgr;
+}
+
+BevView MakeView(int offset, const cv::Mat& bgr, float density, cv::Rect seen) {
+  BevView view;
+  view.frame_offset = offset;
+  view.bgr = bgr.clone();
+  view.valid = cv::Mat(kRows, kCols, CV_8UC1, cv::Scalar(0));
+  view.valid(seen).setTo(255);
+  view.density = cv::Mat(kRows, kCols, CV_32FC1, cv::Scalar(density));
+  return view;
+}
+
+TEST(FusionPolicy, ParseAndName) {
+  for (auto p : {FusionPolicy::kLatest, FusionPolicy::kBest, FusionPolicy::kRobust})
+    EXPECT_EQ(ParseFusionPolicy(FusionPolicyName(p)), p);
+  EXPECT_THROW(ParseFusionPolicy("median"), Error);
+}
+
+TEST(StitchOptions, ValidateRejectsBadValues) {
+  StitchOptions options;
+  EXPECT_NO_THROW(options.Validate());
+  options.robust_views = 1;
+  EXPECT_THROW(options.Validate(), Error);
+  options = StitchOptions();
+  options.max_gain = 0.5;
+  EXPECT_THROW(options.Validate(), Error);
+}
+
+TEST(LabelStitcher, LatestOverwritesAndRecordsProvenance) {
+  StitchOptions options;
+  options.exposure_compensation = false;
+  LabelStitcher stitcher(kRows, kCols, options);
+  const cv::Mat a(kRows, kCols, CV_32FC3, cv::Scalar(10, 20, 30));
+  const cv::Mat b(kRows, kCols, CV_32FC3, cv::Scalar(100, 110, 120));
+  stitcher.Add(MakeView(0, a, 5.f, cv::Rect(0, 20, kCols, 20)));  // near half
+  stitcher.Add(MakeView(3, b, 1.f, cv::Rect(0, 10, kCols, 20)));  // overlaps rows 20..29
+  const StitchResult result = stitcher.Finish();
+  EXPECT_EQ(result.provenance.at<uint16_t>(35, 5), 0);
+  EXPECT_EQ(result.provenance.at<uint16_t>(25, 5), 3);  // later frame wins despite density
+  EXPECT_EQ(result.provenance.at<uint16_t>(15, 5), 3);
+  EXPECT_EQ(result.provenance.at<uint16_t>(5, 5), kNoProvenance);
+  EXPECT_EQ(result.label.at<cv::Vec3b>(25, 5), cv::Vec3b(100, 110, 120));
+  EXPECT_EQ(result.label.at<cv::Vec3b>(5, 5), cv::Vec3b(0, 0, 0));
+  EXPECT_EQ(result.coverage.at<uint8_t>(5, 5), 0);
+  EXPECT_EQ(result.coverage.at<uint8_t>(15, 5), 255);
+  EXPECT_DOUBLE_EQ(result.coverage_fraction, 30.0 / 40.0);
+  EXPECT_EQ(result.frames_used, 2);
+  // Mean density over covered cells: 10 rows of density 5, 20 rows of 1.
+  EXPECT_NEAR(result.mean_density, (10 * 5.0 + 20 * 1.0) / 30.0, 1e-9);
+}
+
+TEST(LabelStitcher, BestKeepsDensestView) {
+  StitchOptions options;
+  options.policy = FusionPolicy::kBest;
+  options.exposure_compensation = false;
+  LabelStitcher stitcher(kRows, kCols, options);
+  const cv::Mat a(kRows, kCols, CV_32FC3, cv::Scalar(10, 20, 30));
+  const cv::Mat b(kRows, kCols, CV_32FC3, cv::Scalar(100, 110, 120));
+  stitcher.Add(MakeView(0, a, 5.f, cv::Rect(0, 20, kCols, 20)));
+  stitcher.Add(MakeView(1, b, 1.f, cv::Rect(0, 10, kCols, 20)));
+  const StitchResult result = stitcher.Finish();
+  EXPECT_EQ(result.provenance.at<uint16_t>(25, 5), 0);
+  EXPECT_EQ(result.provenance.at<uint16_t>(15, 5), 1);
+  EXPECT_FLOAT_EQ(result.density.at<float>(25, 5), 5.f);
+}
+
+TEST(LabelStitcher, RobustDropsMinorityOutliersLatestKeepsThem) {
+  const cv::Mat road = Texture();
+  // Five views of the same road; a bright "car" sits in views 2 and 4 (the
+  // last one) over a block of cells, as an object moving through the grid.
+  const cv::Rect car(10, 10, 8, 12);
+  auto run = [&](FusionPolicy policy) {
+    StitchOptions options;
+    options.policy = policy;
+    options.exposure_compensation = false;
+    LabelStitcher stitcher(kRows, kCols, options);
+    for (int k = 0; k < 5; ++k) {
+      cv::Mat bgr = road.clone();
+      if (k == 2 || k == 4) bgr(car).setTo(cv::Scalar(250, 250, 250));
+      stitcher.Add(MakeView(k, bgr, 1.f + 0.1f * k, cv::Rect(0, 0, kCols, kRows)));
+    }
+    return stitcher.Finish();
+  };
+  const StitchResult latest = run(FusionPolicy::kLatest);
+  const StitchResult robust = run(FusionPolicy::kRobust);
+  cv::Mat road8;
+  road.convertTo(road8, CV_8UC3);
+  int latest_car = 0, robust_car = 0;
+  for (int r = car.y; r < car.y + car.height; ++r)
+    for (int c = car.x; c < car.x + car.width; ++c) {
+      latest_car += latest.label.at<cv::Vec3b>(r, c) == cv::Vec3b(250, 250, 250);
+      robust_car += robust.label.at<cv::Vec3b>(r, c) == cv::Vec3b(250, 250, 250);
+      EXPECT_NE(robust.provenance.at<uint16_t>(r, c), 2);
+      EXPECT_NE(robust.provenance.at<uint16_t>(r, c), 4);
+    }
+  EXPECT_EQ(latest_car, car.area());
+  EXPECT_EQ(robust_car, 0);
+  // Outside the car, robust returns the (identical) road everywhere.
+  EXPECT_EQ(robust.label.at<cv::Vec3b>(0, 0), road8.at<cv::Vec3b>(0, 0));
+}
+
+TEST(LabelStitcher, RobustKeepsOnlyTheDensestViews) {
+  StitchOptions options;
+  options.policy = FusionPolicy::kRobust;
+  options.robust_views = 3;
+  options.exposure_compensation = false;
+  LabelStitcher stitcher(kRows, kCols, options);
+  // Three weak views say 50, three dense ones say 150: only the dense count.
+  for (int k = 0; k < 6; ++k) {
+    const double value = k % 2 == 0 ? 50 : 150;
+    const float density = k % 2 == 0 ? 1.f : 4.f;
+    stitcher.Add(MakeView(k, cv::Mat(kRows, kCols, CV_32FC3, cv::Scalar::all(value)), density,
+                          cv::Rect(0, 0, kCols, kRows)));
+  }
+  const StitchResult result = stitcher.Finish();
+  EXPECT_EQ(result.label.at<cv::Vec3b>(3, 3), cv::Vec3b(150, 150, 150));
+}
+
+TEST(ExposureGain, RecoversGainDespiteOutliers) {
+  const cv::Mat reference = Texture(1);
+  cv::Mat view = reference * 0.6;
+  // 30 % of the cells are an object that is not in the reference.
+  std::mt19937 rng(3);
+  cv::Mat valid(kRows, kCols, CV_8UC1, cv::Scalar(255));
+  for (int r = 0; r < kRows; ++r)
+    for (int c = 0; c < kCols; ++c)
+      if (rng() % 10 < 3) view.at<cv::Vec3f>(r, c) = {230.f, 20.f, 230.f};
+  double gains[3];
+  ASSERT_TRUE(EstimateExposureGain(view, valid, reference, valid, 100, gains));
+  for (double g : gains) EXPECT_NEAR(g, 1.0 / 0.6, 0.03);
+  // Too little overlap: no estimate.
+  cv::Mat small(kRows, kCols, CV_8UC1, cv::Scalar(0));
+  small(cv::Rect(0, 0, 5, 5)).setTo(255);
+  EXPECT_FALSE(EstimateExposureGain(view, small, reference, valid, 100, gains));
+}
+
+// Brightness step at the provenance boundary, with and without compensation.
+TEST(LabelStitcher, ExposureCompensationRemovesSeams) {
+  const cv::Mat road = Texture(11);
+  auto seam = [&](bool compensate) {
+    StitchOptions options;
+    options.exposure_compensation = compensate;
+    options.min_overlap_cells = 50;
+    LabelStitcher stitcher(kRows, kCols, options);
+    // Frame 0 sees the near rows, frame 1 (exposed 1.5x brighter) the far ones,
+    // overlapping in rows 15..24.
+    stitcher.Add(MakeView(0, road, 1.f, cv::Rect(0, 15, kCols, 25)));
+    stitcher.Add(MakeView(1, road * 1.5, 1.f, cv::Rect(0, 0, kCols, 25)));
+    const StitchResult result = stitcher.Finish();
+    // Error against the true road, per provenance.
+    double error = 0.0;
+    for (int r = 0; r < kRows; ++r)
+      for (int c = 0; c < kCols; ++c) {
+        const cv::Vec3b v = result.label.at<cv::Vec3b>(r, c);
+        const cv::Vec3f t = road.at<cv::Vec3f>(r, c);
+        for (int k = 0; k < 3; ++k) error += std::abs(v[k] - std::min(255.f, t[k]));
+      }
+    return std::make_pair(error / (kRows * kCols * 3), result.gains);
+  };
+  const auto [error_on, gains_on] = seam(true);
+  const auto [error_off, gains_off] = seam(false);
+  EXPECT_NEAR(gains_on[1], 1.0 / 1.5, 0.02);
+  EXPECT_DOUBLE_EQ(gains_off[1], 1.0);
+  EXPECT_LT(error_on, 1.5);
+  EXPECT_GT(error_off, 20.0);
+}
+
+TEST(LabelStitcher, RejectsBadViews) {
+  LabelStitcher stitcher(kRows, kCols, StitchOptions());
+  const cv::Mat a(kRows, kCols, CV_32FC3, cv::Scalar::all(9));
+  stitcher.Add(MakeView(2, a, 1.f, cv::Rect(0, 0, 3, 3)));
+  EXPECT_THROW(stitcher.Add(MakeView(2, a, 1.f, cv::Rect(0, 0, 3, 3))), Error);  // not increasing
+  BevView wrong = MakeView(3, a, 1.f, cv::Rect(0, 0, 3, 3));
+  wrong.bgr = cv::Mat(5, 5, CV_32FC3);
+  EXPECT_THROW(stitcher.Add(wrong), Error);
+}
+
+}  // namespace
+}  // namespace bipm
