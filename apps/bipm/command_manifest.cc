@@ -3,7 +3,9 @@
 #include <iostream>
 
 #include "command.h"
+#include "core/error.h"
 #include "core/log.h"
+#include "dataset/manifest_check.h"
 #include "dataset/manifest_select.h"
 
 namespace bipm::app {
@@ -41,7 +43,54 @@ Command RegisterManifest(CLI::App& parent) {
              "bipm manifest select --tags-dir sdk/tags --include overcast "
              "--exclude rain,partial,alternate-route --name overcast --out overcast.csv");
 
-  return {command, [select, select_options] {
+  auto check_options = std::make_shared<ManifestCheckOptions>();
+  auto max_problems = std::make_shared<int>(5);
+  CLI::App* check = command->add_subcommand(
+      "check", "Check that every traversal of a list is downloaded completely enough for pairs");
+  check->add_option("root", check_options->root, "Directory holding the traversal folders")
+      ->required();
+  check
+      ->add_option("--list", check_options->list_file,
+                   "Traversal list (a data_manifest/*.csv selection or one name per line)")
+      ->required();
+  check->add_option("--camera", check_options->camera, "Camera whose frames become labels")
+      ->capture_default_str();
+  check
+      ->add_option("--stride", check_options->stride, "Label estimate: every N-th frame (as pairs)")
+      ->capture_default_str();
+  check
+      ->add_option("--min-motion", check_options->min_motion,
+                   "Label estimate: metres of VO motion since the previous counted frame")
+      ->capture_default_str();
+  check
+      ->add_option("--min-vo-coverage", check_options->min_vo_coverage,
+                   "INCOMPLETE below this fraction of frames with continuous VO")
+      ->capture_default_str();
+  check->add_flag("--require-ins", check_options->require_ins,
+                  "A missing or unreadable gps/ins.csv makes a traversal INCOMPLETE");
+  check->add_flag("--check-images", check_options->check_images,
+                  "Decode every image of the camera (slow; default: existence only)");
+  check->add_option("--models-dir", check_options->models_dir, "Also check the SDK camera model");
+  check->add_option("--extrinsics-dir", check_options->extrinsics_dir, "Also check extrinsics");
+  check->add_option("--out", check_options->out, "Also write a CSV report, one row per traversal");
+  check->add_option("--max-problems", *max_problems, "Problems listed per traversal (-1 = all)")
+      ->capture_default_str();
+  SetExample(check,
+             "bipm manifest check /data/robotcar --list data_manifest/night.csv "
+             "--camera stereo/centre --out night_check.csv");
+
+  return {command, [select, select_options, check, check_options, max_problems] {
+            if (check->parsed()) {
+              const ManifestCheckReport report = RunManifestCheck(*check_options);
+              std::cout << FormatManifestCheck(report, *max_problems) << std::flush;
+              // Exit status 1 (via main) when anything needed is missing.
+              if (!report.AllOk()) {
+                throw Error(Concat(
+                    "manifest check: ",
+                    report.traversals.size() - report.CountVerdict(TraversalVerdict::kOk), " of ",
+                    report.traversals.size(), " traversals are not usable as they are"));
+              }
+            }
             if (select->parsed()) {
               Selection selection;
               const std::string text = RunManifestSelect(*select_options, &selection);

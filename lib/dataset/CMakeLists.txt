@@ -2,6 +2,7 @@
 # training pairs. Append new sources to this list.
 set(BIPM_DATASET_SOURCES
   manifest_select.cc
+  manifest_check.cc
   splits.cc
   pairs_manifest.cc
   dataset_writer.cc
