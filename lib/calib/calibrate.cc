@@ -1,0 +1,448 @@
+#include "calib/calibrate.h"
+
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <sstream>
+
+#include "bev/homography.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "robotcar/image.h"
+#include "robotcar/traversal.h"
+
+namespace bipm {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+// A pair's later frame is looked for at most this far ahead.
+constexpr int64_t kMaxPairGapMicros = 10'000'000;
+
+std::string Fixed(double value, int digits) {
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << value;
+  return out.str();
+}
+
+// Rounds so that the saved file does not show the last-bit differences that
+// Ceres' multi-threaded cost summation can cause.
+double RoundTo(double value, double step) { return std::round(value / step) * step; }
+
+std::string PathString(const fs::path& path) {
+  return fs::absolute(path).lexically_normal().string();
+}
+
+// Grey [0, 1] undistorted image of one frame.
+cv::Mat LoadUndistortedGrey(const fs::path& png, BayerPattern pattern, const Calibration& calib,
+                            const CameraModel& camera) {
+  const cv::Mat bgr = LoadBayerImage(png, pattern, calib.image_width, calib.image_height);
+  cv::Mat grey8, grey;
+  cv::cvtColor(bgr, grey8, cv::COLOR_BGR2GRAY);
+  grey8.convertTo(grey, CV_32F, 1.0 / 255.0);
+  return camera.Undistort(grey);
+}
+
+// Undistorted pixels that show the road side of the lens and not the ego vehicle.
+cv::Mat UsableMask(const Calibration& calib, const CameraModel& camera) {
+  cv::Mat map_x, map_y, ego_undistorted;
+  camera.UndistortMaps(&map_x, &map_y);
+  const cv::Mat ego = BuildEgoMask(calib);
+  cv::remap(ego, ego_undistorted, map_x, map_y, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+            cv::Scalar(255));
+  cv::Mat usable = (ego_undistorted == 0) & (map_x >= 0) & (map_y >= 0);
+  return usable;
+}
+
+struct PairChoice {
+  size_t reference = 0, target = 0;  // indices into the candidate timestamps
+};
+
+std::vector<PairChoice> ChoosePairs(const std::vector<int64_t>& ts, const VoData& vo,
+                                    const CalibrateOptions& options) {
+  std::vector<PairChoice> valid;
+  const double max_rotation = options.max_rotation_deg * kDeg;
+  for (size_t i = 0; i < ts.size(); ++i) {
+    std::optional<size_t> chosen;
+    double previous_distance = 0;
+    for (size_t j = i + 1; j < ts.size() && ts[j] - ts[i] <= kMaxPairGapMicros; ++j) {
+      const auto relative = vo.trajectory.Relative(ts[j], ts[i]);
+      if (!relative) break;
+      const double distance = relative->translation().norm();
+      if (distance >= options.target_baseline) {
+        if (distance <= options.max_baseline) {
+          chosen = j;
+        } else if (j > i + 1 && previous_distance >= options.min_baseline) {
+          chosen = j - 1;
+        }
+        break;
+      }
+      previous_distance = distance;
+    }
+    if (!chosen || !vo.Continuous(ts[i], ts[*chosen])) continue;
+    const auto relative = vo.trajectory.Relative(ts[*chosen], ts[i]);
+    if (Eigen::AngleAxisd(relative->linear()).angle() > max_rotation) continue;
+    valid.push_back({i, *chosen});
+  }
+  if (static_cast<int>(valid.size()) <= options.frames) return valid;
+  std::vector<PairChoice> spread;
+  for (int m = 0; m < options.frames; ++m) {
+    spread.push_back(valid[static_cast<size_t>((m + 0.5) * valid.size() / options.frames)]);
+  }
+  return spread;
+}
+
+// BEV of frame j (red) against frame k warped into j's grid (cyan).
+cv::Mat OverlayPanel(const cv::Mat& grey_j, const cv::Mat& grey_k, const CameraModel& camera,
+                     const Pose& vehicle_from_camera, const RoadPlane& plane, const BevGrid& grid,
+                     const Pose& vehicle_k_from_vehicle_j, const std::string& label) {
+  const cv::Size size(grid.cols(), grid.rows());
+  auto warp = [&](const cv::Mat& image, const Eigen::Matrix3d& H) {
+    cv::Mat Hcv(3, 3, CV_64F), bev;
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
+    }
+    cv::warpPerspective(image, bev, Hcv, size, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
+                        cv::BORDER_CONSTANT, cv::Scalar(0));
+    cv::Mat bev8;
+    bev.convertTo(bev8, CV_8U, 255.0);
+    return bev8;
+  };
+  const cv::Mat bev_j = warp(grey_j, ImageFromBev(camera, vehicle_from_camera, plane, grid));
+  const cv::Mat bev_k = warp(
+      grey_k, ImageJFromBevI(camera, vehicle_from_camera, plane, grid, vehicle_k_from_vehicle_j));
+  cv::Mat panel;
+  cv::merge(std::vector<cv::Mat>{bev_k, bev_k, bev_j}, panel);  // BGR: cyan = k, red = j
+  cv::putText(panel, label, cv::Point(8, 24), cv::FONT_HERSHEY_SIMPLEX, 0.7,
+              cv::Scalar(255, 255, 255), 2);
+  return panel;
+}
+
+// Paths in the file stay valid when the refined file lands in another directory.
+void MakePathsAbsoluteIfMoved(Calibration* calib, const fs::path& output) {
+  const fs::path out_dir = fs::absolute(output).parent_path().lexically_normal();
+  const fs::path in_dir = fs::absolute(calib->base_dir).lexically_normal();
+  if (out_dir == in_dir) return;
+  for (std::string* path :
+       {&calib->model.models_dir, &calib->model.opencv_yaml, &calib->ego_mask.png}) {
+    if (!path->empty() && fs::path(*path).is_relative()) *path = PathString(calib->Resolve(*path));
+  }
+  calib->base_dir = out_dir;
+}
+
+std::string PlaneYaml(const std::string& indent, const PlaneParameters& p) {
+  std::ostringstream out;
+  out << indent << "height_m: " << Fixed(p.plane.height, 6) << "\n"
+      << indent << "pitch_deg: " << Fixed(p.plane.pitch / kDeg, 5) << "\n"
+      << indent << "roll_deg: " << Fixed(p.plane.roll / kDeg, 5) << "\n"
+      << indent << "yaw_offset_deg: " << Fixed(p.yaw_offset / kDeg, 5) << "\n";
+  return out.str();
+}
+
+}  // namespace
+
+void CalibrateOptions::Validate() const {
+  BIPM_CHECK(!traversal.empty(), "calibrate: a traversal directory is required");
+  BIPM_CHECK(!calibration.empty(), "calibrate: --calib INITIAL.yaml is required");
+  BIPM_CHECK(!output.empty(), "calibrate: --out REFINED.yaml is required");
+  BIPM_CHECK(
+      fs::absolute(output).lexically_normal() != fs::absolute(calibration).lexically_normal(),
+      "calibrate: --out must not overwrite the initial calibration ", calibration.string());
+  BIPM_CHECK(frames >= 1 && frames <= 10000, "calibrate: --frames must be in [1, 10000], got ",
+             frames);
+  BIPM_CHECK(start >= 0 && end >= 0 && (end == 0 || end >= start),
+             "calibrate: need 0 <= --start <= --end (0 = open), got ", start, ", ", end);
+  BIPM_CHECK(std::isfinite(min_baseline) && std::isfinite(target_baseline) &&
+                 std::isfinite(max_baseline) && min_baseline > 0 &&
+                 min_baseline <= target_baseline && target_baseline <= max_baseline,
+             "calibrate: need 0 < min_baseline <= target_baseline <= max_baseline, got ",
+             min_baseline, ", ", target_baseline, ", ", max_baseline);
+  BIPM_CHECK(std::isfinite(max_rotation_deg) && max_rotation_deg > 0 && max_rotation_deg < 90,
+             "calibrate: max_rotation_deg must be in (0, 90)");
+  BIPM_CHECK(threads >= 0, "calibrate: threads must be >= 0");
+  BIPM_CHECK(pyramid_levels >= 0 && pyramid_levels <= 6,
+             "calibrate: pyramid_levels must be in [0, 6]");
+  PhotometricOptions checked = photometric;
+  checked.threads = 1;
+  checked.pyramid_levels = std::max(1, pyramid_levels);
+  checked.finest_level = std::min(checked.finest_level, checked.pyramid_levels - 1);
+  checked.Validate();
+}
+
+fs::path CalibrateOptions::ReportPath() const {
+  if (!report.empty()) return report;
+  fs::path path = output;
+  return path.replace_extension(".report.yaml");
+}
+
+fs::path CalibrateOptions::OverlayPath() const {
+  if (!overlay.empty()) return overlay;
+  fs::path path = output;
+  return path.replace_extension(".overlay.png");
+}
+
+std::string CalibrateReportYaml(const CalibrateOptions& options, const CalibrateResult& result) {
+  const PhotometricResult& a = result.alignment;
+  const PhotometricOptions& p = options.photometric;
+  std::ostringstream out;
+  out << "# bipm calibrate report\n"
+      << "traversal: \"" << PathString(options.traversal) << "\"\n"
+      << "initial_calibration: \"" << PathString(options.calibration) << "\"\n"
+      << "refined_calibration: \"" << PathString(options.output) << "\"\n"
+      << "camera: \"" << result.initial.camera_dir << "\"\n"
+      << "pairs_used: " << a.num_pairs_used << "\n"
+      << "residuals: " << a.num_residuals << "  # road pixels at the finest level\n"
+      << "cost:  # Ceres cost (robustified) on the same finest-level pixels\n"
+      << "  before: " << Fixed(a.initial_cost, 6) << "\n"
+      << "  after: " << Fixed(a.final_cost, 6) << "\n"
+      << "rms_grey:  # raw residual RMS, grey levels of [0, 1]\n"
+      << "  before: " << Fixed(a.initial_rms, 6) << "\n"
+      << "  after: " << Fixed(a.final_rms, 6) << "\n"
+      << "initial:\n"
+      << PlaneYaml("  ", a.initial) << "refined:\n"
+      << PlaneYaml("  ", a.final) << "change:\n"
+      << "  height_m: " << Fixed(a.final.plane.height - a.initial.plane.height, 6) << "\n"
+      << "  pitch_deg: " << Fixed((a.final.plane.pitch - a.initial.plane.pitch) / kDeg, 5) << "\n"
+      << "  roll_deg: " << Fixed((a.final.plane.roll - a.initial.plane.roll) / kDeg, 5) << "\n"
+      << "  yaw_offset_deg: " << Fixed((a.final.yaw_offset - a.initial.yaw_offset) / kDeg, 5)
+      << "\n"
+      << "stddev:  # ceres::Covariance scaled by the residual variance (optimistic)\n"
+      << "  height_m: " << Fixed(a.stddev[0], 6) << "\n"
+      << "  pitch_deg: " << Fixed(a.stddev[1] / kDeg, 5) << "\n"
+      << "  roll_deg: " << Fixed(a.stddev[2] / kDeg, 5) << "\n"
+      << "  yaw_offset_deg: " << Fixed(a.stddev[3] / kDeg, 5) << "\n"
+      << "levels:\n";
+  for (const LevelSummary& level : a.levels) {
+    out << "  - {level: " << level.level << ", pairs: " << level.num_pairs
+        << ", residuals: " << level.num_residuals
+        << ", cost_before: " << Fixed(level.initial_cost, 6)
+        << ", cost_after: " << Fixed(level.final_cost, 6) << ", iterations: " << level.iterations
+        << ", height_m: " << Fixed(level.estimate.plane.height, 6)
+        << ", pitch_deg: " << Fixed(level.estimate.plane.pitch / kDeg, 5)
+        << ", roll_deg: " << Fixed(level.estimate.plane.roll / kDeg, 5) << "}\n";
+  }
+  out << "frame_pairs:  # [reference, target] timestamps\n";
+  for (const auto& pair : result.pairs)
+    out << "  - [" << pair.first << ", " << pair.second << "]\n";
+  out << "options:\n"
+      << "  frames: " << options.frames << "\n"
+      << "  start: " << options.start << "\n"
+      << "  end: " << options.end << "\n"
+      << "  min_baseline: " << options.min_baseline << "\n"
+      << "  target_baseline: " << options.target_baseline << "\n"
+      << "  max_baseline: " << options.max_baseline << "\n"
+      << "  max_rotation_deg: " << options.max_rotation_deg << "\n"
+      << "  estimate_yaw: " << (options.estimate_yaw ? "true" : "false") << "\n"
+      << "  pyramid_levels: " << p.pyramid_levels << "\n"
+      << "  cell_size: " << p.cell_size << "\n"
+      << "  max_pixels_per_pair: " << p.max_pixels_per_pair << "\n"
+      << "  min_gradient: " << p.min_gradient << "\n"
+      << "  min_forward: " << p.min_forward << "\n"
+      << "  max_forward: " << p.max_forward << "\n"
+      << "  max_lateral: " << p.max_lateral << "\n"
+      << "  border_margin: " << p.border_margin << "\n"
+      << "  loss: " << p.loss << "\n"
+      << "  loss_scale: " << p.loss_scale << "\n"
+      << "  estimate_exposure: " << (p.estimate_exposure ? "true" : "false") << "\n"
+      << "  max_iterations: " << p.max_iterations << "\n"
+      << "  min_total_pixels: " << p.min_total_pixels << "\n"
+      << "  min_pairs: " << p.min_pairs << "\n"
+      << "  min_pixels_per_pair: " << p.min_pixels_per_pair << "\n"
+      << "  max_height_stddev: " << p.max_height_stddev << "\n"
+      << "  max_angle_stddev_deg: " << p.max_angle_stddev_deg << "\n";
+  return out.str();
+}
+
+CalibrateResult Calibrate(const CalibrateOptions& options_in) {
+  const auto start_time = std::chrono::steady_clock::now();
+  options_in.Validate();
+  CalibrateOptions options = options_in;
+  CalibrateResult result;
+  result.initial = LoadCalibration(options.calibration);
+  const Calibration& calib = result.initial;
+
+  OpenTraversalOptions open_options;
+  open_options.read_ins = false;
+  open_options.read_gps = false;
+  const Traversal traversal = OpenTraversal(options.traversal, open_options);
+  BIPM_CHECK(traversal.vo && !traversal.vo->trajectory.empty(),
+             "calibrate: ", traversal.root.string(),
+             " has no usable vo/vo.csv; the ego-motion is needed to determine the road plane");
+  const VoData& vo = *traversal.vo;
+  const CameraStream& stream = traversal.RequireCamera(calib.camera_dir);
+
+  std::vector<int64_t> candidates;
+  for (const int64_t ts : stream.timestamps) {
+    if (options.start != 0 && ts < options.start) continue;
+    if (options.end != 0 && ts > options.end) continue;
+    if (vo.trajectory.Covers(ts)) candidates.push_back(ts);
+  }
+  BIPM_CHECK(candidates.size() >= 2, "calibrate: only ", candidates.size(), " frame(s) of ",
+             calib.camera_dir, " with VO in the range; too few frames to determine the plane");
+  const std::vector<PairChoice> chosen = ChoosePairs(candidates, vo, options);
+  BIPM_CHECK(
+      !chosen.empty(), "calibrate: no frame pair moves ", options.min_baseline, "-",
+      options.max_baseline, " m (VO) within 10 s in the ", candidates.size(),
+      " frames of the range: the vehicle is stationary; the data cannot determine the plane");
+  BIPM_CHECK(static_cast<int>(chosen.size()) >= options.photometric.min_pairs, "calibrate: only ",
+             chosen.size(), " frame pair(s) with enough motion (need ",
+             options.photometric.min_pairs, "): too few frames to determine the plane");
+
+  const std::shared_ptr<CameraModel> camera =
+      LoadCameraModel(calib, traversal.root, options.models_dir);
+  const BayerPattern pattern =
+      calib.bayer.empty() ? DefaultBayerPattern(calib.camera_dir) : ParseBayerPattern(calib.bayer);
+
+  // Load every frame the pairs need once, in parallel; a bad image drops its pairs.
+  std::map<size_t, int> frame_slot;
+  std::vector<size_t> frame_index;
+  for (const PairChoice& c : chosen) {
+    for (const size_t i : {c.reference, c.target}) {
+      if (frame_slot.emplace(i, static_cast<int>(frame_index.size())).second)
+        frame_index.push_back(i);
+    }
+  }
+  std::vector<AlignmentFrame> frames(frame_index.size());
+  std::vector<std::string> load_errors(frame_index.size());
+  tbb::parallel_for(size_t{0}, frame_index.size(), [&](size_t s) {
+    const int64_t ts = candidates[frame_index[s]];
+    frames[s].timestamp = ts;
+    frames[s].world_from_vehicle = *vo.trajectory.At(ts);
+    try {
+      frames[s].grey =
+          LoadUndistortedGrey(traversal.ImagePath(stream, ts), pattern, calib, *camera);
+    } catch (const Error& e) {
+      load_errors[s] = e.what();
+    }
+  });
+  std::vector<FramePair> pairs;
+  for (const PairChoice& c : chosen) {
+    const int j = frame_slot[c.reference], k = frame_slot[c.target];
+    bool ok = true;
+    for (const int s : {j, k}) {
+      if (!load_errors[s].empty()) {
+        LogWarning("calibrate: frame ", frames[s].timestamp, " skipped: ", load_errors[s]);
+        ok = false;
+      }
+    }
+    if (!ok) continue;
+    pairs.push_back({j, k});
+    result.pairs.emplace_back(frames[j].timestamp, frames[k].timestamp);
+  }
+  // The aligner checks every frame's size, so give the unusable ones a blank image.
+  for (auto& frame : frames) {
+    if (frame.grey.empty())
+      frame.grey = cv::Mat::zeros(camera->height(), camera->width(), CV_32FC1);
+  }
+  LogInfo("calibrate: ", pairs.size(), " frame pairs (", frames.size(), " images) from ",
+          candidates.size(), " frames of ", calib.camera_dir);
+
+  AlignmentCamera align_camera;
+  align_camera.K = camera->K();
+  align_camera.image_from_camera = camera->image_from_camera();
+  align_camera.vehicle_from_camera = calib.VehicleFromCamera();
+  align_camera.width = camera->width();
+  align_camera.height = camera->height();
+  align_camera.usable_mask = UsableMask(calib, *camera);
+
+  PhotometricOptions photometric = options.photometric;
+  photometric.threads = options.threads > 0 ? options.threads : GetThreadCount();
+  photometric.estimate_yaw = options.estimate_yaw;
+  if (options.pyramid_levels > 0) {
+    photometric.pyramid_levels = options.pyramid_levels;
+  } else {
+    photometric.pyramid_levels = 1;
+    while (photometric.pyramid_levels < 6 &&
+           (camera->width() >> photometric.pyramid_levels) >= 80) {
+      ++photometric.pyramid_levels;
+    }
+  }
+  photometric.finest_level = std::min(photometric.finest_level, photometric.pyramid_levels - 1);
+  options.photometric = photometric;
+
+  PlaneParameters initial;
+  initial.plane = calib.road_plane;
+  result.alignment = AlignRoadPlane(frames, pairs, align_camera, initial, photometric);
+  const PhotometricResult& a = result.alignment;
+  if (!a.success) {
+    throw Error(Concat("calibrate: ", a.failure, "; no file written"));
+  }
+
+  result.refined = calib;
+  result.refined.road_plane.height = RoundTo(a.final.plane.height, 1e-6);
+  result.refined.road_plane.pitch = RoundTo(a.final.plane.pitch, 1e-8);
+  result.refined.road_plane.roll = RoundTo(a.final.plane.roll, 1e-8);
+  if (options.estimate_yaw) {
+    result.refined.vehicle_from_camera[5] =
+        RoundTo(result.refined.vehicle_from_camera[5] + a.final.yaw_offset, 1e-8);
+  }
+  MakePathsAbsoluteIfMoved(&result.refined, options.output);
+  result.refined.Validate();
+
+  std::ostringstream comment;
+  comment << "Refined by bipm calibrate (photometric road-plane alignment, Ceres)\n"
+          << "traversal: " << PathString(options.traversal) << "\n"
+          << "initial calibration: " << PathString(options.calibration) << "\n"
+          << "frames: " << pairs.size() << " pairs of " << calib.camera_dir << " between "
+          << result.pairs.front().first << " and " << result.pairs.back().second << "\n"
+          << "cost: initial " << Fixed(a.initial_cost, 6) << ", final " << Fixed(a.final_cost, 6)
+          << " (" << a.num_residuals << " road pixels; rms grey " << Fixed(a.initial_rms, 5)
+          << " -> " << Fixed(a.final_rms, 5) << ")\n"
+          << "initial plane: height " << Fixed(a.initial.plane.height, 4) << " m, pitch "
+          << Fixed(a.initial.plane.pitch / kDeg, 4) << " deg, roll "
+          << Fixed(a.initial.plane.roll / kDeg, 4) << " deg\n"
+          << "std dev: height " << Fixed(a.stddev[0], 6) << " m, pitch "
+          << Fixed(a.stddev[1] / kDeg, 5) << " deg, roll " << Fixed(a.stddev[2] / kDeg, 5)
+          << " deg";
+  if (options.estimate_yaw) {
+    comment << ", yaw offset " << Fixed(a.stddev[3] / kDeg, 5) << " deg (estimated "
+            << Fixed(a.final.yaw_offset / kDeg, 5)
+            << " deg, added to camera.vehicle_from_camera yaw)";
+  }
+  comment << "\nreport: " << options.ReportPath().filename().string();
+
+  result.output = options.output;
+  result.report = options.ReportPath();
+  if (options.write_overlay) {
+    // The middle pair: before (initial plane) | after (refined plane).
+    const FramePair& pair = pairs[pairs.size() / 2];
+    const AlignmentFrame& fj = frames[pair.reference];
+    const AlignmentFrame& fk = frames[pair.target];
+    const Pose k_from_j = fk.world_from_vehicle.inverse() * fj.world_from_vehicle;
+    const cv::Mat before = OverlayPanel(fj.grey, fk.grey, *camera, calib.VehicleFromCamera(),
+                                        calib.road_plane, calib.grid, k_from_j, "before");
+    const cv::Mat after =
+        OverlayPanel(fj.grey, fk.grey, *camera, result.refined.VehicleFromCamera(),
+                     result.refined.road_plane, calib.grid, k_from_j, "after");
+    cv::Mat both;
+    cv::hconcat(
+        std::vector<cv::Mat>{before, cv::Mat(before.rows, 4, CV_8UC3, cv::Scalar(255, 255, 255)),
+                             after},
+        both);
+    std::vector<uint8_t> png;
+    BIPM_CHECK(cv::imencode(".png", both, png), "calibrate: cannot encode the overlay image");
+    result.overlay = options.OverlayPath();
+    WriteFileAtomic(result.overlay, png.data(), png.size());
+  }
+  WriteFileAtomic(result.report, CalibrateReportYaml(options, result));
+  SaveCalibration(options.output, result.refined, comment.str());
+  result.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  LogInfo("calibrate: height ", Fixed(a.initial.plane.height, 4), " -> ",
+          Fixed(a.final.plane.height, 4), " m, pitch ", Fixed(a.initial.plane.pitch / kDeg, 3),
+          " -> ", Fixed(a.final.plane.pitch / kDeg, 3), " deg, roll ",
+          Fixed(a.initial.plane.roll / kDeg, 3), " -> ", Fixed(a.final.plane.roll / kDeg, 3),
+          " deg; wrote ", options.output.string(), " in ", Fixed(result.seconds, 2), " s");
+  return result;
+}
+
+}  // namespace bipm

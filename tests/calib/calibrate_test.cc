@@ -1,0 +1,231 @@
+// `bipm calibrate` on synthetic traversals (lib/synth) with exact ground
+// truth: a start 0.15 m and 2 degrees off must come back to the true plane.
+#include "calib/calibrate.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "bev/calibration.h"
+#include "bev/homography.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "robotcar/image.h"
+#include "synth/ground_truth.h"
+#include "synth/synth.h"
+#include "testing/test_util.h"
+
+namespace bipm {
+namespace {
+
+constexpr double kDeg = 3.14159265358979323846 / 180.0;
+
+// The initial calibration: the true plane perturbed as issue 6 asks.
+Calibration InitialCalibration(const fs::path& traversal, const SynthOptions& synth) {
+  const SynthGroundTruth gt = LoadSynthGroundTruth(traversal);
+  Calibration calib;
+  calib.camera_dir = "stereo/centre";
+  calib.image_width = synth.camera.width;
+  calib.image_height = synth.camera.height;
+  calib.road_plane = gt.road_plane;
+  calib.road_plane.height += 0.15;
+  calib.road_plane.pitch += 2.0 * kDeg;
+  calib.road_plane.roll += 2.0 * kDeg;
+  calib.ego_mask.png = (traversal / "gt" / "bonnet_mask.png").string();
+  calib.grid.x_min = 4.0;
+  calib.grid.x_max = 20.0;
+  calib.grid.y_min = -4.0;
+  calib.grid.y_max = 4.0;
+  calib.grid.resolution = 0.05;
+  return calib;
+}
+
+class CalibrateSynth : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    day_ = new testing::TempDir("bipm_calib_day");
+    SynthOptions day = SynthPreset("test");
+    RunSynth(day, day_->path());
+    SaveCalibration(day_->path() / "initial.yaml", InitialCalibration(day_->path(), day),
+                    "initial");
+
+    dynamic_ = new testing::TempDir("bipm_calib_dynamic");
+    SynthOptions dynamic = SynthPreset("test");
+    dynamic.seed = 7;
+    dynamic.objects.count = 8;
+    dynamic.lighting.exposure_jitter = 0.08;
+    RunSynth(dynamic, dynamic_->path());
+    SaveCalibration(dynamic_->path() / "initial.yaml",
+                    InitialCalibration(dynamic_->path(), dynamic), "initial");
+  }
+  static void TearDownTestSuite() {
+    delete day_;
+    delete dynamic_;
+  }
+  static CalibrateOptions Options(const fs::path& root, const fs::path& out) {
+    CalibrateOptions options;
+    options.traversal = root;
+    options.calibration = root / "initial.yaml";
+    options.output = out;
+    options.frames = 8;
+    options.threads = 2;
+    return options;
+  }
+  static void ExpectTruth(const CalibrateResult& result, const fs::path& root) {
+    const RoadPlane truth = LoadSynthGroundTruth(root).road_plane;
+    const RoadPlane& got = result.refined.road_plane;
+    EXPECT_NEAR(got.height, truth.height, 0.02);
+    EXPECT_NEAR(got.pitch, truth.pitch, 0.2 * kDeg);
+    EXPECT_NEAR(got.roll, truth.roll, 0.2 * kDeg);
+    EXPECT_LT(result.alignment.final_cost, result.alignment.initial_cost);
+    EXPECT_LT(result.alignment.final_rms, result.alignment.initial_rms);
+  }
+  // The daytime calibration, run once and shared by the tests that inspect it.
+  static const CalibrateResult& DayResult() {
+    static const CalibrateResult result = [] {
+      const fs::path out = day_->path() / "out" / "refined.yaml";
+      CreateDirectories(out.parent_path());
+      return Calibrate(Options(day_->path(), out));
+    }();
+    return result;
+  }
+  static testing::TempDir* day_;
+  static testing::TempDir* dynamic_;
+};
+testing::TempDir* CalibrateSynth::day_ = nullptr;
+testing::TempDir* CalibrateSynth::dynamic_ = nullptr;
+
+TEST_F(CalibrateSynth, RecoversTruePlaneOnDaytimeTraversal) {
+  const fs::path out = day_->path() / "out" / "refined.yaml";
+  const CalibrateResult& result = DayResult();
+  ExpectTruth(result, day_->path());
+  EXPECT_GE(result.pairs.size(), 4u);
+  // The file is the lib/bev format, round-trips, and names what produced it.
+  const Calibration loaded = LoadCalibration(out);
+  EXPECT_DOUBLE_EQ(loaded.road_plane.height, result.refined.road_plane.height);
+  EXPECT_DOUBLE_EQ(loaded.road_plane.pitch, result.refined.road_plane.pitch);
+  EXPECT_DOUBLE_EQ(loaded.road_plane.roll, result.refined.road_plane.roll);
+  const std::string text = ReadFileToString(out);
+  EXPECT_NE(text.find("# Refined by bipm calibrate"), std::string::npos);
+  EXPECT_NE(text.find("std dev: height"), std::string::npos);
+  EXPECT_NE(text.find(day_->path().filename().string()), std::string::npos);
+  // The ego mask PNG path still resolves from the new directory.
+  EXPECT_NO_THROW(BuildEgoMask(loaded));
+  const std::string report = ReadFileToString(out.parent_path() / "refined.report.yaml");
+  EXPECT_NE(report.find("cost:"), std::string::npos);
+  EXPECT_NE(report.find("change:"), std::string::npos);
+  EXPECT_TRUE(fs::exists(out.parent_path() / "refined.overlay.png"));
+}
+
+TEST_F(CalibrateSynth, RecoversTruePlaneWithMovingObjectsAndExposureJitter) {
+  const fs::path out = dynamic_->path() / "refined.yaml";
+  const CalibrateResult result = Calibrate(Options(dynamic_->path(), out));
+  ExpectTruth(result, dynamic_->path());
+}
+
+TEST_F(CalibrateSynth, StationaryVehicleFailsAndWritesNothing) {
+  // The test preset stands still from 40% to 55% of its 48 frames (3 s).
+  const SynthGroundTruth gt = LoadSynthGroundTruth(day_->path());
+  const fs::path out = day_->path() / "stationary.yaml";
+  CalibrateOptions options = Options(day_->path(), out);
+  options.start = gt.timestamps.front() + 1'250'000;
+  options.end = gt.timestamps.front() + 1'600'000;
+  try {
+    Calibrate(options);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("stationary"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(out));
+  EXPECT_FALSE(fs::exists(day_->path() / "stationary.report.yaml"));
+}
+
+TEST_F(CalibrateSynth, TooFewFramesFails) {
+  const SynthGroundTruth gt = LoadSynthGroundTruth(day_->path());
+  CalibrateOptions options = Options(day_->path(), day_->path() / "few.yaml");
+  options.start = gt.timestamps[0];
+  options.end = gt.timestamps[0];
+  EXPECT_THROW(Calibrate(options), Error);
+  EXPECT_FALSE(fs::exists(day_->path() / "few.yaml"));
+}
+
+double Psnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  diff = diff.mul(diff);
+  const double mse = cv::mean(diff, mask)[0];
+  return 10.0 * std::log10(1.0 / std::max(mse, 1e-12));
+}
+
+// Issue 6: labels made with the refined calibration are closer to the ground
+// truth than with the initial one. Here the label is the frame's own IPM
+// (lib/bev homography) compared with the true BEV (lib/synth), both grey,
+// the IPM gain-matched to the ground truth over the valid cells.
+TEST_F(CalibrateSynth, RefinedCalibrationGivesBevCloserToGroundTruth) {
+  const CalibrateResult& result = DayResult();
+  const SynthGroundTruth gt = LoadSynthGroundTruth(day_->path());
+  const auto camera = LoadCameraModel(result.initial, day_->path(), "");
+  const BevGrid& grid = result.initial.grid;
+  const size_t frame = 5;
+  const cv::Mat bgr = LoadBayerImage(
+      day_->path() / "stereo" / "centre" / (std::to_string(gt.timestamps[frame]) + ".png"),
+      BayerPattern::kGBRG);
+  cv::Mat grey8, grey;
+  cv::cvtColor(bgr, grey8, cv::COLOR_BGR2GRAY);
+  grey8.convertTo(grey, CV_32F, 1.0 / 255.0);
+  const cv::Mat undistorted = camera->Undistort(grey);
+  cv::Mat truth8, truth;
+  cv::cvtColor(RenderGroundTruthBev(gt, frame, gt.road_plane, grid), truth8, cv::COLOR_BGR2GRAY);
+  truth8.convertTo(truth, CV_32F, 1.0 / 255.0);
+  auto psnr_with = [&](const RoadPlane& plane) {
+    const Eigen::Matrix3d H = ImageFromBev(*camera, Pose::Identity(), plane, grid);
+    cv::Mat Hcv(3, 3, CV_64F);
+    for (int r = 0; r < 3; ++r) {
+      for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
+    }
+    cv::Mat ipm, valid;
+    cv::warpPerspective(undistorted, ipm, Hcv, truth.size(),
+                        cv::INTER_LINEAR | cv::WARP_INVERSE_MAP, cv::BORDER_CONSTANT,
+                        cv::Scalar(-1));
+    valid = ipm >= 0;
+    const double gain = cv::mean(truth, valid)[0] / cv::mean(ipm, valid)[0];
+    return Psnr(ipm * gain, truth, valid);
+  };
+  const double before = psnr_with(result.initial.road_plane);
+  const double after = psnr_with(result.refined.road_plane);
+  const double best = psnr_with(gt.road_plane);
+  EXPECT_GT(after, before + 1.0) << "before " << before << " after " << after << " truth " << best;
+  EXPECT_NEAR(after, best, 0.5) << "before " << before << " after " << after;
+}
+
+TEST_F(CalibrateSynth, CommandLine) {
+  const std::string exe = testing::BipmExecutable();
+  const fs::path out = day_->path() / "cli.yaml";
+  std::string output;
+  ASSERT_EQ(testing::RunCommand(exe + " --log-level warning calibrate " + day_->path().string() +
+                                    " --calib " + (day_->path() / "initial.yaml").string() +
+                                    " --out " + out.string() + " --frames 6 --threads 2",
+                                &output),
+            0)
+      << output;
+  EXPECT_NE(output.find("refined:"), std::string::npos) << output;
+  EXPECT_TRUE(fs::exists(out));
+  EXPECT_TRUE(fs::exists(day_->path() / "cli.report.yaml"));
+  EXPECT_TRUE(fs::exists(day_->path() / "cli.overlay.png"));
+  // Failure: a stationary stretch, exit status 1, a clear message, no file.
+  const SynthGroundTruth gt = LoadSynthGroundTruth(day_->path());
+  const fs::path bad = day_->path() / "cli_bad.yaml";
+  EXPECT_EQ(
+      testing::RunCommand(exe + " calibrate " + day_->path().string() + " --calib " +
+                              (day_->path() / "initial.yaml").string() + " --out " + bad.string() +
+                              " --start " + std::to_string(gt.timestamps.front() + 1'250'000) +
+                              " --end " + std::to_string(gt.timestamps.front() + 1'600'000),
+                          &output),
+      1);
+  EXPECT_NE(output.find("stationary"), std::string::npos) << output;
+  EXPECT_FALSE(fs::exists(bad));
+}
+
+}  // namespace
+}  // namespace bipm
