@@ -22,7 +22,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import model as ist  # noqa: E402
 
 ALLOWED_OPS = {"Conv", "ConvTranspose", "InstanceNormalization", "Relu", "Pad", "Tanh", "Add",
-               "GlobalAveragePool", "Flatten", "Gemm", "Constant", "bipm::SpatialTransform"}
+               "GlobalAveragePool", "Flatten", "Gemm", "Constant", "Identity",
+               "bipm::SpatialTransform"}
 OPSET = 13
 FORMAT_VERSION = 1
 
@@ -48,6 +49,28 @@ def op_types(onnx_model):
     return counts
 
 
+def fold_constant_identities(onnx_model):
+    """torch 1.13 deduplicates equal parameters into Identity(initializer)
+    nodes, which OpenCV 4.6 cannot import: give each output its own copy."""
+    import onnx  # noqa: WPS433
+
+    graph = onnx_model.graph
+    inits = {t.name: t for t in graph.initializer}
+    keep = []
+    for node in graph.node:
+        if node.op_type == "Identity" and node.input[0] in inits:
+            copy = onnx.TensorProto()
+            copy.CopyFrom(inits[node.input[0]])
+            copy.name = node.output[0]
+            graph.initializer.append(copy)
+            inits[copy.name] = copy
+        else:
+            keep.append(node)
+    del graph.node[:]
+    graph.node.extend(keep)
+    return onnx_model
+
+
 def export(gen, out_path):
     import onnx  # noqa: WPS433 (optional dependency, only for export)
 
@@ -58,7 +81,8 @@ def export(gen, out_path):
         torch.onnx.export(gen, dummy, out_path, input_names=["front"], output_names=["bev"],
                           opset_version=OPSET, do_constant_folding=True,
                           custom_opsets={"bipm": 1}, training=torch.onnx.TrainingMode.EVAL)
-    m = onnx.load(out_path)
+    m = fold_constant_identities(onnx.load(out_path))
+    onnx.save(m, out_path)
     onnx.checker.check_model(m)
     counts = op_types(m)
     bad = sorted(set(counts) - ALLOWED_OPS)

@@ -1,0 +1,680 @@
+#include "infer/eval.h"
+
+#include <tbb/parallel_pipeline.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <iomanip>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "infer/generator.h"
+
+namespace bipm {
+namespace {
+
+namespace fs = std::filesystem;
+using Clock = std::chrono::steady_clock;
+
+const char* const kKinds[] = {"ipm", "generated", "label"};
+constexpr int kNumKinds = 3;
+
+double Seconds(Clock::time_point a, Clock::time_point b) {
+  return std::chrono::duration<double>(b - a).count();
+}
+
+// ---------------------------------------------------------------------------
+// Metrics. Images are CV_8UC3, masks CV_8U (non-zero = inside).
+
+double MeanL1(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  cv::Mat diff;
+  cv::absdiff(a, b, diff);
+  const int n = cv::countNonZero(mask);
+  if (n == 0) return NAN;
+  const cv::Scalar sum = cv::sum(diff.setTo(0, mask == 0));
+  return (sum[0] + sum[1] + sum[2]) / (3.0 * n);
+}
+
+double Psnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  const int n = cv::countNonZero(mask);
+  if (n == 0) return NAN;
+  cv::Mat fa, fb;
+  a.convertTo(fa, CV_64F);
+  b.convertTo(fb, CV_64F);
+  cv::Mat d = fa - fb;
+  d = d.mul(d);
+  d.setTo(0, mask == 0);
+  const cv::Scalar s = cv::sum(d);
+  const double mse = (s[0] + s[1] + s[2]) / (3.0 * n);
+  return mse <= 1e-10 ? 100.0 : 10.0 * std::log10(255.0 * 255.0 / mse);
+}
+
+cv::Mat Grey(const cv::Mat& bgr) {
+  cv::Mat g, f;
+  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+  g.convertTo(f, CV_64F);
+  return f;
+}
+
+// SSIM of the grey images (11x11 Gaussian window, sigma 1.5, Wang et al.),
+// averaged over the mask.
+double Ssim(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
+  const int n = cv::countNonZero(mask);
+  if (n == 0) return NAN;
+  const cv::Mat x = Grey(a), y = Grey(b);
+  const double c1 = std::pow(0.01 * 255, 2), c2 = std::pow(0.03 * 255, 2);
+  auto blur = [](const cv::Mat& m) {
+    cv::Mat o;
+    cv::GaussianBlur(m, o, cv::Size(11, 11), 1.5, 1.5, cv::BORDER_REFLECT);
+    return o;
+  };
+  const cv::Mat mx = blur(x), my = blur(y);
+  const cv::Mat sxx = blur(x.mul(x)) - mx.mul(mx);
+  const cv::Mat syy = blur(y.mul(y)) - my.mul(my);
+  const cv::Mat sxy = blur(x.mul(y)) - mx.mul(my);
+  cv::Mat num = (2 * mx.mul(my) + c1).mul(2 * sxy + c2);
+  cv::Mat den = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
+  cv::Mat map;
+  cv::divide(num, den, map);
+  return cv::mean(map, mask)[0];
+}
+
+// Bands of rows, nearest first: band b covers rows [row_begin, row_end).
+struct Band {
+  int row_begin, row_end;
+};
+std::vector<Band> MakeBands(int rows, int count) {
+  std::vector<Band> bands;
+  for (int b = 0; b < count; ++b) {
+    // Band 0 is the bottom (nearest) group of rows.
+    const int end = rows - (b * rows) / count;
+    const int begin = rows - ((b + 1) * rows) / count;
+    bands.push_back({begin, end});
+  }
+  return bands;
+}
+
+// Mean squared Sobel gradient magnitude of the grey image over the mask.
+std::vector<double> SharpnessByBand(const cv::Mat& bgr, const cv::Mat& mask,
+                                    const std::vector<Band>& bands) {
+  const cv::Mat g = Grey(bgr);
+  cv::Mat gx, gy;
+  cv::Sobel(g, gx, CV_64F, 1, 0, 3, 1, 0, cv::BORDER_REPLICATE);
+  cv::Sobel(g, gy, CV_64F, 0, 1, 3, 1, 0, cv::BORDER_REPLICATE);
+  const cv::Mat energy = gx.mul(gx) + gy.mul(gy);
+  std::vector<double> out;
+  for (const Band& b : bands) {
+    const cv::Range rows(b.row_begin, b.row_end);
+    const cv::Mat m = mask.rowRange(rows);
+    out.push_back(cv::countNonZero(m) ? cv::mean(energy.rowRange(rows), m)[0] : NAN);
+  }
+  return out;
+}
+
+// The fixed bright-paint detector: grey >= threshold and >= contrast above
+// the 31x31 local mean.
+cv::Mat DetectPaint(const cv::Mat& bgr, int threshold, int contrast) {
+  cv::Mat g, local;
+  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+  g.convertTo(g, CV_32F);
+  cv::boxFilter(g, local, CV_32F, cv::Size(31, 31), cv::Point(-1, -1), true, cv::BORDER_REFLECT);
+  cv::Mat bright = g >= threshold;
+  cv::Mat contrasted = (g - local) >= contrast;
+  return bright & contrasted;
+}
+
+// Coefficient of variation of the low-passed luminance over the road surface
+// (the mask without detected paint): lower = more homogeneous illumination.
+double IlluminationCv(const cv::Mat& bgr, const cv::Mat& mask, const cv::Mat& paint) {
+  cv::Mat paint_wide;
+  cv::dilate(paint, paint_wide, cv::Mat::ones(5, 5, CV_8U));
+  const cv::Mat road = mask & (paint_wide == 0);
+  if (cv::countNonZero(road) < 16) return NAN;
+  cv::Mat low;
+  const double sigma = std::max(2.0, bgr.cols / 16.0);
+  cv::GaussianBlur(Grey(bgr), low, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(low, mean, stddev, road);
+  return mean[0] > 1e-9 ? stddev[0] / mean[0] : NAN;
+}
+
+struct Counts {
+  int64_t tp = 0, fp = 0, fn = 0;
+};
+
+// ---------------------------------------------------------------------------
+// The per-pair work item flowing through the pipeline.
+
+struct Item {
+  int index = 0;
+  std::string id;
+  bool skip = false;
+  std::string error;
+  cv::Mat front, ipm, label, mask, gt, gtmark, generated;
+  std::map<std::string, double> values;
+  std::map<std::string, std::vector<double>> band_values;
+  std::vector<std::vector<Counts>> marks;  // [kind][band]
+  std::vector<uint8_t> paired_png;
+};
+
+cv::Mat ReadImage(const fs::path& path, int flags, int rows, int cols) {
+  cv::Mat m = cv::imread(path.string(), flags);
+  if (m.empty()) throw InputError(path.string(), "cannot read image");
+  if (m.rows != rows || m.cols != cols) {
+    throw InputError(path.string(),
+                     Concat("size ", m.cols, "x", m.rows, ", expected ", cols, "x", rows));
+  }
+  return m;
+}
+
+std::string Base64(const std::vector<uint8_t>& data) {
+  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((data.size() + 2) / 3 * 4);
+  for (size_t i = 0; i < data.size(); i += 3) {
+    const uint32_t b0 = data[i], b1 = i + 1 < data.size() ? data[i + 1] : 0,
+                   b2 = i + 2 < data.size() ? data[i + 2] : 0;
+    const uint32_t v = (b0 << 16) | (b1 << 8) | b2;
+    out += table[(v >> 18) & 63];
+    out += table[(v >> 12) & 63];
+    out += i + 1 < data.size() ? table[(v >> 6) & 63] : '=';
+    out += i + 2 < data.size() ? table[v & 63] : '=';
+  }
+  return out;
+}
+
+std::string Num(double v) {
+  if (!std::isfinite(v)) return "null";
+  std::ostringstream s;
+  s << std::setprecision(8) << v;
+  return s.str();
+}
+
+std::string HtmlNum(double v) {
+  if (!std::isfinite(v)) return "&ndash;";
+  std::ostringstream s;
+  s << std::fixed << std::setprecision(std::fabs(v) >= 100 ? 1 : 4) << v;
+  return s.str();
+}
+
+std::string EscapeHtml(const std::string& text) {
+  std::string out;
+  for (char c : text) {
+    switch (c) {
+      case '&':
+        out += "&amp;";
+        break;
+      case '<':
+        out += "&lt;";
+        break;
+      case '>':
+        out += "&gt;";
+        break;
+      case '"':
+        out += "&quot;";
+        break;
+      default:
+        out += c;
+    }
+  }
+  return out;
+}
+
+// A small inline SVG line chart of per-band series.
+std::string LineChart(const std::string& title, const std::vector<std::string>& x_labels,
+                      const std::map<std::string, std::vector<double>>& series) {
+  const int width = 420, height = 240, left = 60, right = 110, top = 28, bottom = 40;
+  double lo = 0, hi = 0;
+  bool any = false;
+  for (const auto& [name, values] : series) {
+    for (double v : values) {
+      if (!std::isfinite(v)) continue;
+      hi = any ? std::max(hi, v) : v;
+      lo = any ? std::min(lo, v) : std::min(0.0, v);
+      any = true;
+    }
+  }
+  if (!any || hi <= lo) hi = lo + 1;
+  const double plot_w = width - left - right, plot_h = height - top - bottom;
+  const size_t n = x_labels.size();
+  auto px = [&](size_t i) { return left + (n > 1 ? plot_w * i / (n - 1) : plot_w / 2); };
+  auto py = [&](double v) { return top + plot_h * (1 - (v - lo) / (hi - lo)); };
+  static const char* colours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"};
+  std::ostringstream s;
+  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << height
+    << "' class='chart'><text x='" << left << "' y='16' font-size='13'>" << EscapeHtml(title)
+    << "</text><rect x='" << left << "' y='" << top << "' width='" << plot_w << "' height='"
+    << plot_h << "' fill='none' stroke='#888'/>";
+  for (int t = 0; t <= 4; ++t) {
+    const double v = lo + (hi - lo) * t / 4;
+    s << "<text x='" << left - 4 << "' y='" << py(v) + 4 << "' font-size='10' text-anchor='end'>"
+      << HtmlNum(v) << "</text>";
+  }
+  for (size_t i = 0; i < n; ++i) {
+    s << "<text x='" << px(i) << "' y='" << height - bottom + 14
+      << "' font-size='10' text-anchor='middle'>" << EscapeHtml(x_labels[i]) << "</text>";
+  }
+  s << "<text x='" << left + plot_w / 2 << "' y='" << height - 6
+    << "' font-size='11' text-anchor='middle'>distance band (m)</text>";
+  int k = 0;
+  for (const auto& [name, values] : series) {
+    const char* colour = colours[k % 5];
+    std::ostringstream points;
+    for (size_t i = 0; i < values.size() && i < n; ++i) {
+      if (std::isfinite(values[i])) points << px(i) << "," << py(values[i]) << " ";
+    }
+    s << "<polyline fill='none' stroke='" << colour << "' stroke-width='2' points='" << points.str()
+      << "'/>";
+    for (size_t i = 0; i < values.size() && i < n; ++i) {
+      if (std::isfinite(values[i])) {
+        s << "<circle cx='" << px(i) << "' cy='" << py(values[i]) << "' r='3' fill='" << colour
+          << "'/>";
+      }
+    }
+    s << "<text x='" << width - right + 8 << "' y='" << top + 14 + 16 * k
+      << "' font-size='11' fill='" << colour << "'>" << EscapeHtml(name) << "</text>";
+    ++k;
+  }
+  s << "</svg>";
+  return s.str();
+}
+
+}  // namespace
+
+void EvalOptions::Validate() const {
+  BIPM_CHECK(!model.empty(), "eval: --model is required");
+  BIPM_CHECK(!dataset.empty(), "eval: --dataset is required");
+  BIPM_CHECK(!out.empty(), "eval: --out is required");
+  BIPM_CHECK(!split.empty() && split.find('/') == std::string::npos, "eval: bad --split '", split,
+             "'");
+  BIPM_CHECK(max_pairs >= 0, "eval: --max-pairs must be >= 0");
+  BIPM_CHECK(bands >= 1 && bands <= 64, "eval: --bands must be in 1..64");
+  BIPM_CHECK(paint_threshold >= 0 && paint_threshold <= 255, "eval: --paint-threshold 0..255");
+  BIPM_CHECK(paint_contrast >= 0 && paint_contrast <= 255, "eval: --paint-contrast 0..255");
+  BIPM_CHECK(report_images >= 0 && report_images <= 1000, "eval: --report-images 0..1000");
+  BIPM_CHECK(pipeline_tokens >= 1 && pipeline_tokens <= 64, "eval: --tokens 1..64");
+}
+
+EvalSummary RunEval(const EvalOptions& options) {
+  options.Validate();
+  const GeneratorDatasetSpec spec = ReadGeneratorDatasetSpec(options.dataset / "dataset.yaml");
+  BevGenerator generator = BevGenerator::Load(options.model);
+  generator.ValidateAgainst(spec);
+  const fs::path split_a = options.dataset / (options.split + "_A");
+  if (!fs::is_directory(split_a)) throw Error(Concat(split_a.string(), ": no such directory"));
+  std::vector<std::string> ids;
+  for (const auto& entry : fs::directory_iterator(split_a)) {
+    if (entry.path().extension() == ".png") ids.push_back(entry.path().stem().string());
+  }
+  std::sort(ids.begin(), ids.end());
+  if (options.max_pairs > 0 && static_cast<int>(ids.size()) > options.max_pairs) {
+    ids.resize(options.max_pairs);
+  }
+  BIPM_CHECK(!ids.empty(), split_a.string(), ": no PNG images");
+  const fs::path gt_dir = options.dataset / (options.split + "_gt");
+  const fs::path gtmark_dir = options.dataset / (options.split + "_gtmark");
+  const bool has_gt = fs::is_directory(gt_dir);
+  const bool has_gtmark = has_gt && fs::is_directory(gtmark_dir);
+  CreateDirectories(options.out / "pairs");
+  CreateDirectories(options.out / "generated");
+  const std::vector<Band> bands = MakeBands(spec.bev_rows, options.bands);
+  const int nb = options.bands;
+  auto sub = [&](const std::string& what, const std::string& id) {
+    return options.dataset / (options.split + "_" + what) / (id + ".png");
+  };
+
+  std::vector<std::shared_ptr<Item>> done;
+  double network_seconds = 0;
+  int skipped = 0;
+  size_t next = 0;
+  ProgressBar progress("eval", static_cast<int64_t>(ids.size()));
+  const Clock::time_point start = Clock::now();
+  tbb::parallel_pipeline(
+      static_cast<size_t>(options.pipeline_tokens),
+      tbb::make_filter<void, std::shared_ptr<Item>>(
+          tbb::filter_mode::serial_in_order,
+          [&](tbb::flow_control& fc) -> std::shared_ptr<Item> {
+            if (next >= ids.size()) {
+              fc.stop();
+              return nullptr;
+            }
+            auto item = std::make_shared<Item>();
+            item->index = static_cast<int>(next);
+            item->id = ids[next++];
+            try {
+              const std::string& id = item->id;
+              item->front =
+                  ReadImage(sub("A", id), cv::IMREAD_COLOR, spec.front_height, spec.front_width);
+              item->ipm = ReadImage(sub("ipm", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+              item->label = ReadImage(sub("B", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+              item->mask = ReadImage(sub("mask", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
+                                     spec.bev_cols) >= 128;
+              if (has_gt) {
+                item->gt = ReadImage(sub("gt", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+              }
+              if (has_gtmark) {
+                item->gtmark = ReadImage(sub("gtmark", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
+                                         spec.bev_cols) >= 128;
+              }
+            } catch (const Error& e) {
+              item->skip = true;
+              item->error = e.what();
+            }
+            return item;
+          }) &
+          tbb::make_filter<std::shared_ptr<Item>, std::shared_ptr<Item>>(
+              tbb::filter_mode::serial_in_order,
+              [&](std::shared_ptr<Item> item) {
+                if (item->skip) return item;
+                const Clock::time_point t0 = Clock::now();
+                item->generated = generator.Run(item->front);
+                network_seconds += Seconds(t0, Clock::now());
+                return item;
+              }) &
+          tbb::make_filter<std::shared_ptr<Item>, std::shared_ptr<Item>>(
+              tbb::filter_mode::parallel,
+              [&](std::shared_ptr<Item> item) {
+                if (item->skip) return item;
+                const cv::Mat* images[kNumKinds] = {&item->ipm, &item->generated, &item->label};
+                auto& v = item->values;
+                for (int k = 0; k < 2; ++k) {  // ipm and generated against the label
+                  const std::string key = Concat(kKinds[k], "_vs_label.");
+                  v[key + "l1"] = MeanL1(*images[k], item->label, item->mask);
+                  v[key + "psnr"] = Psnr(*images[k], item->label, item->mask);
+                  v[key + "ssim"] = Ssim(*images[k], item->label, item->mask);
+                }
+                if (has_gt) {
+                  for (int k = 0; k < kNumKinds; ++k) {
+                    const std::string key = Concat(kKinds[k], "_vs_gt.");
+                    v[key + "l1"] = MeanL1(*images[k], item->gt, item->mask);
+                    v[key + "psnr"] = Psnr(*images[k], item->gt, item->mask);
+                    v[key + "ssim"] = Ssim(*images[k], item->gt, item->mask);
+                  }
+                }
+                // Common region for sharpness, homogeneity and markings: the
+                // label's coverage where the IPM sees the road, shrunk by the
+                // Sobel/box support so the border is not an edge.
+                cv::Mat ipm_valid;
+                cv::cvtColor(item->ipm, ipm_valid, cv::COLOR_BGR2GRAY);
+                cv::Mat region = item->mask & (ipm_valid > 0);
+                cv::erode(region, region, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1,
+                          cv::BORDER_CONSTANT, 0);
+                item->marks.assign(kNumKinds, std::vector<Counts>(nb));
+                for (int k = 0; k < kNumKinds; ++k) {
+                  item->band_values[Concat(kKinds[k], ".sharpness")] =
+                      SharpnessByBand(*images[k], region, bands);
+                  const cv::Mat paint =
+                      DetectPaint(*images[k], options.paint_threshold, options.paint_contrast);
+                  v[Concat(kKinds[k], ".illumination_cv")] =
+                      IlluminationCv(*images[k], region, paint);
+                  if (has_gtmark) {
+                    for (int b = 0; b < nb; ++b) {
+                      const cv::Range rows(bands[b].row_begin, bands[b].row_end);
+                      const cv::Mat r = region.rowRange(rows), p = paint.rowRange(rows),
+                                    g = item->gtmark.rowRange(rows);
+                      Counts& c = item->marks[k][b];
+                      c.tp = cv::countNonZero(r & p & g);
+                      c.fp = cv::countNonZero(r & p & (g == 0));
+                      c.fn = cv::countNonZero(r & (p == 0) & g);
+                    }
+                  }
+                }
+                // Paired image: front (scaled to the BEV height) | IPM | generated | label [| GT].
+                cv::Mat front_scaled;
+                const int fw =
+                    std::max(1, static_cast<int>(std::lround(
+                                    item->front.cols * double(spec.bev_rows) / item->front.rows)));
+                cv::resize(item->front, front_scaled, cv::Size(fw, spec.bev_rows), 0, 0,
+                           cv::INTER_AREA);
+                std::vector<cv::Mat> parts = {front_scaled, item->ipm, item->generated,
+                                              item->label};
+                if (has_gt) parts.push_back(item->gt);
+                std::vector<cv::Mat> spaced;
+                const cv::Mat gap(spec.bev_rows, 2, CV_8UC3, cv::Scalar(255, 255, 255));
+                for (size_t i = 0; i < parts.size(); ++i) {
+                  if (i) spaced.push_back(gap);
+                  spaced.push_back(parts[i]);
+                }
+                cv::Mat paired;
+                cv::hconcat(spaced, paired);
+                cv::imencode(".png", paired, item->paired_png);
+                return item;
+              }) &
+          tbb::make_filter<std::shared_ptr<Item>, void>(
+              tbb::filter_mode::serial_in_order, [&](std::shared_ptr<Item> item) {
+                progress.Advance();
+                if (item->skip) {
+                  LogWarning("eval: skipping pair ", item->id, ": ", item->error);
+                  ++skipped;
+                  return;
+                }
+                std::vector<uint8_t> generated_png;
+                cv::imencode(".png", item->generated, generated_png);
+                WriteFileAtomic(options.out / "generated" / (item->id + ".png"),
+                                generated_png.data(), generated_png.size());
+                WriteFileAtomic(options.out / "pairs" / (item->id + ".png"),
+                                item->paired_png.data(), item->paired_png.size());
+                // Keep only what the report needs.
+                item->front.release();
+                item->ipm.release();
+                item->label.release();
+                item->mask.release();
+                item->gt.release();
+                item->gtmark.release();
+                item->generated.release();
+                if (static_cast<int>(done.size()) >= options.report_images) {
+                  item->paired_png.clear();
+                }
+                done.push_back(item);
+              }));
+  progress.Finish();
+  const double wall = Seconds(start, Clock::now());
+  BIPM_CHECK(!done.empty(), "eval: every pair of ", split_a.string(), " failed");
+
+  EvalSummary summary;
+  summary.pairs = static_cast<int>(done.size());
+  summary.has_gt = has_gt;
+  summary.wall_seconds = wall;
+  summary.network_seconds = network_seconds;
+  summary.images_per_second = wall > 0 ? done.size() / wall : 0;
+  summary.share_outside_network = wall > 0 ? std::max(0.0, 1.0 - network_seconds / wall) : 0;
+  // Means over pairs (NaN values, e.g. an empty mask, are left out).
+  std::vector<std::string> keys;
+  for (const auto& [key, value] : done.front()->values) keys.push_back(key);
+  for (const std::string& key : keys) {
+    double sum = 0;
+    int n = 0;
+    for (const auto& item : done) {
+      const double v = item->values.at(key);
+      if (std::isfinite(v)) sum += v, ++n;
+    }
+    summary.aggregate[key] = n ? sum / n : NAN;
+  }
+  for (const auto& [key, values] : done.front()->band_values) {
+    std::vector<double> mean(nb, 0.0);
+    for (int b = 0; b < nb; ++b) {
+      double sum = 0;
+      int n = 0;
+      for (const auto& item : done) {
+        const double v = item->band_values.at(key)[b];
+        if (std::isfinite(v)) sum += v, ++n;
+      }
+      mean[b] = n ? sum / n : NAN;
+    }
+    summary.per_band[key] = mean;
+  }
+  if (has_gtmark) {
+    for (int k = 0; k < kNumKinds; ++k) {
+      std::vector<double> recall(nb), precision(nb);
+      Counts total;
+      for (int b = 0; b < nb; ++b) {
+        Counts c;
+        for (const auto& item : done) {
+          c.tp += item->marks[k][b].tp;
+          c.fp += item->marks[k][b].fp;
+          c.fn += item->marks[k][b].fn;
+        }
+        recall[b] = c.tp + c.fn ? double(c.tp) / (c.tp + c.fn) : NAN;
+        precision[b] = c.tp + c.fp ? double(c.tp) / (c.tp + c.fp) : NAN;
+        total.tp += c.tp, total.fp += c.fp, total.fn += c.fn;
+      }
+      summary.per_band[Concat(kKinds[k], ".marking_recall")] = recall;
+      summary.per_band[Concat(kKinds[k], ".marking_precision")] = precision;
+      summary.aggregate[Concat(kKinds[k], ".marking_recall")] =
+          total.tp + total.fn ? double(total.tp) / (total.tp + total.fn) : NAN;
+      summary.aggregate[Concat(kKinds[k], ".marking_precision")] =
+          total.tp + total.fp ? double(total.tp) / (total.tp + total.fp) : NAN;
+    }
+  }
+  for (const Band& b : bands) {
+    summary.band_near_m.push_back(spec.x_max - b.row_end * spec.resolution);
+    summary.band_far_m.push_back(spec.x_max - b.row_begin * spec.resolution);
+  }
+
+  // metrics.csv: one row per pair.
+  {
+    std::ostringstream csv;
+    csv << "id";
+    for (const std::string& key : keys) csv << "," << key;
+    for (const auto& [key, values] : done.front()->band_values) {
+      for (int b = 0; b < nb; ++b) csv << "," << key << ".band" << b;
+    }
+    csv << "\n";
+    for (const auto& item : done) {
+      csv << item->id;
+      for (const std::string& key : keys) csv << "," << Num(item->values.at(key));
+      for (const auto& [key, values] : item->band_values) {
+        for (double v : values) csv << "," << Num(v);
+      }
+      csv << "\n";
+    }
+    WriteFileAtomic(options.out / "metrics.csv", csv.str());
+  }
+  // bands.csv: one row per band.
+  {
+    std::ostringstream csv;
+    csv << "band,near_m,far_m";
+    for (const auto& [key, values] : summary.per_band) csv << "," << key;
+    csv << "\n";
+    for (int b = 0; b < nb; ++b) {
+      csv << b << "," << Num(summary.band_near_m[b]) << "," << Num(summary.band_far_m[b]);
+      for (const auto& [key, values] : summary.per_band) csv << "," << Num(values[b]);
+      csv << "\n";
+    }
+    WriteFileAtomic(options.out / "bands.csv", csv.str());
+  }
+  // summary.json: options, aggregates, bands, timing.
+  {
+    std::ostringstream j;
+    j << "{\n  \"options\": {\"model\": \"" << options.model.string() << "\", \"dataset\": \""
+      << options.dataset.string() << "\", \"split\": \"" << options.split
+      << "\", \"max_pairs\": " << options.max_pairs << ", \"bands\": " << options.bands
+      << ", \"paint_threshold\": " << options.paint_threshold
+      << ", \"paint_contrast\": " << options.paint_contrast
+      << ", \"report_images\": " << options.report_images
+      << ", \"pipeline_tokens\": " << options.pipeline_tokens << "},\n";
+    j << "  \"pairs\": " << summary.pairs << ",\n  \"skipped\": " << skipped
+      << ",\n  \"has_gt\": " << (has_gt ? "true" : "false")
+      << ",\n  \"has_gt_markings\": " << (has_gtmark ? "true" : "false") << ",\n";
+    j << "  \"timing\": {\"wall_seconds\": " << Num(wall)
+      << ", \"network_seconds\": " << Num(network_seconds)
+      << ", \"images_per_second\": " << Num(summary.images_per_second)
+      << ", \"share_outside_network\": " << Num(summary.share_outside_network) << "},\n";
+    j << "  \"aggregate\": {";
+    bool first = true;
+    for (const auto& [key, value] : summary.aggregate) {
+      j << (first ? "" : ", ") << "\n    \"" << key << "\": " << Num(value);
+      first = false;
+    }
+    j << "\n  },\n  \"bands\": {\n    \"near_m\": [";
+    for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(summary.band_near_m[b]);
+    j << "],\n    \"far_m\": [";
+    for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(summary.band_far_m[b]);
+    j << "]";
+    for (const auto& [key, values] : summary.per_band) {
+      j << ",\n    \"" << key << "\": [";
+      for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(values[b]);
+      j << "]";
+    }
+    j << "\n  }\n}\n";
+    WriteFileAtomic(options.out / "summary.json", j.str());
+  }
+  // report.html: self-contained (images inline, charts as inline SVG).
+  {
+    std::vector<std::string> band_labels;
+    for (int b = 0; b < nb; ++b) {
+      std::ostringstream s;
+      s << std::fixed << std::setprecision(1) << summary.band_near_m[b] << "-"
+        << summary.band_far_m[b];
+      band_labels.push_back(s.str());
+    }
+    auto series = [&](const std::string& suffix) {
+      std::map<std::string, std::vector<double>> out;
+      for (const char* kind : kKinds) {
+        const auto it = summary.per_band.find(Concat(kind, ".", suffix));
+        if (it != summary.per_band.end()) out[kind] = it->second;
+      }
+      return out;
+    };
+    std::ostringstream h;
+    h << "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>bipm eval</title><style>"
+         "body{font-family:sans-serif;margin:20px}table{border-collapse:collapse}"
+         "td,th{border:1px solid #aaa;padding:3px 8px;text-align:right}"
+         "th{background:#eee}.pair{margin:6px 0}.pair img{image-rendering:pixelated;"
+         "height:192px}</style></head><body>\n";
+    h << "<h1>bipm eval: " << EscapeHtml(options.split) << " split</h1>\n<p>Model "
+      << EscapeHtml(options.model.string()) << ", dataset " << EscapeHtml(options.dataset.string())
+      << ". " << summary.pairs << " pairs (" << skipped << " skipped), "
+      << HtmlNum(summary.images_per_second) << " images/s, "
+      << HtmlNum(100 * summary.share_outside_network) << "% of the time outside the network.</p>\n";
+    h << "<h2>Aggregate (mean over pairs)</h2>\n<table><tr><th>metric</th><th>value</th></tr>\n";
+    for (const auto& [key, value] : summary.aggregate) {
+      h << "<tr><td style='text-align:left'>" << EscapeHtml(key) << "</td><td>" << HtmlNum(value)
+        << "</td></tr>\n";
+    }
+    h << "</table>\n<h2>By distance band</h2>\n<div>";
+    h << LineChart("Sharpness (mean gradient energy)", band_labels, series("sharpness"));
+    if (has_gtmark) {
+      h << LineChart("Marking recall vs GT", band_labels, series("marking_recall"));
+      h << LineChart("Marking precision vs GT", band_labels, series("marking_precision"));
+    }
+    h << "</div>\n<table><tr><th>band</th><th>distance (m)</th>";
+    for (const auto& [key, values] : summary.per_band) h << "<th>" << EscapeHtml(key) << "</th>";
+    h << "</tr>\n";
+    for (int b = 0; b < nb; ++b) {
+      h << "<tr><td>" << b << "</td><td>" << band_labels[b] << "</td>";
+      for (const auto& [key, values] : summary.per_band)
+        h << "<td>" << HtmlNum(values[b]) << "</td>";
+      h << "</tr>\n";
+    }
+    h << "</table>\n<h2>Pairs</h2>\n<p>front | homography IPM | generated | stitched label"
+      << (has_gt ? " | ground truth" : "") << "</p>\n";
+    for (const auto& item : done) {
+      if (item->paired_png.empty()) continue;
+      h << "<div class='pair'><div>" << EscapeHtml(item->id) << "</div><img alt='"
+        << EscapeHtml(item->id) << "' src='data:image/png;base64," << Base64(item->paired_png)
+        << "'></div>\n";
+    }
+    // For headless checks: marks the body with the number of broken images.
+    h << "<script>window.addEventListener('load',function(){var n=0;"
+         "document.querySelectorAll('img').forEach(function(i){if(!i.complete||"
+         "i.naturalWidth===0)n++;});document.body.setAttribute('data-broken-images',n);"
+         "document.body.setAttribute('data-images',document.images.length);});</script>\n";
+    h << "</body></html>\n";
+    summary.report_html = options.out / "report.html";
+    WriteFileAtomic(summary.report_html, h.str());
+  }
+  LogInfo("eval: ", summary.pairs, " pairs, ", summary.images_per_second, " images/s, ",
+          100 * summary.share_outside_network, "% outside the network; report ",
+          summary.report_html.string());
+  return summary;
+}
+
+}  // namespace bipm

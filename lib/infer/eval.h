@@ -1,0 +1,47 @@
+// `bipm eval`: runs the exported generator over one split of a paired
+// dataset and compares generated BEV, homography IPM and stitched label
+// (and the ground truth of synthetic traversals). Layout and metric
+// definitions: docs/generator.md.
+#pragma once
+
+#include <filesystem>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace bipm {
+
+struct EvalOptions {
+  std::filesystem::path model;    // MODEL.onnx (with MODEL.onnx.yaml beside it); required
+  std::filesystem::path dataset;  // dataset root with dataset.yaml; required
+  std::string split = "test";     // reads <split>_A, _B, _ipm, _mask [, _gt, _gtmark]
+  std::filesystem::path out;      // output directory; required
+  int max_pairs = 0;              // 0 = every pair of the split
+  int bands = 4;                  // distance bands (equal groups of BEV rows), 1..64
+  int paint_threshold = 170;      // marking detector: grey level >= this ...
+  int paint_contrast = 25;        // ... and >= this above the local (31x31 box) mean
+  int report_images = 12;         // pairs shown inline in report.html (0..1000)
+  int pipeline_tokens = 4;        // pairs in flight in the TBB pipeline, 1..64
+  void Validate() const;          // throws Error
+};
+
+// Per-image-kind figures; "kind" is one of ipm, generated, label.
+struct EvalSummary {
+  int pairs = 0;
+  bool has_gt = false;
+  double wall_seconds = 0;
+  double network_seconds = 0;  // time inside the network
+  double images_per_second = 0;
+  double share_outside_network = 0;  // 1 - network_seconds / wall_seconds
+  // Means over pairs, keys like "generated_vs_label.psnr", "ipm_vs_gt.ssim",
+  // "generated.homogeneity".
+  std::map<std::string, double> aggregate;
+  // Per band (index 0 = nearest): "generated.sharpness", "ipm.recall", ...
+  std::map<std::string, std::vector<double>> per_band;
+  std::vector<double> band_near_m, band_far_m;  // distance range of each band
+  std::filesystem::path report_html;
+};
+
+EvalSummary RunEval(const EvalOptions& options);
+
+}  // namespace bipm
