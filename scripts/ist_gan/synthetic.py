@@ -1,6 +1,7 @@
 """Writes a tiny synthetic paired dataset in the layout of docs/generator.md
 (for tests): a textured road with lane markings seen by a pitched pinhole
-camera. Usage: synthetic.py OUT_DIR [--pairs N] [--seed S] [--gt]"""
+camera. Usage: synthetic.py OUT_DIR [--pairs N] [--seed S] [--no-gt] [--scale K]
+(--scale K multiplies every image dimension by K, same road area)."""
 
 import argparse
 import os
@@ -14,6 +15,15 @@ BEV_ROWS, BEV_COLS = 64, 32
 GRID = dict(x_min=3.0, x_max=19.0, y_min=-4.0, y_max=4.0, resolution=0.25)
 ROAD = dict(height=1.5, pitch=-0.2, roll=0.0)
 CAMERA = dict(fx=32.0, fy=32.0, cx=31.5, cy=31.5)
+
+
+def configure(scale=1):
+    """Sets the image sizes to `scale` times the default 64x64 / 64x32."""
+    global FRONT_W, FRONT_H, BEV_ROWS, BEV_COLS  # pylint: disable=global-statement
+    FRONT_W, FRONT_H, BEV_ROWS, BEV_COLS = 64 * scale, 64 * scale, 64 * scale, 32 * scale
+    GRID["resolution"] = 0.25 / scale
+    f, c = 32.0 * scale, (64 * scale - 1) / 2.0
+    CAMERA.update(fx=f, fy=f, cx=c, cy=c)
 
 
 def rot_x(a):
@@ -43,7 +53,7 @@ def front_from_bev():
 def road_texture(x, y, rng_phase):
     """BGR colour of the road at (x, y) and a paint mask."""
     base = 90 + 20 * np.sin(1.7 * x + rng_phase) * np.cos(2.3 * y) + 10 * np.sin(5.1 * x * y)
-    paint = (np.abs(np.abs(y) - 1.75) < 0.15) | ((np.abs(y) < 0.1) & (np.mod(x + rng_phase, 3.0) < 1.5))
+    paint = (np.abs(np.abs(y) - 1.75) < 0.15) | ((np.abs(y) < 0.15) & (np.mod(x + rng_phase, 3.0) < 1.5))
     b = np.where(paint, 235, base)
     g = np.where(paint, 235, base + 5)
     r = np.where(paint, 230, base + 8)
@@ -143,7 +153,9 @@ def main():
     p.add_argument("--pairs", type=int, default=4)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--no-gt", action="store_true")
+    p.add_argument("--scale", type=int, default=1)
     a = p.parse_args()
+    configure(a.scale)
     write(a.out, a.pairs, a.seed, not a.no_gt)
 
 

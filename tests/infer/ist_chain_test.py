@@ -110,6 +110,29 @@ class PiecesTest(unittest.TestCase):
             with self.assertRaises(ValueError):
                 vgg.load_torchvision(path)
 
+    def test_training_is_seeded_and_resumable(self):
+        import csv
+
+        import train
+
+        with tempfile.TemporaryDirectory() as tmp:
+            synthetic.write(os.path.join(tmp, "ds"), pairs=2, seed=2, gt=False, splits=("train",))
+            common = ["--dataset", os.path.join(tmp, "ds"), "--ngf", "2", "--loc-channels", "4", "--ndf", "4",
+                      "--untrained-vgg", "--workers", "0", "--vgg-layers", "2"]
+
+            def losses(run):
+                with open(os.path.join(tmp, run, "losses.csv"), encoding="utf-8") as f:
+                    return [(r["iteration"], r["G_total"], r["D_real"]) for r in csv.DictReader(f)]
+
+            train.main(common + ["--out", os.path.join(tmp, "a"), "--max-iters", "3"])
+            train.main(common + ["--out", os.path.join(tmp, "b"), "--max-iters", "3"])
+            self.assertEqual(losses("a"), losses("b"))  # same seed, same numbers
+            self.assertEqual([r[0] for r in losses("a")], ["1", "2", "3"])
+            train.main(common + ["--out", os.path.join(tmp, "a"), "--max-iters", "4", "--resume"])
+            self.assertEqual([r[0] for r in losses("a")], ["1", "2", "3", "4"])
+            state = torch.load(os.path.join(tmp, "a", "latest.pt"))
+            self.assertEqual(state["iteration"], 4)
+
     def test_train_refuses_without_vgg_weights(self):
         r = subprocess.run([sys.executable, os.path.join(SCRIPTS, "train.py"), "--dataset", "x", "--out", "y"],
                            capture_output=True, text=True, check=False)
