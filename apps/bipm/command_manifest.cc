@@ -81,6 +81,10 @@ Command RegisterManifest(CLI::App& parent) {
 
   return {command, [select, select_options, check, check_options, max_problems] {
             if (check->parsed()) {
+              // "stereo/centre/" names the same camera as "stereo/centre".
+              while (check_options->camera.size() > 1 && check_options->camera.back() == '/') {
+                check_options->camera.pop_back();
+              }
               const ManifestCheckReport report = RunManifestCheck(*check_options);
               std::cout << FormatManifestCheck(report, *max_problems) << std::flush;
               // Exit status 1 (via main) when anything needed is missing.
