@@ -272,5 +272,37 @@ TEST_F(ManifestCheck, CliExitStatus) {
   EXPECT_NE(output.find("1 of 2 traversals are not usable"), std::string::npos) << output;
 }
 
+// The real writer of the project's synthetic traversals, read by the check:
+// the formats agree, INS is found, and a planted gap is still caught.
+TEST_F(ManifestCheck, SynthTraversal) {
+  const std::string exe = testing::BipmExecutable();
+  std::string output;
+  if (testing::RunCommand(exe + " synth --help", &output) != 0) {
+    GTEST_SKIP() << "bipm synth not available";
+  }
+  const fs::path dir = Root() / "synth";
+  ASSERT_EQ(testing::RunCommand(
+                exe + " --log-level warning synth --preset test --frames 12 --out " + dir.string(),
+                &output),
+            0)
+      << output;
+  ManifestCheckOptions options;
+  options.require_ins = true;
+  options.check_images = true;
+  options.models_dir = dir / "models";
+  const TraversalCheck check = CheckOne("synth", options);
+  EXPECT_EQ(check.verdict, TraversalVerdict::kOk) << check.VerdictLine();
+  EXPECT_EQ(check.frames, 12u);
+  EXPECT_TRUE(check.has_ins);
+  EXPECT_DOUBLE_EQ(check.ins_coverage, 1.0);
+  EXPECT_GT(check.moving_labels, 0u);
+  EXPECT_LE(check.moving_labels, check.label_frames);
+
+  fs::remove(dir / "gps" / "ins.csv");
+  const TraversalCheck no_ins = CheckOne("synth", options);
+  EXPECT_EQ(no_ins.verdict, TraversalVerdict::kIncomplete);
+  EXPECT_TRUE(HasReason(no_ins, "no gps/ins.csv")) << no_ins.VerdictLine();
+}
+
 }  // namespace
 }  // namespace bipm
