@@ -250,6 +250,8 @@ std::string CalibrateReportYaml(const CalibrateOptions& options, const Calibrate
       << "  max_forward: " << p.max_forward << "\n"
       << "  max_lateral: " << p.max_lateral << "\n"
       << "  border_margin: " << p.border_margin << "\n"
+      << "  max_height_change: " << p.max_height_change << "\n"
+      << "  max_angle_change_deg: " << p.max_angle_change_deg << "\n"
       << "  loss: " << p.loss << "\n"
       << "  loss_scale: " << p.loss_scale << "\n"
       << "  estimate_exposure: " << (p.estimate_exposure ? "true" : "false") << "\n"

@@ -110,6 +110,7 @@ struct Level {
   cv::Mat mask;                   // CV_8UC1
   Eigen::Matrix3d K;
   int width = 0, height = 0;
+  int index = 0;  // pyramid level, 0 = full resolution
 };
 
 std::unique_ptr<ceres::LossFunction> MakeLoss(const PhotometricOptions& options) {
@@ -133,6 +134,7 @@ std::vector<Level> BuildPyramid(const std::vector<AlignmentFrame>& frames,
                           : camera.usable_mask;
   for (int l = 0; l < levels; ++l) {
     Level& level = pyramid[l];
+    level.index = l;
     level.grey.resize(frames.size());
     level.gradient.resize(frames.size());
     const double scale = std::ldexp(1.0, -l);
@@ -201,7 +203,7 @@ std::vector<Sample> SelectPixels(const Level& level, int reference, const PairGe
   const double plane[3] = {estimate.plane.height, estimate.plane.pitch, estimate.plane.roll};
   const double yaw[1] = {estimate.yaw_offset};
   const double margin = options.border_margin;
-  const int cell = options.cell_size;
+  const int cell = std::max(2, options.cell_size >> level.index);
   std::vector<Sample> samples;
   for (int cv0 = 1; cv0 < level.height - 1; cv0 += cell) {
     for (int cu0 = 1; cu0 < level.width - 1; cu0 += cell) {
@@ -291,6 +293,10 @@ void PhotometricOptions::Validate() const {
              "calibrate: need 0 <= min_forward < max_forward, got ", min_forward, ", ",
              max_forward);
   BIPM_CHECK(std::isfinite(max_lateral) && max_lateral > 0, "calibrate: max_lateral must be > 0");
+  BIPM_CHECK(std::isfinite(max_height_change) && max_height_change > 0 &&
+                 std::isfinite(max_angle_change_deg) && max_angle_change_deg > 0 &&
+                 max_angle_change_deg < 45,
+             "calibrate: need max_height_change > 0 and max_angle_change_deg in (0, 45)");
   BIPM_CHECK(std::isfinite(border_margin) && border_margin >= 0,
              "calibrate: border_margin must be >= 0");
   BIPM_CHECK(loss == "cauchy" || loss == "huber", "calibrate: loss must be cauchy|huber, got '",
@@ -371,6 +377,15 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
   double yaw_block[1] = {initial.yaw_offset};
   std::vector<std::array<double, 2>> exposure(pairs.size(), {0.0, 0.0});
   std::unique_ptr<LevelProblem> finest;
+  // Search region around the initial values.
+  const double max_angle_change = options.max_angle_change_deg * kPi / 180.0;
+  const double lower[4] = {std::max(0.1, initial.plane.height - options.max_height_change),
+                           initial.plane.pitch - max_angle_change,
+                           initial.plane.roll - max_angle_change,
+                           initial.yaw_offset - max_angle_change};
+  const double upper[4] = {
+      initial.plane.height + options.max_height_change, initial.plane.pitch + max_angle_change,
+      initial.plane.roll + max_angle_change, initial.yaw_offset + max_angle_change};
 
   for (int l = options.pyramid_levels - 1; l >= options.finest_level; --l) {
     const Level& level = pyramid[l];
@@ -394,14 +409,12 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     lp->problem->AddParameterBlock(yaw_block, 1);
     if (!options.estimate_yaw) lp->problem->SetParameterBlockConstant(yaw_block);
     // Keep the solver inside the region where the plane model makes sense.
-    lp->problem->SetParameterLowerBound(plane_block, 0, 0.1);
-    lp->problem->SetParameterUpperBound(plane_block, 0, 10.0);
-    for (int i = 1; i < 3; ++i) {
-      lp->problem->SetParameterLowerBound(plane_block, i, -1.0);
-      lp->problem->SetParameterUpperBound(plane_block, i, 1.0);
+    for (int i = 0; i < 3; ++i) {
+      lp->problem->SetParameterLowerBound(plane_block, i, lower[i]);
+      lp->problem->SetParameterUpperBound(plane_block, i, upper[i]);
     }
-    lp->problem->SetParameterLowerBound(yaw_block, 0, -0.3);
-    lp->problem->SetParameterUpperBound(yaw_block, 0, 0.3);
+    lp->problem->SetParameterLowerBound(yaw_block, 0, lower[3]);
+    lp->problem->SetParameterUpperBound(yaw_block, 0, upper[3]);
     const int min_pixels =
         l == options.finest_level
             ? options.min_pixels_per_pair
@@ -511,6 +524,23 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
   }
   result.final = estimate;
   BIPM_CHECK(finest != nullptr, "calibrate: internal error: no finest level");
+  {
+    const double values[4] = {estimate.plane.height, estimate.plane.pitch, estimate.plane.roll,
+                              estimate.yaw_offset};
+    const char* names[4] = {"height", "pitch", "roll", "yaw offset"};
+    for (int i = 0; i < (options.estimate_yaw ? 4 : 3); ++i) {
+      const double tolerance = 1e-6 * (upper[i] - lower[i]);
+      if (values[i] <= lower[i] + tolerance || values[i] >= upper[i] - tolerance) {
+        result.failure =
+            Concat("the ", names[i], " estimate ran into the search bound (initial value +- ",
+                   i == 0 ? options.max_height_change : options.max_angle_change_deg,
+                   i == 0 ? " m" : " deg",
+                   "): the data cannot determine the plane, or the initial calibration is "
+                   "too far off");
+        return result;
+      }
+    }
+  }
 
   ceres::Covariance::Options covariance_options;
   covariance_options.algorithm_type = ceres::DENSE_SVD;

@@ -66,8 +66,10 @@ struct PhotometricOptions {
   int pyramid_levels = 3;
   // Levels finer than this are skipped (0 = solve up to full resolution). Default 0.
   int finest_level = 0;
-  // Pixel selection grid: at most one pixel per cell_size x cell_size cell of
-  // each level, the one with the strongest gradient. Default 6.
+  // Pixel selection grid: at most one pixel per cell of each level, the one
+  // with the strongest gradient. The cell is cell_size pixels at full
+  // resolution and shrinks with the level (never below 2), so that coarse
+  // levels keep enough pixels. Default 6.
   int cell_size = 6;
   // At most this many pixels per pair and level (strongest gradients kept). Default 1500.
   int max_pixels_per_pair = 1500;
@@ -82,6 +84,11 @@ struct PhotometricOptions {
   // Pixels whose reprojection lands within this many level pixels of the
   // image border are not used. Default 4.
   double border_margin = 4.0;
+  // Search region around the initial values (solver bounds): |height change|
+  // and |pitch, roll, yaw change|. An estimate on the bound is a failure.
+  // Defaults 0.5 m, 6 deg.
+  double max_height_change = 0.5;
+  double max_angle_change_deg = 6.0;
   // Robust loss: "cauchy" (default, redescending: ignores moving objects) or "huber".
   std::string loss = "cauchy";
   // Loss scale in grey levels of [0, 1]. Default 0.05.

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <iostream>
 #include <opencv2/imgproc.hpp>
 
 #include "bev/calibration.h"
@@ -195,6 +196,8 @@ TEST_F(CalibrateSynth, RefinedCalibrationGivesBevCloserToGroundTruth) {
   const double before = psnr_with(result.initial.road_plane);
   const double after = psnr_with(result.refined.road_plane);
   const double best = psnr_with(gt.road_plane);
+  std::cout << "BEV PSNR vs ground truth: initial " << before << " dB, refined " << after
+            << " dB, true plane " << best << " dB\n";
   EXPECT_GT(after, before + 1.0) << "before " << before << " after " << after << " truth " << best;
   EXPECT_NEAR(after, best, 0.5) << "before " << before << " after " << after;
 }
