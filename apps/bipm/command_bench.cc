@@ -1,0 +1,50 @@
+// `bipm bench`: labels/second of `bipm pairs` and its ratio to the decode floor.
+#include <array>
+#include <iostream>
+
+#include "command.h"
+#include "dataset/pairs_bench.h"
+
+namespace bipm::app {
+namespace {
+
+Command RegisterBench(CLI::App& parent) {
+  CLI::App* command = parent.add_subcommand(
+      "bench",
+      "Time `bipm pairs` on a traversal for several thread counts: labels/second and the ratio "
+      "of the whole run to the floor (reading + demosaicing every input frame once)");
+  command->fallthrough();
+  auto options = std::make_shared<PairsBenchOptions>();
+  auto strings = std::make_shared<std::array<std::string, 4>>();
+  auto threads = std::make_shared<std::vector<int>>(options->threads);
+  command
+      ->add_option("TRAVERSAL", (*strings)[0],
+                   "Traversal directory (e.g. bipm synth --preset demo)")
+      ->required();
+  command->add_option("--calib", (*strings)[1], "Calibration file")->required();
+  command->add_option("--work-dir", (*strings)[2], "Scratch directory for the timed datasets")
+      ->required();
+  command->add_option("--policy", (*strings)[3],
+                      "Fusion policy of the timed runs (default latest)");
+  command->add_option("--bench-threads", *threads, "Thread counts to time")->capture_default_str();
+  command->add_option("--stride", options->pairs.stride, "Label stride of the timed runs")
+      ->capture_default_str();
+  SetExample(command,
+             "bipm synth --preset demo --out /tmp/demo && bipm bench /tmp/demo --calib "
+             "/tmp/demo/calib.yaml --work-dir /tmp/bench --bench-threads 1 2");
+  return {command, [=] {
+            options->traversal = (*strings)[0];
+            options->calibration = (*strings)[1];
+            options->work_dir = (*strings)[2];
+            if (!(*strings)[3].empty())
+              options->pairs.stitch.policy = ParseFusionPolicy((*strings)[3]);
+            options->threads = *threads;
+            options->pairs.progress = false;
+            options->Validate();
+            std::cout << RunPairsBench(*options).ToString() << std::flush;
+          }};
+}
+
+}  // namespace
+BIPM_REGISTER_COMMAND(90, RegisterBench);
+}  // namespace bipm::app

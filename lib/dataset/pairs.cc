@@ -1,0 +1,750 @@
+#include "dataset/pairs.h"
+
+#include <tbb/task_arena.h>
+#include <tbb/task_group.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <mutex>
+#include <opencv2/imgproc.hpp>
+#include <optional>
+#include <set>
+#include <sstream>
+
+#include "bev/calibration.h"
+#include "bev/homography.h"
+#include "bev/sampler.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/hash.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "core/progress.h"
+#include "dataset/dataset_writer.h"
+#include "dataset/frame_cache.h"
+#include "dataset/manifest_select.h"
+#include "dataset/pairs_ground_truth.h"
+#include "dataset/splits.h"
+#include "robotcar/image.h"
+#include "robotcar/traversal.h"
+
+namespace bipm {
+
+int DefaultFrontSize(int crop_size) { return std::max(16, (crop_size / 2) / 16 * 16); }
+
+void PairsOptions::Validate() const {
+  BIPM_CHECK(!traversals.empty() || !list_file.empty(),
+             "pairs: no traversal given (TRAVERSAL... or --list FILE --root DIR)");
+  BIPM_CHECK(list_file.empty() == root.empty(), "pairs: --list and --root go together");
+  BIPM_CHECK(!calibration.empty(), "pairs: --calib FILE is required");
+  BIPM_CHECK(!out.empty(), "pairs: --out DATASET is required");
+  stitch.Validate();
+  sampling.Validate();
+  BIPM_CHECK(stride >= 1 && stride <= 100000, "pairs: --stride must be in [1, 100000], got ",
+             stride);
+  BIPM_CHECK(std::isfinite(min_coverage) && min_coverage >= 0.0 && min_coverage <= 1.0,
+             "pairs: --min-coverage must be in [0, 1], got ", min_coverage);
+  ParseSplits(splits);
+  BIPM_CHECK(std::isfinite(tile_size) && tile_size >= 1.0 && tile_size <= 1e6,
+             "pairs: --tile-size must be in [1, 1e6] m, got ", tile_size);
+  BIPM_CHECK(max_frames >= 1 && max_frames <= 1000,
+             "pairs: --max-frames must be in [1, 1000], got ", max_frames);
+  BIPM_CHECK(std::isfinite(max_seconds) && max_seconds > 0.0 && max_seconds <= 600.0,
+             "pairs: --max-seconds must be in (0, 600], got ", max_seconds);
+  BIPM_CHECK(std::isfinite(min_motion) && min_motion >= 0.0 && min_motion <= 100.0,
+             "pairs: --min-motion must be in [0, 100] m, got ", min_motion);
+  BIPM_CHECK(std::isfinite(min_rotation) && min_rotation >= 0.0 && min_rotation <= 3.2,
+             "pairs: --min-rotation must be in [0, 3.2] rad, got ", min_rotation);
+  BIPM_CHECK(crop_x >= 0 && crop_y >= 0 && crop_width >= 0 && crop_height >= 0,
+             "pairs: the crop must not be negative");
+  BIPM_CHECK(a_width >= 0 && a_height >= 0 && a_width % 16 == 0 && a_height % 16 == 0 &&
+                 a_width <= 8192 && a_height <= 8192,
+             "pairs: --a-size must be multiples of 16 up to 8192 (0 = automatic), got ", a_width,
+             "x", a_height);
+  BIPM_CHECK(gt_supersample >= 1 && gt_supersample <= 8, "pairs: gt_supersample must be in [1, 8]");
+  BIPM_CHECK(cache_frames >= 0 && cache_frames <= 100000, "pairs: --cache-frames must be >= 0");
+}
+
+std::string PairsOptions::ItemDescribe() const {
+  std::ostringstream out;
+  out.precision(17);
+  out << "pairs-v1;" << stitch.Describe() << ";aa=" << sampling.anti_alias
+      << ";aniso=" << sampling.max_anisotropy << ";levels=" << sampling.max_levels
+      << ";min_depth=" << sampling.min_depth << ";lens_margin=" << sampling.lens_margin
+      << ";min_coverage=" << min_coverage << ";max_frames=" << max_frames
+      << ";max_seconds=" << max_seconds << ";min_motion=" << min_motion
+      << ";min_rotation=" << min_rotation << ";crop=" << crop_x << "," << crop_y << ","
+      << crop_width << "," << crop_height << ";a=" << a_width << "x" << a_height
+      << ";provenance=" << write_provenance << ";gt=" << write_ground_truth
+      << ";gt_ss=" << gt_supersample;
+  return out.str();
+}
+
+std::string PairsOptions::ToYaml() const {
+  std::ostringstream out;
+  out.precision(17);
+  out << "  policy: " << FusionPolicyName(stitch.policy) << "\n"
+      << "  robust_views: " << stitch.robust_views << "\n"
+      << "  exposure_compensation: " << (stitch.exposure_compensation ? "true" : "false") << "\n"
+      << "  min_overlap_cells: " << stitch.min_overlap_cells << "\n"
+      << "  max_gain: " << stitch.max_gain << "\n"
+      << "  min_density: " << stitch.min_density << "\n"
+      << "  anti_alias: " << (sampling.anti_alias ? "true" : "false") << "\n"
+      << "  max_anisotropy: " << sampling.max_anisotropy << "\n"
+      << "  max_levels: " << sampling.max_levels << "\n"
+      << "  min_depth: " << sampling.min_depth << "\n"
+      << "  stride: " << stride << "\n"
+      << "  min_coverage: " << min_coverage << "\n"
+      << "  splits: \"" << splits << "\"\n"
+      << "  tile_size: " << tile_size << "\n"
+      << "  split_seed: " << split_seed << "\n"
+      << "  max_frames: " << max_frames << "\n"
+      << "  max_seconds: " << max_seconds << "\n"
+      << "  min_motion: " << min_motion << "\n"
+      << "  min_rotation: " << min_rotation << "\n"
+      << "  crop: [" << crop_x << ", " << crop_y << ", " << crop_width << ", " << crop_height
+      << "]\n"
+      << "  a_size: [" << a_width << ", " << a_height << "]\n"
+      << "  write_provenance: " << (write_provenance ? "true" : "false") << "\n"
+      << "  write_ground_truth: " << (write_ground_truth ? "true" : "false") << "\n"
+      << "  gt_supersample: " << gt_supersample << "\n";
+  return out.str();
+}
+
+std::string PairsSummary::ToString() const {
+  std::ostringstream out;
+  out << "pairs: " << items << " labels: " << written << " written (" << regenerated
+      << " regenerated), " << kept << " kept, " << skipped << " skipped";
+  for (const auto& [reason, count] : skipped_by_reason)
+    out << "\n  skipped " << count << ": " << reason;
+  for (const auto& [split, count] : pairs_by_split)
+    out << "\n  " << split << ": " << count << " pairs";
+  if (removed_stale > 0) out << "\n  removed " << removed_stale << " stale items";
+  char time[64];
+  std::snprintf(time, sizeof(time), "%.2f", seconds);
+  out << "\n  frames decoded " << frames_decoded << ", unreadable " << frames_failed
+      << ", cache peak " << cache_peak << " frames; " << time << " s";
+  return out.str();
+}
+
+namespace {
+
+constexpr const char* kReasonNoPose = "no VO pose at the label frame";
+constexpr const char* kReasonOriginUnreadable = "label frame unreadable";
+constexpr const char* kReasonCoverage = "coverage below --min-coverage";
+
+struct Candidate {
+  int frame_index;
+  Pose vehicle_j_from_vehicle_i;
+};
+
+struct TraversalContext {
+  std::string name;
+  fs::path root;
+  Traversal traversal;
+  const CameraStream* stream = nullptr;
+  BayerPattern bayer = BayerPattern::kGBRG;
+  std::shared_ptr<CameraModel> camera;
+  std::unique_ptr<BevMapper> mapper;
+  std::unique_ptr<GroundTruthSource> ground_truth;  // synthetic traversals only
+};
+
+struct Item {
+  int traversal = 0;
+  int frame_index = 0;
+  int64_t timestamp = 0;
+  std::string id;
+  std::vector<Candidate> candidates;
+  std::string plan_skip;  // reason found while planning
+  PairRecord record;      // filled as far as planning allows
+  enum class Action { kKeep, kGenerate, kRegenerate } action = Action::kGenerate;
+  std::string why;  // for regenerate
+  std::optional<PairRecord> stored;
+};
+
+struct DecodedFrame {
+  cv::Mat bgr;
+  RawPyramid pyramid;
+  std::string error;  // non-empty when the frame could not be read
+};
+
+std::string SanitizeName(const std::string& name) {
+  std::string out;
+  for (char c : name) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '-' || c == '_' || c == '.';
+    out += ok ? c : '_';
+  }
+  return out.empty() ? "traversal" : out;
+}
+
+std::string TraversalName(const fs::path& root) {
+  fs::path clean = root.lexically_normal();
+  if (clean.filename().empty()) clean = clean.parent_path();
+  return SanitizeName(clean.filename().string());
+}
+
+std::string FormatDouble(double value) {
+  char buffer[40];
+  std::snprintf(buffer, sizeof(buffer), "%.9g", value);
+  return buffer;
+}
+
+// Latitude/longitude at t from INS rows (linear between rows); false when t is
+// more than a second outside them.
+bool InsPosition(const InsData& ins, int64_t t, double* latitude, double* longitude) {
+  if (ins.rows.empty()) return false;
+  const auto& rows = ins.rows;
+  auto it = std::lower_bound(rows.begin(), rows.end(), t,
+                             [](const InsRow& row, int64_t time) { return row.timestamp < time; });
+  constexpr int64_t kSlack = 1000000;
+  if (it == rows.end()) {
+    if (t - rows.back().timestamp > kSlack) return false;
+    *latitude = rows.back().latitude;
+    *longitude = rows.back().longitude;
+    return true;
+  }
+  if (it == rows.begin()) {
+    if (it->timestamp - t > kSlack) return false;
+    *latitude = it->latitude;
+    *longitude = it->longitude;
+    return true;
+  }
+  const InsRow& b = *it;
+  const InsRow& a = *(it - 1);
+  const double f =
+      static_cast<double>(t - a.timestamp) / static_cast<double>(b.timestamp - a.timestamp);
+  *latitude = a.latitude + f * (b.latitude - a.latitude);
+  *longitude = a.longitude + f * (b.longitude - a.longitude);
+  return true;
+}
+
+// The candidate frames of label frame i: forward in time until the camera has
+// passed the far edge of frame i's grid, or a budget is spent.
+std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
+                                        const Calibration& calib, const PairsOptions& options) {
+  std::vector<Candidate> candidates;
+  const auto& timestamps = context.stream->timestamps;
+  const VoData& vo = *context.traversal.vo;
+  const int64_t t_i = timestamps[i];
+  const Pose road_from_vehicle = calib.road_plane.RoadFromVehicle();
+  const Pose vehicle_from_camera = calib.VehicleFromCamera();
+  const int64_t budget = static_cast<int64_t>(options.max_seconds * 1e6);
+  Pose last_accepted = Pose::Identity();
+  for (size_t j = i; j < timestamps.size(); ++j) {
+    const int64_t t_j = timestamps[j];
+    if (t_j - t_i > budget) break;
+    if (static_cast<int>(j) - i >= kNoProvenance) break;
+    if (!vo.Continuous(t_i, t_j)) break;
+    const std::optional<Pose> i_from_j = vo.trajectory.Relative(t_i, t_j);
+    if (!i_from_j) break;
+    const Eigen::Vector3d camera_in_road =
+        road_from_vehicle * (*i_from_j * vehicle_from_camera).translation();
+    if (camera_in_road.x() > calib.grid.x_max) break;  // nothing of grid i ahead any more
+    if (static_cast<int>(j) != i) {
+      const Pose step = last_accepted.inverse() * *i_from_j;
+      const bool moved = step.translation().norm() >= options.min_motion ||
+                         Eigen::AngleAxisd(step.linear()).angle() >= options.min_rotation;
+      if (!moved) continue;
+    }
+    candidates.push_back({static_cast<int>(j), i_from_j->inverse()});
+    last_accepted = *i_from_j;
+    if (static_cast<int>(candidates.size()) >= options.max_frames) break;
+  }
+  return candidates;
+}
+
+std::string PoseText(const Pose& pose) {
+  std::string text;
+  const auto xyzrpy = XyzRpyFromPose(pose);
+  for (double v : xyzrpy) {
+    char buffer[32];
+    std::snprintf(buffer, sizeof(buffer), "%.6f,", v);
+    text += buffer;
+  }
+  return text;
+}
+
+// The A image geometry: undistorted crop, then resize.
+struct FrontGeometry {
+  cv::Rect crop;
+  cv::Size size;
+  Eigen::Matrix3d a_from_undistorted;
+};
+
+FrontGeometry MakeFrontGeometry(const PairsOptions& options, int width, int height) {
+  FrontGeometry g;
+  const int crop_width = options.crop_width > 0 ? options.crop_width : width - options.crop_x;
+  const int crop_height = options.crop_height > 0 ? options.crop_height : height - options.crop_y;
+  g.crop = cv::Rect(options.crop_x, options.crop_y, crop_width, crop_height);
+  BIPM_CHECK(crop_width > 0 && crop_height > 0 && g.crop.x + crop_width <= width &&
+                 g.crop.y + crop_height <= height,
+             "pairs: crop ", g.crop.x, ",", g.crop.y, " ", crop_width, "x", crop_height,
+             " does not fit the ", width, "x", height, " image");
+  g.size = cv::Size(options.a_width > 0 ? options.a_width : DefaultFrontSize(crop_width),
+                    options.a_height > 0 ? options.a_height : DefaultFrontSize(crop_height));
+  const double sx = static_cast<double>(g.size.width) / crop_width;
+  const double sy = static_cast<double>(g.size.height) / crop_height;
+  // Pixel centres: a = (u - crop_x + 0.5) * s - 0.5.
+  g.a_from_undistorted << sx, 0, sx * (0.5 - g.crop.x) - 0.5,  //
+      0, sy, sy * (0.5 - g.crop.y) - 0.5,                      //
+      0, 0, 1;
+  return g;
+}
+
+cv::Mat MakeFrontImage(const CameraModel& camera, const cv::Mat& raw, const FrontGeometry& g) {
+  const cv::Mat undistorted = camera.Undistort(raw);
+  cv::Mat front;
+  cv::resize(undistorted(g.crop), front, g.size, 0, 0, cv::INTER_AREA);
+  return front;
+}
+
+std::string MatrixYaml(const Eigen::Matrix3d& m) {
+  std::string text = "[";
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) text += (r + c ? ", " : "") + FormatDouble(m(r, c));
+  return text + "]";
+}
+
+class PairsRun {
+ public:
+  explicit PairsRun(const PairsOptions& options) : options_(options) {}
+
+  PairsSummary Run();
+
+ private:
+  void OpenTraversals();
+  void Plan();
+  void Decide(DatasetWriter* writer);
+  void Build(const DatasetWriter& writer);
+  void ProcessItem(Item* item, const DatasetWriter& writer);
+  std::shared_ptr<const DecodedFrame> Decode(int64_t key) const;
+  void Finish(DatasetWriter* writer);
+  std::string DatasetYaml(const std::vector<PairRecord>& records) const;
+  static int64_t Key(int traversal, int frame) {
+    return (static_cast<int64_t>(traversal) << 40) | frame;
+  }
+
+  PairsOptions options_;
+  Calibration calib_;
+  std::string calib_hash_;
+  std::string item_options_;
+  std::vector<SplitFraction> splits_;
+  std::vector<TraversalContext> contexts_;
+  std::vector<Item> items_;
+  std::unique_ptr<FrameCache<DecodedFrame>> cache_;
+  FrontGeometry front_;
+  std::string list_hash_;
+  mutable std::atomic<int64_t> frames_failed_{0};
+  PairsSummary summary_;
+};
+
+void PairsRun::OpenTraversals() {
+  std::vector<fs::path> roots = options_.traversals;
+  if (!options_.list_file.empty()) {
+    for (const auto& path : ResolveTraversalList(options_.list_file, options_.root, &list_hash_))
+      roots.push_back(path);
+  }
+  std::set<std::string> names;
+  for (const auto& root : roots) {
+    TraversalContext context;
+    context.root = root;
+    context.name = TraversalName(root);
+    BIPM_CHECK(names.insert(context.name).second, "pairs: two traversals are named '", context.name,
+               "'; item ids would collide");
+    context.traversal = OpenTraversal(root);
+    for (const auto& problem : context.traversal.problems)
+      LogWarning(context.name, ": ", problem.ToString());
+    context.stream = &context.traversal.RequireCamera(calib_.camera_dir);
+    BIPM_CHECK(context.traversal.vo.has_value() && !context.traversal.vo->trajectory.empty(),
+               "pairs: traversal ", root.string(), " has no usable vo/vo.csv");
+    context.bayer = calib_.bayer.empty() ? DefaultBayerPattern(calib_.camera_dir)
+                                         : ParseBayerPattern(calib_.bayer);
+    context.camera = LoadCameraModel(calib_, root, options_.models_dir);
+    context.mapper =
+        std::make_unique<BevMapper>(context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
+                                    calib_.grid, BuildEgoMask(calib_), options_.sampling);
+    if (options_.write_ground_truth) context.ground_truth = OpenGroundTruth(root);
+    contexts_.push_back(std::move(context));
+  }
+  // Fix the stream pointers after the moves (vectors of cameras moved with them).
+  for (auto& context : contexts_)
+    context.stream = &context.traversal.RequireCamera(calib_.camera_dir);
+}
+
+void PairsRun::Plan() {
+  for (size_t t = 0; t < contexts_.size(); ++t) {
+    const TraversalContext& context = contexts_[t];
+    const auto& timestamps = context.stream->timestamps;
+    for (size_t i = 0; i < timestamps.size(); i += options_.stride) {
+      Item item;
+      item.traversal = static_cast<int>(t);
+      item.frame_index = static_cast<int>(i);
+      item.timestamp = timestamps[i];
+      item.id = Concat(context.name, "_", item.timestamp);
+      const VoData& vo = *context.traversal.vo;
+      if (!vo.trajectory.Covers(item.timestamp)) {
+        item.plan_skip = kReasonNoPose;
+      } else {
+        item.candidates = SelectCandidates(context, static_cast<int>(i), calib_, options_);
+      }
+      PairRecord& r = item.record;
+      r.id = item.id;
+      r.traversal = context.name;
+      r.timestamp = item.timestamp;
+      r.frame_index = item.frame_index;
+      r.frames_considered = static_cast<int>(item.candidates.size());
+      // Location and split.
+      TileKey tile;
+      double latitude = 0, longitude = 0;
+      if (context.traversal.ins &&
+          InsPosition(*context.traversal.ins, item.timestamp, &latitude, &longitude)) {
+        r.has_position = true;
+        r.latitude = latitude;
+        r.longitude = longitude;
+        tile = UtmTile(latitude, longitude, options_.tile_size);
+      } else {
+        const auto pose = vo.trajectory.At(
+            std::clamp(item.timestamp, vo.trajectory.start_time(), vo.trajectory.end_time()));
+        const Eigen::Vector3d p =
+            pose ? Eigen::Vector3d(pose->translation()) : Eigen::Vector3d::Zero();
+        tile = LocalTile(context.name, p.x(), p.y(), options_.tile_size);
+      }
+      r.tile = tile.ToString();
+      r.split = SplitForTile(tile, splits_, options_.split_seed);
+      std::string inputs = Concat(item_options_, "|", calib_hash_, "|", r.traversal, "|",
+                                  r.timestamp, "|", r.split, "|", r.tile, "|");
+      for (const auto& c : item.candidates) {
+        inputs += Concat(context.stream->timestamps[c.frame_index], ":",
+                         PoseText(c.vehicle_j_from_vehicle_i), ";");
+      }
+      r.hash = HashHex(inputs);
+      items_.push_back(std::move(item));
+    }
+  }
+}
+
+void PairsRun::Decide(DatasetWriter* writer) {
+  for (Item& item : items_) {
+    if (writer == nullptr) {
+      item.action = Item::Action::kGenerate;
+      continue;
+    }
+    item.stored = writer->ReadRecord(item.id);
+    if (!item.stored) {
+      item.action = Item::Action::kGenerate;
+    } else if (item.stored->hash != item.record.hash) {
+      item.action = Item::Action::kRegenerate;
+      item.why = "inputs changed";
+    } else if (!writer->FilesPresent(*item.stored)) {
+      item.action = Item::Action::kRegenerate;
+      item.why = "files missing";
+    } else {
+      item.action = Item::Action::kKeep;
+    }
+  }
+}
+
+std::shared_ptr<const DecodedFrame> PairsRun::Decode(int64_t key) const {
+  const int t = static_cast<int>(key >> 40);
+  const int frame = static_cast<int>(key & ((int64_t{1} << 40) - 1));
+  const TraversalContext& context = contexts_[t];
+  auto decoded = std::make_shared<DecodedFrame>();
+  const fs::path path =
+      context.traversal.ImagePath(*context.stream, context.stream->timestamps[frame]);
+  try {
+    decoded->bgr = LoadBayerImage(path, context.bayer, calib_.image_width, calib_.image_height);
+    decoded->pyramid =
+        RawPyramid(decoded->bgr, options_.sampling.anti_alias ? options_.sampling.max_levels : 1);
+  } catch (const std::exception& e) {
+    decoded->error = e.what();
+    decoded->bgr.release();
+    ++frames_failed_;
+    LogWarning("unreadable frame (labels needing it are built without it): ", e.what());
+  }
+  return decoded;
+}
+
+void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
+  const TraversalContext& context = contexts_[item->traversal];
+  PairRecord record = item->record;
+  // Every registered use must be released, whatever happens below.
+  std::vector<int64_t> keys;
+  for (const auto& c : item->candidates) keys.push_back(Key(item->traversal, c.frame_index));
+  struct Releaser {
+    FrameCache<DecodedFrame>* cache;
+    std::vector<int64_t>* keys;
+    size_t next = 0;
+    void Upto(size_t n) {
+      for (; next < n && next < keys->size(); ++next) cache->Release((*keys)[next]);
+    }
+    ~Releaser() { Upto(keys->size()); }
+  } releaser{cache_.get(), &keys};
+
+  if (item->stored && item->stored->split != record.split) writer.Remove(*item->stored);
+  auto commit_skip = [&](const std::string& reason) {
+    record.status = "skipped";
+    record.reason = reason;
+    record.files.clear();
+    writer.Commit(record);
+    item->record = ParseRecordJson(FormatRecordJson(record), record.id);
+  };
+  if (!item->plan_skip.empty()) {
+    commit_skip(item->plan_skip);
+    return;
+  }
+  const BevGrid& grid = calib_.grid;
+  LabelStitcher stitcher(grid.rows(), grid.cols(), options_.stitch);
+  BevSamplingMap map;
+  cv::Mat bev;
+  cv::Mat ipm, front;
+  SampleOptions sample_options;
+  sample_options.output_depth = CV_32F;
+  int missing = 0;
+  for (size_t k = 0; k < item->candidates.size(); ++k) {
+    const Candidate& c = item->candidates[k];
+    std::shared_ptr<const DecodedFrame> frame = cache_->Get(keys[k]);
+    if (!frame->error.empty()) {
+      releaser.Upto(k + 1);
+      if (k == 0) {
+        commit_skip(kReasonOriginUnreadable);
+        return;
+      }
+      ++missing;
+      continue;
+    }
+    context.mapper->MapPair(c.vehicle_j_from_vehicle_i, &map);
+    SampleBev(frame->pyramid, map, &bev, sample_options);
+    if (k == 0) {
+      bev.convertTo(ipm, CV_8UC3);
+      front = MakeFrontImage(*context.camera, frame->bgr, front_);
+    }
+    BevView view;
+    view.frame_offset = c.frame_index - item->frame_index;
+    view.bgr = bev;
+    view.valid = map.valid;
+    view.density = map.density;
+    stitcher.Add(view);
+    frame.reset();
+    releaser.Upto(k + 1);
+  }
+  const StitchResult result = stitcher.Finish();
+  record.frames_used = result.frames_used;
+  record.frames_missing = missing;
+  record.coverage = result.coverage_fraction;
+  record.mean_density = result.mean_density;
+  if (result.coverage_fraction < options_.min_coverage) {
+    commit_skip(kReasonCoverage);
+    return;
+  }
+  const std::string& s = record.split;
+  const std::string name = item->id + ".png";
+  record.files.clear();
+  auto write = [&](const std::string& folder, const cv::Mat& image) {
+    const std::string path = s + "_" + folder + "/" + name;
+    writer.WritePng(path, image);
+    record.files.push_back(path);
+  };
+  write("A", front);
+  write("B", result.label);
+  write("ipm", ipm);
+  write("mask", result.coverage);
+  if (options_.write_provenance) write("provenance", result.provenance);
+  if (context.ground_truth) {
+    cv::Mat gt, marks;
+    context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
+    write("gt", gt);
+    write("gtmark", marks);
+  }
+  record.status = "ok";
+  record.reason.clear();
+  writer.Commit(record);
+  item->record = ParseRecordJson(FormatRecordJson(record), record.id);
+}
+
+void PairsRun::Build(const DatasetWriter& writer) {
+  std::vector<Item*> work;
+  for (Item& item : items_) {
+    if (item.action == Item::Action::kKeep) continue;
+    work.push_back(&item);
+    for (const auto& c : item.candidates) cache_->AddUses(Key(item.traversal, c.frame_index), 1);
+  }
+  ProgressBar progress("pairs", static_cast<int64_t>(work.size()));
+  std::atomic<size_t> next{0};
+  std::mutex error_mutex;
+  std::string first_error;
+  const int threads = std::max(1, GetThreadCount());
+  // Workers take the items in order, so the frames in memory are those of
+  // the few labels in flight and their future frames.
+  auto worker = [&] {
+    for (size_t k; (k = next.fetch_add(1)) < work.size();) {
+      try {
+        tbb::this_task_arena::isolate([&] { ProcessItem(work[k], writer); });
+      } catch (const std::exception& e) {
+        std::lock_guard<std::mutex> lock(error_mutex);
+        if (first_error.empty()) first_error = Concat(work[k]->id, ": ", e.what());
+        next = work.size();  // stop handing out work; finished items are committed
+      }
+      if (options_.progress) progress.Advance();
+    }
+  };
+  tbb::task_group group;
+  for (int t = 0; t < threads; ++t) group.run(worker);
+  group.wait();
+  if (options_.progress) progress.Finish();
+  if (!first_error.empty()) throw Error(Concat("pairs: ", first_error));
+}
+
+std::string PairsRun::DatasetYaml(const std::vector<PairRecord>& records) const {
+  const BevGrid& grid = calib_.grid;
+  const CameraModel& camera = *contexts_.front().camera;
+  const Eigen::Matrix3d image_from_bev =
+      ImageFromBev(camera, calib_.VehicleFromCamera(), calib_.road_plane, grid);
+  Eigen::Matrix3d front_from_bev = front_.a_from_undistorted * image_from_bev;
+  Eigen::Matrix3d bev_from_front = front_from_bev.inverse();
+  bev_from_front /= bev_from_front(2, 2);
+  const Eigen::Matrix3d k_front = front_.a_from_undistorted * camera.K();
+  std::map<std::string, int64_t> counts;
+  for (const auto& split : splits_) counts[split.name] = 0;
+  for (const auto& r : records)
+    if (r.status == "ok") ++counts[r.split];
+  std::ostringstream out;
+  out << "# bipm pairs dataset; folders <split>_{A,B,ipm,mask,provenance[,gt,gtmark]}/<id>.png\n"
+      << "format: bipm-pairs-1\n"
+      << "front_image:\n  width: " << front_.size.width << "\n  height: " << front_.size.height
+      << "\n  crop: [" << front_.crop.x << ", " << front_.crop.y << ", " << front_.crop.width
+      << ", " << front_.crop.height << "]\n"
+      << "camera:\n  dir: " << calib_.camera_dir << "\n  fx: " << FormatDouble(k_front(0, 0))
+      << "\n  fy: " << FormatDouble(k_front(1, 1)) << "\n  cx: " << FormatDouble(k_front(0, 2))
+      << "\n  cy: " << FormatDouble(k_front(1, 2)) << "\n  raw_width: " << calib_.image_width
+      << "\n  raw_height: " << calib_.image_height << "\n  vehicle_from_camera: [";
+  for (int k = 0; k < 6; ++k) out << (k ? ", " : "") << FormatDouble(calib_.vehicle_from_camera[k]);
+  out << "]\n"
+      << "bev:\n  rows: " << grid.rows() << "\n  cols: " << grid.cols()
+      << "\n  x_min: " << FormatDouble(grid.x_min) << "\n  x_max: " << FormatDouble(grid.x_max)
+      << "\n  y_min: " << FormatDouble(grid.y_min) << "\n  y_max: " << FormatDouble(grid.y_max)
+      << "\n  resolution: " << FormatDouble(grid.resolution) << "\n"
+      << "road_plane:\n  height: " << FormatDouble(calib_.road_plane.height)
+      << "\n  pitch: " << FormatDouble(calib_.road_plane.pitch)
+      << "\n  roll: " << FormatDouble(calib_.road_plane.roll) << "\n"
+      << "# front-image pixel (u, v, 1) -> BEV pixel (col, row, w), row-major\n"
+      << "bev_from_front: " << MatrixYaml(bev_from_front) << "\n"
+      << "front_from_bev: " << MatrixYaml(front_from_bev / front_from_bev(2, 2)) << "\n"
+      << "splits:\n";
+  for (const auto& split : splits_)
+    out << "  " << split.name << ": {fraction: " << FormatDouble(split.fraction)
+        << ", pairs: " << counts[split.name] << "}\n";
+  out << "traversals:\n";
+  for (const auto& context : contexts_) out << "  - \"" << JsonEscape(context.name) << "\"\n";
+  if (!list_hash_.empty()) out << "traversal_list_hash: " << list_hash_ << "\n";
+  out << "calibration_hash: " << calib_hash_ << "\n"
+      << "options_hash: " << HashHex(item_options_) << "\n"
+      << "options:\n"
+      << options_.ToYaml() << "calibration: |\n";
+  std::istringstream calib_text(CalibrationToYaml(calib_));
+  for (std::string line; std::getline(calib_text, line);) out << "  " << line << "\n";
+  return out.str();
+}
+
+void PairsRun::Finish(DatasetWriter* writer) {
+  std::vector<PairRecord> records;
+  std::set<std::string> ids;
+  for (const Item& item : items_) {
+    records.push_back(item.action == Item::Action::kKeep ? *item.stored : item.record);
+    ids.insert(item.id);
+  }
+  for (const std::string& id : writer->StoredIds()) {
+    if (ids.count(id)) continue;
+    if (auto stale = writer->ReadRecord(id)) {
+      writer->Remove(*stale);
+      ++summary_.removed_stale;
+    }
+  }
+  for (const auto& r : records) {
+    if (r.status == "ok") {
+      ++summary_.pairs_by_split[r.split];
+    } else {
+      ++summary_.skipped;
+      ++summary_.skipped_by_reason[r.reason];
+    }
+  }
+  writer->WriteText("manifest.csv", FormatManifestCsv(records));
+  writer->WriteText("manifest.jsonl", FormatManifestJsonl(records));
+  writer->WriteText("labels.geojson", FormatGeoJson(records));
+  writer->WriteText("dataset.yaml", DatasetYaml(records));
+}
+
+PairsSummary PairsRun::Run() {
+  const auto start = std::chrono::steady_clock::now();
+  options_.Validate();
+  calib_ = LoadCalibration(options_.calibration);
+  splits_ = ParseSplits(options_.splits);
+  item_options_ = options_.ItemDescribe();
+  OpenTraversals();
+  calib_hash_ = HashHex(CalibrationToYaml(calib_) + "|" + contexts_.front().camera->Describe());
+  front_ = MakeFrontGeometry(options_, calib_.image_width, calib_.image_height);
+  Plan();
+  summary_.items = static_cast<int64_t>(items_.size());
+
+  std::unique_ptr<DatasetWriter> writer;
+  if (!options_.dry_run || fs::exists(options_.out)) {
+    if (!options_.dry_run) {
+      writer = std::make_unique<DatasetWriter>(options_.out);
+      const int removed = writer->RemoveTemporaries();
+      if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
+    } else if (fs::exists(options_.out / ".items")) {
+      writer = std::make_unique<DatasetWriter>(options_.out);
+    }
+  }
+  Decide(writer.get());
+  for (const Item& item : items_) {
+    if (item.action == Item::Action::kKeep) {
+      ++summary_.kept;
+    } else if (options_.dry_run) {
+      summary_.plan.push_back(item.action == Item::Action::kGenerate
+                                  ? "generate " + item.id
+                                  : Concat("regenerate ", item.id, " (", item.why, ")"));
+    }
+  }
+  if (options_.dry_run) {
+    for (const Item& item : items_)
+      if (item.action != Item::Action::kKeep) ++summary_.written;
+    summary_.seconds =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    return summary_;
+  }
+  const int threads = std::max(1, GetThreadCount());
+  const size_t capacity = options_.cache_frames > 0
+                              ? static_cast<size_t>(options_.cache_frames)
+                              : static_cast<size_t>(2 * options_.max_frames + 4 * threads);
+  cache_ = std::make_unique<FrameCache<DecodedFrame>>(capacity,
+                                                      [this](int64_t key) { return Decode(key); });
+  Build(*writer);
+  for (const Item& item : items_) {
+    if (item.action == Item::Action::kKeep) continue;
+    ++summary_.written;
+    if (item.action == Item::Action::kRegenerate) ++summary_.regenerated;
+  }
+  // Written counts pairs; skipped labels are in `skipped`.
+  int64_t skipped_now = 0;
+  for (const Item& item : items_)
+    if (item.action != Item::Action::kKeep && item.record.status != "ok") ++skipped_now;
+  summary_.written -= skipped_now;
+  Finish(writer.get());
+  const FrameCacheStats stats = cache_->stats();
+  summary_.frames_decoded = stats.decodes;
+  summary_.cache_peak = stats.peak_resident;
+  summary_.frames_failed = frames_failed_.load();
+  summary_.seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary_;
+}
+
+}  // namespace
+
+PairsSummary RunPairs(const PairsOptions& options) { return PairsRun(options).Run(); }
+
+}  // namespace bipm

@@ -1,0 +1,406 @@
+// `bipm pairs` end to end on small synthetic traversals, against the ground
+// truth: stitched labels beat the single-frame IPM in the far field, `robust`
+// drops moving objects, exposure compensation removes seams, and the dataset
+// is byte-identical across --threads and across a kill -9 + resume.
+#include "dataset/pairs.h"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cmath>
+#include <map>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <thread>
+
+#include "bev/calibration.h"
+#include "bev/sampling_map.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/parallel.h"
+#include "dataset/pairs_manifest.h"
+#include "robotcar/traversal.h"
+#include "synth/ground_truth.h"
+#include "synth/synth.h"
+#include "testing/test_util.h"
+
+namespace bipm {
+namespace {
+
+const fs::path kSource(BIPM_SOURCE_DIR);
+const fs::path kCalib = kSource / "calib/synth/test.yaml";
+
+// The test preset, quick to render; clean pixels (= 255 * albedo) unless a
+// test asks for more.
+SynthOptions CleanOptions(int frames) {
+  SynthOptions options = SynthPreset("test");
+  options.drive.frames = frames;
+  options.camera.supersample = 1;
+  options.lighting.fog_distance = 0;
+  options.sensor.vignetting = 0;
+  options.sensor.read_noise = 0.5;
+  options.sensor.shot_noise = 0;
+  options.lighting.exposure_jitter = 0;
+  return options;
+}
+
+class PairsSynthTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = new testing::TempDir("bipm_pairs");
+    RunSynth(CleanOptions(36), Clean());
+    SynthOptions dynamic = CleanOptions(36);
+    dynamic.objects.count = 8;
+    RunSynth(dynamic, Dynamic());
+    SynthOptions exposure = CleanOptions(36);
+    exposure.lighting.exposure_jitter = 0.25;
+    exposure.lighting.sudden_change_gain = 0.5;
+    exposure.lighting.sudden_change_fraction = 0.3;
+    exposure.lighting.adaptation_frames = 40;
+    RunSynth(exposure, Exposure());
+  }
+  static void TearDownTestSuite() {
+    delete dir_;
+    dir_ = nullptr;
+  }
+  static fs::path Clean() { return dir_->path() / "clean"; }
+  static fs::path Dynamic() { return dir_->path() / "dynamic"; }
+  static fs::path Exposure() { return dir_->path() / "exposure"; }
+  static fs::path Out(const std::string& name) { return dir_->path() / name; }
+
+  static PairsOptions Options(const fs::path& traversal, const fs::path& out) {
+    PairsOptions options;
+    options.traversals = {traversal};
+    options.calibration = kCalib;
+    options.out = out;
+    options.progress = false;
+    options.min_coverage = 0.05;
+    options.splits = "train=0.5,test=0.5";
+    options.tile_size = 5.0;  // several tiles even on a short clip
+    return options;
+  }
+  static testing::TempDir* dir_;
+};
+testing::TempDir* PairsSynthTest::dir_ = nullptr;
+
+std::vector<PairRecord> ReadManifest(const fs::path& dataset) {
+  std::vector<PairRecord> records;
+  const std::string text = ReadFileToString(dataset / "manifest.jsonl");
+  for (const std::string& line : SplitString(text, '\n')) {
+    if (!line.empty()) records.push_back(ParseRecordJson(line, "manifest.jsonl"));
+  }
+  return records;
+}
+
+cv::Mat Read(const fs::path& dataset, const PairRecord& r, const std::string& folder,
+             int flags = cv::IMREAD_COLOR) {
+  const fs::path path = dataset / (r.split + "_" + folder) / (r.id + ".png");
+  cv::Mat image = cv::imread(path.string(), flags);
+  EXPECT_FALSE(image.empty()) << path;
+  return image;
+}
+
+cv::Mat Grey(const cv::Mat& bgr) {
+  cv::Mat grey, f;
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(f, CV_64F);
+  return f;
+}
+
+struct ErrorSum {
+  double squared = 0;
+  int64_t cells = 0;
+  double Psnr() const {
+    return 10 * std::log10(255.0 * 255.0 / (squared / std::max<int64_t>(cells, 1)));
+  }
+};
+
+// Every file under a directory, relative path -> bytes.
+std::map<std::string, std::string> Tree(const fs::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file())
+      files[fs::relative(entry.path(), root).string()] = ReadFileToString(entry.path());
+  }
+  return files;
+}
+
+void ExpectSameTree(const fs::path& a, const fs::path& b) {
+  const auto ta = Tree(a), tb = Tree(b);
+  ASSERT_EQ(ta.size(), tb.size());
+  for (const auto& [name, bytes] : ta) {
+    auto it = tb.find(name);
+    ASSERT_NE(it, tb.end()) << name;
+    EXPECT_TRUE(it->second == bytes) << name << " differs";
+  }
+}
+
+TEST_F(PairsSynthTest, StitchedLabelBeatsIpmInTheFarHalf) {
+  PairsOptions options = Options(Clean(), Out("quality"));
+  options.stride = 4;
+  const PairsSummary summary = RunPairs(options);
+  ASSERT_GT(summary.written, 3) << summary.ToString();
+  const SynthGroundTruth gt = LoadSynthGroundTruth(Clean());
+  const Calibration calib = LoadCalibration(kCalib);
+  ErrorSum ipm_far, label_far, ipm_near, label_near;
+  int labels = 0;
+  for (const PairRecord& r : ReadManifest(options.out)) {
+    if (r.status != "ok" || r.frames_considered < 12) continue;  // labels with a future
+    ++labels;
+    const cv::Mat truth = Grey(Read(options.out, r, "gt"));
+    const cv::Mat label = Grey(Read(options.out, r, "B"));
+    const cv::Mat ipm = Grey(Read(options.out, r, "ipm"));
+    const cv::Mat mask = Read(options.out, r, "mask", cv::IMREAD_GRAYSCALE);
+    const cv::Mat ipm_bgr = Read(options.out, r, "ipm");
+    for (int row = 0; row < truth.rows; ++row)
+      for (int col = 0; col < truth.cols; ++col) {
+        const cv::Vec3b v = ipm_bgr.at<cv::Vec3b>(row, col);
+        if (mask.at<uint8_t>(row, col) == 0 || (v[0] == 0 && v[1] == 0 && v[2] == 0)) continue;
+        const double t = truth.at<double>(row, col);
+        const double el = label.at<double>(row, col) - t, ei = ipm.at<double>(row, col) - t;
+        ErrorSum& l = row < truth.rows / 2 ? label_far : label_near;
+        ErrorSum& i = row < truth.rows / 2 ? ipm_far : ipm_near;
+        l.squared += el * el;
+        ++l.cells;
+        i.squared += ei * ei;
+        ++i.cells;
+      }
+  }
+  ASSERT_GE(labels, 3);
+  std::printf(
+      "far half: label %.2f dB, IPM %.2f dB (gain %.2f dB); near half: label %.2f dB, IPM %.2f "
+      "dB\n",
+      label_far.Psnr(), ipm_far.Psnr(), label_far.Psnr() - ipm_far.Psnr(), label_near.Psnr(),
+      ipm_near.Psnr());
+  EXPECT_GT(label_far.Psnr() - ipm_far.Psnr(), 3.0);
+  EXPECT_GT(label_near.Psnr(), ipm_near.Psnr() - 0.5);
+  (void)gt;
+  (void)calib;
+}
+
+// Moving-object pixels in the labels: cells whose chosen sample (provenance)
+// falls on a ground-truth object pixel of that frame.
+int64_t MovingObjectCells(const fs::path& traversal, const fs::path& dataset) {
+  const SynthGroundTruth gt = LoadSynthGroundTruth(traversal);
+  const Calibration calib = LoadCalibration(kCalib);
+  const Traversal t = OpenTraversal(traversal);
+  const CameraStream& stream = t.RequireCamera(calib.camera_dir);
+  BevMapper mapper(LoadCameraModel(calib, traversal, ""), calib.VehicleFromCamera(),
+                   calib.road_plane, calib.grid, BuildEgoMask(calib));
+  std::map<size_t, cv::Mat> masks;
+  int64_t count = 0;
+  for (const PairRecord& r : ReadManifest(dataset)) {
+    if (r.status != "ok") continue;
+    const cv::Mat provenance = Read(dataset, r, "provenance", cv::IMREAD_UNCHANGED);
+    EXPECT_EQ(provenance.type(), CV_16UC1);
+    std::map<int, BevSamplingMap> maps;
+    for (int row = 0; row < provenance.rows; ++row)
+      for (int col = 0; col < provenance.cols; ++col) {
+        const int offset = provenance.at<uint16_t>(row, col);
+        if (offset == 0xFFFF) continue;
+        const size_t j = static_cast<size_t>(r.frame_index + offset);
+        if (!maps.count(offset)) {
+          const auto j_from_i = t.vo->trajectory.Relative(stream.timestamps[j], r.timestamp);
+          maps[offset] = mapper.MapPair(*j_from_i);
+        }
+        if (!masks.count(j)) masks[j] = LoadGroundTruthObjectMask(gt, j);
+        const BevSamplingMap& map = maps[offset];
+        const int u = static_cast<int>(std::lround(map.raw_x.at<float>(row, col)));
+        const int v = static_cast<int>(std::lround(map.raw_y.at<float>(row, col)));
+        const cv::Mat& mask = masks[j];
+        if (u >= 0 && v >= 0 && u < mask.cols && v < mask.rows && mask.at<uint8_t>(v, u)) ++count;
+      }
+  }
+  return count;
+}
+
+TEST_F(PairsSynthTest, RobustLeavesFarFewerMovingObjectPixelsThanLatest) {
+  PairsOptions latest = Options(Dynamic(), Out("dyn_latest"));
+  latest.stride = 3;
+  PairsOptions robust = latest;
+  robust.out = Out("dyn_robust");
+  robust.stitch.policy = FusionPolicy::kRobust;
+  RunPairs(latest);
+  RunPairs(robust);
+  const int64_t in_latest = MovingObjectCells(Dynamic(), latest.out);
+  const int64_t in_robust = MovingObjectCells(Dynamic(), robust.out);
+  std::printf("moving-object cells in labels: latest %lld, robust %lld\n",
+              static_cast<long long>(in_latest), static_cast<long long>(in_robust));
+  ASSERT_GT(in_latest, 200) << "the clip should show moving objects";
+  EXPECT_LT(in_robust, in_latest / 3);
+}
+
+// Brightness seams: across neighbouring cells of different provenance, the
+// jump of log(label / truth) (exposure is a gain, so within one frame the
+// ratio is constant).
+double SeamStrength(const fs::path& dataset) {
+  double sum = 0;
+  int64_t n = 0;
+  for (const PairRecord& r : ReadManifest(dataset)) {
+    if (r.status != "ok") continue;
+    const cv::Mat truth = Grey(Read(dataset, r, "gt"));
+    const cv::Mat label = Grey(Read(dataset, r, "B"));
+    const cv::Mat provenance = Read(dataset, r, "provenance", cv::IMREAD_UNCHANGED);
+    auto ratio = [&](int row, int col) {
+      return std::log(std::max(label.at<double>(row, col), 1.0) /
+                      std::max(truth.at<double>(row, col), 1.0));
+    };
+    for (int row = 0; row + 1 < label.rows; ++row)
+      for (int col = 0; col < label.cols; ++col) {
+        const int a = provenance.at<uint16_t>(row, col), b = provenance.at<uint16_t>(row + 1, col);
+        if (a == 0xFFFF || b == 0xFFFF || a == b) continue;
+        if (truth.at<double>(row, col) < 20 || truth.at<double>(row + 1, col) < 20) continue;
+        sum += std::abs(ratio(row, col) - ratio(row + 1, col));
+        ++n;
+      }
+  }
+  EXPECT_GT(n, 100);
+  return sum / std::max<int64_t>(n, 1);
+}
+
+TEST_F(PairsSynthTest, ExposureCompensationReducesSeams) {
+  PairsOptions on = Options(Exposure(), Out("exp_on"));
+  on.stride = 3;
+  PairsOptions off = on;
+  off.out = Out("exp_off");
+  off.stitch.exposure_compensation = false;
+  RunPairs(on);
+  RunPairs(off);
+  const double seam_on = SeamStrength(on.out), seam_off = SeamStrength(off.out);
+  std::printf("seam strength |d log(label/gt)|: compensated %.4f, uncompensated %.4f\n", seam_on,
+              seam_off);
+  EXPECT_LT(seam_on, 0.7 * seam_off);
+}
+
+TEST_F(PairsSynthTest, LayoutManifestAndDatasetYaml) {
+  PairsOptions options = Options(Clean(), Out("layout"));
+  options.stride = 5;
+  const PairsSummary summary = RunPairs(options);
+  const auto records = ReadManifest(options.out);
+  ASSERT_EQ(static_cast<int64_t>(records.size()), summary.items);
+  int ok = 0;
+  for (const auto& r : records) {
+    if (r.status != "ok") continue;
+    ++ok;
+    for (const char* folder : {"A", "B", "ipm", "mask", "provenance", "gt", "gtmark"})
+      EXPECT_TRUE(fs::exists(options.out / (r.split + "_" + folder) / (r.id + ".png"))) << folder;
+    EXPECT_TRUE(r.has_position);
+    EXPECT_NEAR(r.latitude, 51.752, 0.01);
+    const cv::Mat a = Read(options.out, r, "A");
+    EXPECT_EQ(a.cols % 16, 0);
+    EXPECT_EQ(a.rows % 16, 0);
+    EXPECT_EQ(a.cols, 160);  // half of 320, a multiple of 16
+    EXPECT_EQ(a.rows, 112);  // half of 240 rounded down to a multiple of 16
+  }
+  EXPECT_EQ(ok, summary.written);
+  const std::string yaml = ReadFileToString(options.out / "dataset.yaml");
+  EXPECT_NE(yaml.find("bev_from_front:"), std::string::npos);
+  EXPECT_NE(yaml.find("front_image:"), std::string::npos);
+  const std::string geojson = ReadFileToString(options.out / "labels.geojson");
+  EXPECT_NE(geojson.find("\"Point\""), std::string::npos);
+  // The splits are disjoint in tiles.
+  std::map<std::string, std::string> split_of_tile;
+  for (const auto& r : records) {
+    auto [it, inserted] = split_of_tile.emplace(r.tile, r.split);
+    EXPECT_EQ(it->second, r.split) << r.tile;
+  }
+}
+
+TEST_F(PairsSynthTest, ThreadsOneAndTwoGiveIdenticalBytes) {
+  PairsOptions options = Options(Dynamic(), Out("threads1"));
+  options.stride = 4;
+  options.stitch.policy = FusionPolicy::kRobust;
+  SetThreadCount(1);
+  RunPairs(options);
+  options.out = Out("threads2");
+  SetThreadCount(2);
+  RunPairs(options);
+  SetThreadCount(0);
+  ExpectSameTree(Out("threads1"), Out("threads2"));
+}
+
+TEST_F(PairsSynthTest, ResumeAfterKillGivesIdenticalBytesAndRegeneratesChangedItems) {
+  const std::string exe = testing::BipmExecutable();
+  const std::string base = Concat(exe, " --threads 2 pairs ", Clean().string(), " --calib ",
+                                  kCalib.string(), " --no-progress --min-coverage 0.05 --stride 2");
+  std::string log;
+  ASSERT_EQ(testing::RunCommand(base + " --out " + Out("uninterrupted").string(), &log), 0) << log;
+
+  // Kill -9 after a few items are committed, then run the same command again.
+  const fs::path killed = Out("killed");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    const std::string command = base + " --out " + killed.string() + " >/dev/null 2>&1";
+    execl("/bin/sh", "sh", "-c", ("exec " + command).c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  auto items = [&] {
+    int n = 0;
+    std::error_code ec;
+    for (auto it = fs::directory_iterator(killed / ".items", ec); !ec && it != fs::end(it);
+         it.increment(ec))
+      ++n;
+    return n;
+  };
+  while (items() < 3 && std::chrono::steady_clock::now() < deadline)
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  kill(pid, SIGKILL);
+  int status = 0;
+  waitpid(pid, &status, 0);
+  ASSERT_TRUE(WIFSIGNALED(status)) << "the run finished before it could be killed";
+  EXPECT_FALSE(fs::exists(killed / "manifest.csv"));
+  ASSERT_EQ(testing::RunCommand(base + " --out " + killed.string(), &log), 0) << log;
+  EXPECT_NE(log.find("kept"), std::string::npos);
+  ExpectSameTree(Out("uninterrupted"), killed);
+
+  // Nothing to do the second time.
+  ASSERT_EQ(testing::RunCommand(base + " --out " + killed.string() + " --dry-run", &log), 0) << log;
+  EXPECT_NE(log.find("dry run: 0 of"), std::string::npos) << log;
+
+  // A changed calibration: every item is listed for regeneration, then rebuilt.
+  Calibration calib = LoadCalibration(kCalib);
+  calib.road_plane.pitch += 0.002;
+  calib.model.models_dir = (Clean() / "models").string();
+  const fs::path changed = Out("changed.yaml");
+  SaveCalibration(changed, calib, "test");
+  const std::string changed_cmd =
+      Concat(exe, " pairs ", Clean().string(), " --calib ", changed.string(),
+             " --no-progress --min-coverage 0.05 --stride 2 --out ", killed.string());
+  ASSERT_EQ(testing::RunCommand(changed_cmd + " --dry-run", &log), 0) << log;
+  EXPECT_NE(log.find("regenerate "), std::string::npos) << log;
+  EXPECT_NE(log.find("(inputs changed)"), std::string::npos) << log;
+  EXPECT_EQ(log.find("dry run: 0 of"), std::string::npos) << log;
+  ASSERT_EQ(testing::RunCommand(changed_cmd, &log), 0) << log;
+  EXPECT_NE(log.find("regenerated"), std::string::npos) << log;
+  EXPECT_NE(ReadFileToString(killed / "manifest.csv"),
+            ReadFileToString(Out("uninterrupted") / "manifest.csv"));
+}
+
+TEST_F(PairsSynthTest, UnreadableFrameIsReportedAndLabelsBuiltWithoutIt) {
+  // A copy of the clean traversal with one truncated image.
+  const fs::path broken = Out("broken");
+  fs::copy(Clean(), broken, fs::copy_options::recursive);
+  const Traversal t = OpenTraversal(broken);
+  const CameraStream& stream = t.RequireCamera("stereo/centre");
+  const fs::path victim = t.ImagePath(stream, stream.timestamps[3]);
+  const std::string bytes = ReadFileToString(victim);
+  WriteFileAtomic(victim, bytes.substr(0, bytes.size() / 3));
+  PairsOptions options = Options(broken, Out("broken_ds"));
+  options.stride = 1;
+  options.max_frames = 8;
+  const PairsSummary summary = RunPairs(options);
+  EXPECT_EQ(summary.frames_failed, 1);
+  EXPECT_EQ(summary.skipped_by_reason.count("label frame unreadable"), 1u) << summary.ToString();
+  int with_missing = 0;
+  for (const auto& r : ReadManifest(options.out))
+    with_missing += r.frames_missing > 0 && r.status == "ok";
+  EXPECT_GE(with_missing, 1);
+}
+
+}  // namespace
+}  // namespace bipm
