@@ -22,6 +22,13 @@ if(BIPM_TSAN)
   add_compile_options(-fsanitize=thread -fno-omit-frame-pointer)
   add_link_options(-fsanitize=thread)
 endif()
+if(BIPM_FUZZ)
+  # Coverage for libFuzzer plus ASan/UBSan in every library; the fuzz targets
+  # (tests/fuzz) link libFuzzer's main themselves.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-omit-frame-pointer
+                      -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs calib3d dnn)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
@@ -41,4 +48,7 @@ if(BIPM_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+if(BIPM_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()

@@ -20,6 +20,18 @@ namespace {
 std::mutex g_hook_mutex;
 std::function<bool(const fs::path&)> g_write_fault_hook;
 std::atomic<uint64_t> g_temp_counter{0};
+
+// Fault injection for whole-command tests (tests/reliability):
+// BIPM_FAIL_WRITES_AFTER=N lets the first N WriteFileAtomic calls of the
+// process succeed and fails every later one as if the disk were full.
+bool EnvWriteFault() {
+  static const long long limit = [] {
+    const char* value = std::getenv("BIPM_FAIL_WRITES_AFTER");
+    return value != nullptr ? std::atoll(value) : -1LL;
+  }();
+  static std::atomic<long long> writes{0};
+  return limit >= 0 && writes.fetch_add(1) >= limit;
+}
 }  // namespace
 
 std::string ReadFileToString(const fs::path& path) {
@@ -69,6 +81,7 @@ void WriteFileAtomic(const fs::path& path, const void* data, size_t size) {
     std::lock_guard<std::mutex> lock(g_hook_mutex);
     if (g_write_fault_hook && !g_write_fault_hook(path)) fault = true;
   }
+  if (EnvWriteFault()) fault = true;
   if (fault || ::fsync(fd) != 0) {
     const int saved = fault ? ENOSPC : errno;
     ::close(fd);

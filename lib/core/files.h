@@ -32,5 +32,7 @@ bool ParseInt64(const std::string& field, int64_t* value);
 // For tests and fault injection: when set, WriteFileAtomic calls it before the
 // rename and fails if it returns false (simulates a full disk).
 void SetWriteFaultHook(std::function<bool(const fs::path&)> hook);
+// The environment variable BIPM_FAIL_WRITES_AFTER=N does the same for whole
+// commands: the first N writes of the process succeed, every later one fails.
 
 }  // namespace bipm
