@@ -1,4 +1,4 @@
 bipm_add_library(NAME bev
-  SOURCES calibration.cc homography.cc sampling_map.cc sampler.cc stitch.cc
-  DEPS bipm::camera bipm::geometry bipm::core TBB::tbb yaml-cpp opencv_core opencv_imgproc
+  SOURCES calibration.cc homography.cc sampling_map.cc sampler.cc stitch.cc ipm.cc
+  DEPS bipm::robotcar bipm::camera bipm::geometry bipm::core TBB::tbb yaml-cpp opencv_core opencv_imgproc
        opencv_imgcodecs)

@@ -1,3 +1,12 @@
 bipm_add_test(NAME bev
-  SOURCES homography_test.cc sampling_map_test.cc sampler_test.cc
+  SOURCES homography_test.cc sampling_map_test.cc sampler_test.cc calibration_test.cc
   DEPS bipm::bev bipm_testing)
+# End to end on a synthetic traversal (needs bipm synth and the bipm executable).
+if(TARGET bipm_synth)
+  bipm_add_test(NAME bev_ipm
+    SOURCES ipm_synth_test.cc
+    DEPS bipm::bev bipm::synth bipm::robotcar bipm_testing)
+  add_dependencies(test_bev_ipm bipm)
+endif()
+# Label stitching (pairs helper).
+bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc DEPS bipm::bev bipm_testing)

@@ -1,0 +1,258 @@
+#include "bev/ipm.h"
+
+#include <tbb/parallel_for.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <iomanip>
+#include <mutex>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <sstream>
+
+#include "bev/homography.h"
+#include "bev/sampler.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/log.h"
+#include "core/parallel.h"
+#include "core/progress.h"
+#include "robotcar/image.h"
+#include "robotcar/traversal.h"
+
+namespace bipm {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+std::string HomographyRow(const Eigen::Matrix3d& h) {
+  std::ostringstream out;
+  out << std::setprecision(17);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) out << (i || j ? "," : "") << h(i, j);
+  return out.str();
+}
+
+void WritePng(const fs::path& path, const cv::Mat& image) {
+  std::vector<uint8_t> bytes;
+  // Fast compression: IPM images are many and large; size matters less.
+  if (!cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1})) {
+    throw Error(Concat("cannot encode ", path.string()));
+  }
+  WriteFileAtomic(path, bytes.data(), bytes.size());
+}
+
+BayerPattern PatternOf(const Calibration& calib, const std::string& camera_dir) {
+  return calib.bayer.empty() ? DefaultBayerPattern(camera_dir) : ParseBayerPattern(calib.bayer);
+}
+
+}  // namespace
+
+void IpmOptions::Validate() const {
+  BIPM_CHECK(!traversal.empty() || print_only, "ipm: the traversal directory is required");
+  BIPM_CHECK(!calibration.empty(), "ipm: --calib FILE is required");
+  BIPM_CHECK(!out.empty() || print_only || bench, "ipm: --out DIR is required");
+  BIPM_CHECK(every >= 1, "ipm: --every must be >= 1, got ", every);
+  BIPM_CHECK(start >= 0 && end >= 0, "ipm: --start/--end must be timestamps >= 0");
+  BIPM_CHECK(end == 0 || end >= start, "ipm: --end (", end, ") is before --start (", start, ")");
+  sampling.Validate();
+}
+
+std::string IpmOptions::ToYaml() const {
+  std::ostringstream out;
+  out << "options:\n"
+      << "  traversal: \"" << traversal.string() << "\"\n"
+      << "  calibration: \"" << calibration.string() << "\"\n"
+      << "  overrides: [";
+  for (size_t i = 0; i < overrides.size(); ++i)
+    out << (i ? ", " : "") << "\"" << overrides[i] << "\"";
+  out << "]\n"
+      << "  models_dir: \"" << models_dir.string() << "\"\n"
+      << "  camera: \"" << camera << "\"\n"
+      << "  every: " << every << "\n"
+      << "  start: " << start << "\n"
+      << "  end: " << end << "\n"
+      << "  anti_alias: " << (sampling.anti_alias ? "true" : "false") << "\n"
+      << "  max_anisotropy: " << sampling.max_anisotropy << "\n"
+      << "  max_levels: " << sampling.max_levels << "\n"
+      << "  mip_bias: " << sampling.mip_bias << "\n"
+      << "  min_depth: " << sampling.min_depth << "\n"
+      << "  lens_margin: " << sampling.lens_margin << "\n";
+  return out.str();
+}
+
+std::string DescribeHomography(const Eigen::Matrix3d& h, const BevGrid& grid) {
+  std::ostringstream out;
+  out << std::setprecision(12);
+  out << "# image_from_bev: BEV pixel (u = col, v = row, 1) -> UNDISTORTED image pixel\n"
+      << "# (OpenCV convention, 3x3 row-major; third coordinate = depth in metres).\n"
+      << "# BEV grid " << grid.rows() << " rows x " << grid.cols() << " cols, x " << grid.x_min
+      << ".." << grid.x_max << " m, y " << grid.y_min << ".." << grid.y_max << " m, "
+      << grid.resolution << " m/px.\n"
+      << "# IPM of an undistorted image: cv::warpPerspective(undistorted, bev, H, cv::Size("
+      << grid.cols() << ", " << grid.rows() << "), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP)\n";
+  for (int i = 0; i < 3; ++i) {
+    out << h(i, 0) << " " << h(i, 1) << " " << h(i, 2) << "\n";
+  }
+  return out.str();
+}
+
+IpmSummary RunIpm(const IpmOptions& options) {
+  const Clock::time_point run_start = Clock::now();
+  options.Validate();
+  Calibration calib = LoadCalibration(options.calibration);
+  for (const std::string& item : options.overrides) ApplyOverride(&calib, item);
+  if (!options.camera.empty()) calib.camera_dir = options.camera;
+
+  IpmSummary summary;
+  summary.grid = calib.grid;
+  summary.bev_rows = calib.grid.rows();
+  summary.bev_cols = calib.grid.cols();
+  std::shared_ptr<CameraModel> camera =
+      LoadCameraModel(calib, options.traversal, options.models_dir);
+  summary.image_from_bev =
+      ImageFromBev(*camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid);
+  if (options.print_only) {
+    summary.seconds = SecondsSince(run_start);
+    return summary;
+  }
+
+  const Traversal traversal = OpenTraversal(options.traversal);
+  const CameraStream& stream = traversal.RequireCamera(calib.camera_dir);
+  std::vector<int64_t> frames;
+  int index = 0;
+  for (const int64_t ts : stream.timestamps) {
+    if (ts < options.start || (options.end != 0 && ts > options.end)) continue;
+    if (index++ % options.every == 0) frames.push_back(ts);
+  }
+  summary.frames_selected = static_cast<int>(frames.size());
+  BIPM_CHECK(!frames.empty(), "ipm: no frames of ", calib.camera_dir, " in ",
+             options.traversal.string(), " between --start ", options.start, " and --end ",
+             options.end);
+
+  const Clock::time_point map_start = Clock::now();
+  const BevMapper mapper(camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid,
+                         BuildEgoMask(calib), options.sampling);
+  const BevSamplingMap map = mapper.Map();
+  summary.map_seconds = SecondsSince(map_start);
+  summary.valid_cells = map.valid_count;
+  const BayerPattern pattern = PatternOf(calib, calib.camera_dir);
+  const int levels = options.sampling.anti_alias ? map.levels_needed : 1;
+
+  if (options.bench) {
+    // Sequential, one thread per stage, so the figures are per-frame costs.
+    BevMapOptions point_options = options.sampling;
+    point_options.anti_alias = false;
+    const BevMapper point_mapper(camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid,
+                                 BuildEgoMask(calib), point_options);
+    const BevSamplingMap point_map = point_mapper.Map();
+    cv::Matx33d hm;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) hm(i, j) = summary.image_from_bev(i, j);
+    double decode = 0, ipm = 0, point = 0, two_step = 0;
+    int timed = 0;
+    const int threads_before = GetThreadCount();
+    SetThreadCount(1);
+    for (const int64_t ts : frames) {
+      cv::Mat raw;
+      Clock::time_point t0 = Clock::now();
+      try {
+        raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern, calib.image_width,
+                             calib.image_height);
+      } catch (const Error& e) {
+        summary.failures.push_back(e.what());
+        continue;
+      }
+      decode += SecondsSince(t0);
+      cv::Mat bev;
+      t0 = Clock::now();
+      SampleBev(RawPyramid(raw, levels), map, &bev);
+      ipm += SecondsSince(t0);
+      t0 = Clock::now();
+      SampleBev(RawPyramid(raw, 1), point_map, &bev);
+      point += SecondsSince(t0);
+      t0 = Clock::now();
+      cv::warpPerspective(camera->Undistort(raw), bev, hm, cv::Size(map.cols, map.rows),
+                          cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
+      two_step += SecondsSince(t0);
+      ++timed;
+    }
+    SetThreadCount(threads_before);
+    if (timed > 0) {
+      summary.decode_ms = 1e3 * decode / timed;
+      summary.ipm_ms = 1e3 * ipm / timed;
+      summary.point_ipm_ms = 1e3 * point / timed;
+      summary.undistort_warp_ms = 1e3 * two_step / timed;
+    }
+    summary.frames_written = 0;
+    summary.seconds = SecondsSince(run_start);
+    return summary;
+  }
+
+  CreateDirectories(options.out / "ipm");
+  CreateDirectories(options.out / "mask");
+  {
+    cv::Mat density16;
+    map.density.convertTo(density16, CV_16U, 256.0);
+    WritePng(options.out / "density.png", density16);
+  }
+  std::vector<uint8_t> written(frames.size(), 0);
+  std::vector<std::string> errors(frames.size());
+  std::unique_ptr<ProgressBar> progress;
+  if (options.progress)
+    progress = std::make_unique<ProgressBar>("ipm", static_cast<int64_t>(frames.size()));
+  tbb::parallel_for(size_t{0}, frames.size(), [&](size_t i) {
+    const int64_t ts = frames[i];
+    try {
+      const cv::Mat raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern,
+                                         calib.image_width, calib.image_height);
+      cv::Mat bev;
+      SampleBev(RawPyramid(raw, levels), map, &bev);
+      WritePng(options.out / "ipm" / Concat(ts, ".png"), bev);
+      WritePng(options.out / "mask" / Concat(ts, ".png"), map.valid);
+      written[i] = 1;
+    } catch (const Error& e) {
+      errors[i] = Concat("frame ", ts, ": ", e.what());
+    } catch (const cv::Exception& e) {
+      errors[i] = Concat("frame ", ts, ": ", e.what());
+    }
+    if (progress) progress->Advance();
+  });
+  if (progress) progress->Finish();
+
+  std::string csv = "timestamp,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
+  const std::string row = HomographyRow(summary.image_from_bev);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    if (written[i]) {
+      csv += Concat(frames[i], ",", row, "\n");
+      ++summary.frames_written;
+    } else {
+      LogWarning("ipm: skipped ", errors[i]);
+      summary.failures.push_back(errors[i]);
+    }
+  }
+  WriteFileAtomic(options.out / "homographies.csv", csv);
+
+  std::ostringstream yaml;
+  yaml << "# bipm ipm: homography IPM of " << options.traversal.string() << "\n"
+       << "# homographies.csv: image_from_bev, 3x3 row-major (OpenCV convention), BEV pixel\n"
+       << "# (u = col, v = row, 1) -> UNDISTORTED image pixel; density.png = density * 256.\n"
+       << options.ToYaml() << "bev_rows: " << summary.bev_rows << "\nbev_cols: " << summary.bev_cols
+       << "\nvalid_cells: " << summary.valid_cells
+       << "\nframes_selected: " << summary.frames_selected
+       << "\nframes_written: " << summary.frames_written << "\ncamera_model: \""
+       << camera->Describe() << "\"\nimage_from_bev: [" << row << "]\ncalibration:\n";
+  std::istringstream calib_lines(CalibrationToYaml(calib));
+  std::string line;
+  while (std::getline(calib_lines, line)) yaml << "  " << line << "\n";
+  WriteFileAtomic(options.out / "ipm.yaml", yaml.str());
+  summary.seconds = SecondsSince(run_start);
+  return summary;
+}
+
+}  // namespace bipm
