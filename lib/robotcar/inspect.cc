@@ -229,7 +229,10 @@ TraversalReport InspectTraversal(const InspectOptions& options) {
   }
   report.vo =
       SourceReport("VO", traversal.root / "vo" / "vo.csv", vo_times, traversal.vo.has_value());
-  if (traversal.vo) report.vo.chain_breaks = traversal.vo->break_rows.size();
+  if (traversal.vo) {
+    report.vo.chain_breaks = traversal.vo->break_rows.size();
+    report.vo.rows = traversal.vo->rows.size();  // CSV rows; the trajectory has one pose more
+  }
   report.ins =
       SourceReport("INS", traversal.root / "gps" / "ins.csv", ins_times, traversal.ins.has_value());
   if (traversal.ins) {

@@ -130,7 +130,7 @@ TEST(Inspect, CleanTraversalSummary) {
   EXPECT_DOUBLE_EQ(camera.vo_coverage, 1.0);
   EXPECT_DOUBLE_EQ(camera.ins_coverage, 1.0);
   EXPECT_DOUBLE_EQ(camera.gps_coverage, 1.0);
-  EXPECT_EQ(report.vo.rows, 16u);  // 15 rows + the identity at the first destination
+  EXPECT_EQ(report.vo.rows, 15u);
   EXPECT_EQ(report.vo.chain_breaks, 0u);
   EXPECT_TRUE(report.ins.loaded);
   EXPECT_NEAR(report.ins.rate_hz, 50.0, 1e-6);
