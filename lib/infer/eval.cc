@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/log.h"
+#include "core/parallel.h"
 #include "core/progress.h"
 #include "infer/generator.h"
 
@@ -304,6 +305,8 @@ void EvalOptions::Validate() const {
 
 EvalSummary RunEval(const EvalOptions& options) {
   options.Validate();
+  // OpenCV DNN has its own thread pool; hold it to the same --threads limit.
+  cv::setNumThreads(GetThreadCount());
   const GeneratorDatasetSpec spec = ReadGeneratorDatasetSpec(options.dataset / "dataset.yaml");
   BevGenerator generator = BevGenerator::Load(options.model);
   generator.ValidateAgainst(spec);

@@ -143,12 +143,24 @@ TEST(Eval, TrainedGeneratorThroughBipmEval) {
       << log;
   EXPECT_EQ(ReadFileToString(out1 / "metrics.csv"), ReadFileToString(out / "metrics.csv"));
   EXPECT_EQ(ReadFileToString(out1 / "bands.csv"), ReadFileToString(out / "bands.csv"));
+}
 
-  // Headless Chromium renders the report without broken images.
+TEST(Eval, ReportRendersInHeadlessChromium) {
   std::string which;
   if (testing::RunCommand("command -v chromium || command -v chromium-browser", &which) != 0) {
-    GTEST_SKIP() << "chromium not installed: browser check of report.html skipped";
+    GTEST_SKIP() << "chromium not installed (apt package chromium): browser check of "
+                    "report.html skipped";
   }
+  BIPM_REQUIRE_TORCH_FIXTURES(dir);
+  testing::TempDir tmp;
+  const fs::path out = tmp.path() / "eval";
+  std::string log;
+  ASSERT_EQ(testing::RunCommand(testing::BipmExecutable() + " eval --model " +
+                                    (dir / "trained.onnx").string() + " --dataset " +
+                                    (dir / "dataset").string() + " --out " + out.string(),
+                                &log),
+            0)
+      << log;
   const std::string browser = Trim(which.substr(0, which.find('\n')));
   const fs::path shot = tmp.path() / "report.png";
   std::string dom;
@@ -158,12 +170,45 @@ TEST(Eval, TrainedGeneratorThroughBipmEval) {
                                 &log),
             0)
       << log;
+  ASSERT_TRUE(fs::exists(shot));
   EXPECT_GT(fs::file_size(shot), 1000u);
+  const cv::Mat png = cv::imread(shot.string());
+  EXPECT_FALSE(png.empty());
   ASSERT_EQ(testing::RunCommand(browser + flags + "--virtual-time-budget=3000 --dump-dom file://" +
                                     (out / "report.html").string() + " 2>/dev/null",
                                 &dom),
             0);
+  EXPECT_NE(dom.find("data-images=\"3\""), std::string::npos) << dom.substr(0, 400);
   EXPECT_NE(dom.find("data-broken-images=\"0\""), std::string::npos) << dom.substr(0, 400);
+}
+
+TEST(Eval, BrokenPairIsSkippedAndMaxPairsHonoured) {
+  BIPM_REQUIRE_TORCH_FIXTURES(dir);
+  testing::TempDir tmp;
+  const fs::path dataset = tmp.path() / "dataset";
+  fs::copy(dir / "dataset", dataset, fs::copy_options::recursive);
+  WriteFileAtomic(dataset / "test_B" / "000001.png", std::string("not a png"));
+  EvalOptions o;
+  o.model = dir / "trained.onnx";
+  o.dataset = dataset;
+  o.out = tmp.path() / "out";
+  const EvalSummary s = RunEval(o);
+  EXPECT_EQ(s.pairs, 2);
+  EXPECT_TRUE(s.has_gt);
+  EXPECT_GT(s.images_per_second, 0);
+  EXPECT_FALSE(fs::exists(o.out / "pairs" / "000001.png"));
+  EXPECT_TRUE(fs::exists(o.out / "pairs" / "000002.png"));
+  EXPECT_NE(ReadFileToString(o.out / "summary.json").find("\"skipped\": 1"), std::string::npos);
+  ASSERT_EQ(s.per_band.at("generated.sharpness").size(), 4u);
+  EXPECT_NEAR(s.band_near_m.front(), 3.0, 1e-9);
+  EXPECT_GT(s.aggregate.at("label_vs_gt.psnr"), s.aggregate.at("generated_vs_gt.psnr"));
+
+  o.max_pairs = 1;
+  o.bands = 2;
+  o.out = tmp.path() / "out1";
+  const EvalSummary one = RunEval(o);
+  EXPECT_EQ(one.pairs, 1);
+  EXPECT_EQ(one.per_band.at("ipm.marking_recall").size(), 2u);
 }
 
 TEST(Eval, OptionsAndMismatchedDatasetsAreRefused) {
