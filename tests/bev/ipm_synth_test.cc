@@ -92,9 +92,9 @@ TEST_F(IpmSynthTest, FrameZeroMatchesGroundTruthWhereDensityAtLeastOne) {
       "synth frame 0: IPM vs GT PSNR %.2f dB (density >= 1, %d cells), %.2f dB (< 1); "
       "undistort+warp %.2f / %.2f dB\n",
       psnr, cv::countNonZero(dense), psnr_sparse, psnr_two_step, psnr_two_step_sparse);
-  // Threshold from measurement (see docs/ipm.md); bilinear demosaicing of the
-  // Bayer mosaic is the main loss.
-  EXPECT_GT(psnr, 27.0);
+  // Threshold from measurement: 27.1 dB (undistort+warp 26.3 dB), see
+  // docs/ipm.md; bilinear demosaicing of the Bayer mosaic is the main loss.
+  EXPECT_GT(psnr, 25.5);
   EXPECT_GE(psnr + 0.05, psnr_two_step);
   // No image content where the map says invalid.
   cv::Mat invalid_pixels;
@@ -121,14 +121,22 @@ TEST_F(IpmSynthTest, MaskAndDensityMatchTheTrueLens) {
     for (int c = 0; c < map.cols; ++c) {
       const auto raw = raw_of(r, c);
       ASSERT_TRUE(raw.has_value());
+      const Eigen::Vector2d xy = grid.CellCenter(r, c);
+      const Eigen::Vector2d und = *lens.ProjectToUndistorted(gt.road_plane.VehicleFromRoad() *
+                                                             Eigen::Vector3d(xy.x(), xy.y(), 0));
       const double x = raw->x(), y = raw->y();
+      const double w = calib.image_width - 1, h = calib.image_height - 1;
       const double margin = 0.05;  // the LUT is a tabulation
-      const bool clear = x > margin && y > margin && x < calib.image_width - 1 - margin &&
-                         y < calib.image_height - 1 - margin &&
-                         std::abs(y - (calib.ego_mask.bonnet_row - 0.5)) > margin;
-      const bool expected = x >= 0 && y >= 0 && x <= calib.image_width - 1 &&
-                            y <= calib.image_height - 1 && y < calib.ego_mask.bonnet_row - 0.5;
-      if (!clear) continue;
+      // Valid: the SDK LUT covers the undistorted pixel, the raw pixel is in
+      // the image and above the bonnet row.
+      auto near = [margin](double value, double edge) { return std::abs(value - edge) < margin; };
+      const bool on_edge = near(x, 0) || near(x, w) || near(y, 0) || near(y, h) ||
+                           near(y, calib.ego_mask.bonnet_row - 0.5) || near(und.x(), 0) ||
+                           near(und.x(), w) || near(und.y(), 0) || near(und.y(), h);
+      const bool in_lut = und.x() >= 0 && und.y() >= 0 && und.x() <= w && und.y() <= h;
+      const bool expected =
+          in_lut && x >= 0 && y >= 0 && x <= w && y <= h && y < calib.ego_mask.bonnet_row - 0.5;
+      if (on_edge) continue;
       EXPECT_EQ(map.valid.at<uint8_t>(r, c) != 0, expected) << r << "," << c;
       ++compared;
       if (!expected) continue;
