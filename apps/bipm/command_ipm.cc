@@ -47,39 +47,40 @@ Command RegisterIpm(CLI::App& parent) {
              "bipm ipm /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "
              "--models-dir /data/robotcar-sdk/models --out /tmp/ipm --every 10 --set "
              "road_plane.pitch=-0.05");
-  return {c, [cli] {
-            IpmOptions options;
-            options.traversal = cli->traversal;
-            options.calibration = cli->calib;
-            options.out = cli->out;
-            options.overrides = cli->overrides;
-            options.models_dir = cli->models_dir;
-            options.camera = cli->camera;
-            options.every = cli->every;
-            options.start = cli->start;
-            options.end = cli->end;
-            options.sampling.anti_alias = !cli->no_anti_alias;
-            options.bench = cli->bench;
-            options.progress = !cli->no_progress;
-            options.print_only = cli->print_homography && cli->out.empty() && !cli->bench;
-            const IpmSummary summary = RunIpm(options);
-            if (cli->print_homography) {
-              std::cout << DescribeHomography(summary.image_from_bev, summary.grid);
-            }
-            if (options.bench) {
-              std::printf(
-                  "bench: %d frames, %dx%d BEV, map %.1f ms; per frame (1 thread): decode+demosaic "
-                  "%.2f ms, anti-aliased IPM %.2f ms, point IPM %.2f ms, undistort+warp %.2f ms\n",
-                  summary.frames_selected - static_cast<int>(summary.failures.size()),
-                  summary.bev_rows, summary.bev_cols, 1e3 * summary.map_seconds, summary.decode_ms,
-                  summary.ipm_ms, summary.point_ipm_ms, summary.undistort_warp_ms);
-            } else if (!options.print_only) {
-              std::printf(
-                  "ipm: %d of %d frames written to %s (%zu skipped) in %.2f s, %.1f frames/s\n",
-                  summary.frames_written, summary.frames_selected, cli->out.c_str(),
-                  summary.failures.size(), summary.seconds, summary.FramesPerSecond());
-            }
-          }};
+  return {
+      c, [cli] {
+        IpmOptions options;
+        options.traversal = cli->traversal;
+        options.calibration = cli->calib;
+        options.out = cli->out;
+        options.overrides = cli->overrides;
+        options.models_dir = cli->models_dir;
+        options.camera = cli->camera;
+        options.every = cli->every;
+        options.start = cli->start;
+        options.end = cli->end;
+        options.sampling.anti_alias = !cli->no_anti_alias;
+        options.bench = cli->bench;
+        options.progress = !cli->no_progress;
+        options.print_only = cli->print_homography && cli->out.empty() && !cli->bench;
+        const IpmSummary summary = RunIpm(options);
+        if (cli->print_homography) {
+          std::cout << DescribeHomography(summary.image_from_bev, summary.grid);
+        }
+        if (options.bench) {
+          std::printf(
+              "bench: %d frames, %dx%d BEV, map %.1f ms; per frame (1 thread): decode+demosaic "
+              "%.2f ms, anti-aliased IPM %.2f ms, point IPM %.2f ms, undistort+warp %.2f ms; "
+              "MapPair %.2f ms\n",
+              summary.frames_selected - static_cast<int>(summary.failures.size()), summary.bev_rows,
+              summary.bev_cols, 1e3 * summary.map_seconds, summary.decode_ms, summary.ipm_ms,
+              summary.point_ipm_ms, summary.undistort_warp_ms, summary.map_pair_ms);
+        } else if (!options.print_only) {
+          std::printf("ipm: %d of %d frames written to %s (%zu skipped) in %.2f s, %.1f frames/s\n",
+                      summary.frames_written, summary.frames_selected, cli->out.c_str(),
+                      summary.failures.size(), summary.seconds, summary.FramesPerSecond());
+        }
+      }};
 }
 
 }  // namespace

@@ -158,6 +158,14 @@ IpmSummary RunIpm(const IpmOptions& options) {
     int timed = 0;
     const int threads_before = GetThreadCount();
     SetThreadCount(1);
+    {
+      // A pair map as label stitching asks for it: frame j 3 m ahead, turned.
+      BevSamplingMap pair_map;
+      const Pose j_from_i = PoseFromXyzRpy(-3.0, 0.2, 0.0, 0.0, 0.0, 0.02);
+      const Clock::time_point t0 = Clock::now();
+      for (int k = 0; k < 20; ++k) mapper.MapPair(j_from_i, &pair_map);
+      summary.map_pair_ms = 1e3 * SecondsSince(t0) / 20;
+    }
     for (const int64_t ts : frames) {
       cv::Mat raw;
       Clock::time_point t0 = Clock::now();
