@@ -1,0 +1,137 @@
+// `bipm synth`: render a synthetic RobotCar traversal with exact ground truth;
+// `bipm synth-gt`: render the true BEV (or marking mask) of one of its frames.
+#include <iostream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "command.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "synth/ground_truth.h"
+#include "synth/synth.h"
+
+namespace bipm::app {
+namespace {
+
+struct SynthCli {
+  std::string out;
+  std::string preset = "demo";
+  std::string config;
+  int frames = 0, width = 0, height = 0, objects = -1, supersample = 0, bench = 0;
+  int64_t seed = -1;
+  bool night = false, slope = false, no_bonnet = false, no_markings = false;
+};
+
+Command RegisterSynth(CLI::App& parent) {
+  auto cli = std::make_shared<SynthCli>();
+  CLI::App* c = parent.add_subcommand(
+      "synth",
+      "Render a synthetic RobotCar traversal (Bayer images, VO, INS/GPS, models) + ground truth");
+  c->add_option("--out", cli->out, "Output traversal directory");
+  c->add_option("--preset", cli->preset, "test|demo|night|dynamic (default demo)")
+      ->check(CLI::IsMember({"test", "demo", "night", "dynamic"}));
+  c->add_option("--config", cli->config,
+                "Start from a synth.yaml (e.g. one written earlier) instead of a preset");
+  c->add_option("--frames", cli->frames, "Number of frames (overrides the preset)")
+      ->check(CLI::PositiveNumber);
+  c->add_option("--width", cli->width, "Image width")->check(CLI::PositiveNumber);
+  c->add_option("--height", cli->height, "Image height")->check(CLI::PositiveNumber);
+  c->add_option("--seed", cli->seed, "Random seed")->check(CLI::NonNegativeNumber);
+  c->add_option("--objects", cli->objects, "Number of moving objects")
+      ->check(CLI::NonNegativeNumber);
+  c->add_option("--supersample", cli->supersample, "Rays per pixel along each axis")
+      ->check(CLI::PositiveNumber);
+  c->add_flag("--night", cli->night, "Night: dark scene lit by the headlights");
+  c->add_flag("--slope", cli->slope, "Add a sloped road segment (planar IPM failure case)");
+  c->add_flag("--no-bonnet", cli->no_bonnet, "Hide the ego bonnet");
+  c->add_flag("--no-markings", cli->no_markings, "Bare road without painted markings");
+  c->add_option("--bench", cli->bench,
+                "Only measure: render N frames in memory and print frames/second (nothing written)")
+      ->check(CLI::PositiveNumber);
+  SetExample(
+      c, "bipm synth --out data/synth_demo --preset demo   (or --preset test for a 320x240 clip)");
+  return {c, [cli] {
+            SynthOptions o = cli->config.empty()
+                                 ? SynthPreset(cli->preset)
+                                 : SynthOptionsFromYaml(ReadFileToString(cli->config), cli->config);
+            if (cli->frames) o.drive.frames = cli->frames;
+            if (cli->width) o.camera.width = cli->width;
+            if (cli->height) o.camera.height = cli->height;
+            if (cli->seed >= 0) o.seed = static_cast<uint64_t>(cli->seed);
+            if (cli->objects >= 0) o.objects.count = cli->objects;
+            if (cli->supersample) o.camera.supersample = cli->supersample;
+            if (cli->night) o.lighting.night = true;
+            if (cli->slope) o.road.slope = true;
+            if (cli->no_bonnet) o.bonnet.enabled = false;
+            if (cli->no_markings) o.road.markings = false;
+            o.Validate();
+            if (cli->bench) {
+              const SynthReport r = BenchmarkSynth(o, cli->bench);
+              std::cout << "synth bench: " << r.frames << " frames of " << o.camera.width << "x"
+                        << o.camera.height << " (supersample " << o.camera.supersample << ") in "
+                        << r.render_seconds << " s: " << r.frames_per_second << " frames/s\n";
+              return;
+            }
+            if (cli->out.empty()) throw Error("synth: --out DIR is required (unless --bench)");
+            RunSynth(o, cli->out);
+          }};
+}
+
+struct SynthGtCli {
+  std::string traversal, out;
+  int frame = 0, supersample = 2;
+  std::vector<double> grid;
+  bool mask = false, objects = false;
+};
+
+Command RegisterSynthGt(CLI::App& parent) {
+  auto cli = std::make_shared<SynthGtCli>();
+  CLI::App* c =
+      parent.add_subcommand("synth-gt", "Render the true BEV of a frame of a synthetic traversal");
+  c->add_option("traversal", cli->traversal, "Traversal directory written by `bipm synth`")
+      ->required();
+  c->add_option("--frame", cli->frame, "Frame index (0-based)")->check(CLI::NonNegativeNumber);
+  c->add_option("--out", cli->out, "Output PNG")->required();
+  c->add_option("--grid", cli->grid,
+                "BEV grid: x_min x_max y_min y_max resolution (default 4 29.6 -6.4 6.4 0.05)")
+      ->expected(5);
+  c->add_option("--supersample", cli->supersample, "Samples per cell along each axis")
+      ->check(CLI::Range(1, 16));
+  c->add_flag("--markings", cli->mask,
+              "Write the marking mask (255 = paint) instead of the albedo");
+  c->add_flag("--objects", cli->objects, "Write the moving-object footprint mask instead");
+  SetExample(
+      c, "bipm synth-gt data/synth_demo --frame 100 --out bev_100.png --grid 4 29.6 -6.4 6.4 0.05");
+  return {c, [cli] {
+            BevGrid grid;
+            if (!cli->grid.empty()) {
+              grid.x_min = cli->grid[0];
+              grid.x_max = cli->grid[1];
+              grid.y_min = cli->grid[2];
+              grid.y_max = cli->grid[3];
+              grid.resolution = cli->grid[4];
+            }
+            grid.Validate();
+            const SynthGroundTruth gt = LoadSynthGroundTruth(cli->traversal);
+            BIPM_CHECK(static_cast<size_t>(cli->frame) < gt.timestamps.size(), "synth-gt: frame ",
+                       cli->frame, " out of range (", gt.timestamps.size(), " frames)");
+            cv::Mat image;
+            if (cli->objects) {
+              image = RenderGroundTruthObjectBev(gt, cli->frame, gt.road_plane, grid);
+            } else if (cli->mask) {
+              image = RenderGroundTruthMarkingBev(gt, cli->frame, gt.road_plane, grid,
+                                                  cli->supersample);
+            } else {
+              image = RenderGroundTruthBev(gt, cli->frame, gt.road_plane, grid, cli->supersample);
+            }
+            std::vector<uint8_t> bytes;
+            BIPM_CHECK(cv::imencode(".png", image, bytes), "cannot encode ", cli->out);
+            WriteFileAtomic(cli->out, bytes.data(), bytes.size());
+            std::cout << "synth-gt: wrote " << cli->out << " (" << image.cols << "x" << image.rows
+                      << ")\n";
+          }};
+}
+
+}  // namespace
+BIPM_REGISTER_COMMAND(20, RegisterSynth);
+BIPM_REGISTER_COMMAND(21, RegisterSynthGt);
+}  // namespace bipm::app

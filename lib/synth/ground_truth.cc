@@ -1,0 +1,251 @@
+#include "synth/ground_truth.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <yaml-cpp/yaml.h>
+
+#include <algorithm>
+#include <cmath>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "core/error.h"
+#include "core/files.h"
+
+namespace bipm {
+namespace {
+
+// World (x, y) of the true surface below a road-frame point of the grid.
+Eigen::Vector2d SurfacePoint(const SynthWorld& world, const Pose& world_from_road, double x,
+                             double y) {
+  const Eigen::Vector3d p = world_from_road * Eigen::Vector3d(x, y, 0.0);
+  if (!world.road().has_slope()) return p.head<2>();
+  const Eigen::Vector3d n = world_from_road.linear().col(2);
+  double lambda = 0;
+  for (int it = 0; it < 20; ++it) {
+    const Eigen::Vector3d q = p + lambda * n;
+    const double next = (world.SurfaceZ(q.x(), q.y()) - p.z()) / n.z();
+    if (std::abs(next - lambda) < 1e-9) break;
+    lambda = next;
+  }
+  return (p + lambda * n).head<2>();
+}
+
+void RenderBevLayers(const SynthGroundTruth& gt, size_t frame, const RoadPlane& plane,
+                     const BevGrid& grid, int supersample, cv::Mat* bgr, cv::Mat* paint) {
+  grid.Validate();
+  plane.Validate();
+  BIPM_CHECK(supersample >= 1 && supersample <= 16, "GT BEV: supersample must be in [1, 16]");
+  BIPM_CHECK(frame < gt.world_from_vehicle.size(), "GT BEV: frame ", frame, " out of range (",
+             gt.world_from_vehicle.size(), " frames)");
+  const Pose world_from_road = gt.world_from_vehicle[frame] * plane.VehicleFromRoad();
+  const SynthWorld& world = gt.scene->world();
+  const int rows = grid.rows(), cols = grid.cols(), S = supersample;
+  if (bgr) bgr->create(rows, cols, CV_8UC3);
+  if (paint) paint->create(rows, cols, CV_8UC1);
+  const float footprint = static_cast<float>(grid.resolution);
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows, 4), [&](const tbb::blocked_range<int>& range) {
+    for (int r = range.begin(); r < range.end(); ++r) {
+      for (int c = 0; c < cols; ++c) {
+        // Texture filtered over the cell once; geometry (edges) per sample.
+        const Eigen::Vector2d centre = grid.CellCenter(r, c);
+        const Eigen::Vector2d wc = SurfacePoint(world, world_from_road, centre.x(), centre.y());
+        const Eigen::Vector2f texture = world.Texture(wc.x(), wc.y(), footprint);
+        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+        int painted = 0;
+        for (int j = 0; j < S; ++j) {
+          for (int i = 0; i < S; ++i) {
+            const Eigen::Vector2d xy =
+                grid.CellCenter(r + (j + 0.5) / S - 0.5, c + (i + 0.5) / S - 0.5);
+            const Eigen::Vector2d w = SurfacePoint(world, world_from_road, xy.x(), xy.y());
+            const Eigen::Vector2d sd = world.road().ToCurvilinear(w.x(), w.y());
+            const GroundSample g = SynthWorld::Compose(world.Material(sd.x(), sd.y()), texture);
+            sum += g.albedo_bgr;
+            painted += g.paint;
+          }
+        }
+        if (bgr) {
+          auto& px = bgr->at<cv::Vec3b>(r, c);
+          for (int k = 0; k < 3; ++k) {
+            px[k] =
+                static_cast<uint8_t>(std::clamp(std::lround(255.0f * sum[k] / (S * S)), 0L, 255L));
+          }
+        }
+        if (paint) paint->at<uint8_t>(r, c) = 2 * painted >= S * S ? 255 : 0;
+      }
+    }
+  });
+}
+
+std::string ReadText(const fs::path& path) { return ReadFileToString(path); }
+
+}  // namespace
+
+size_t SynthGroundTruth::FrameOf(int64_t timestamp) const {
+  const auto it = std::lower_bound(timestamps.begin(), timestamps.end(), timestamp);
+  BIPM_CHECK(it != timestamps.end() && *it == timestamp, "synth ground truth: ", timestamp,
+             " is not a frame timestamp of ", traversal_dir.string());
+  return static_cast<size_t>(it - timestamps.begin());
+}
+
+SynthGroundTruth MakeSynthGroundTruth(const SynthOptions& options) {
+  SynthGroundTruth gt;
+  auto scene = std::make_shared<SynthScene>(options);
+  gt.timestamps = scene->timestamps();
+  for (size_t i = 0; i < gt.timestamps.size(); ++i) {
+    gt.world_from_vehicle.push_back(scene->FrameWorldFromVehicle(i));
+  }
+  gt.road_plane = scene->road_plane();
+  gt.scene = std::move(scene);
+  return gt;
+}
+
+SynthGroundTruth LoadSynthGroundTruth(const fs::path& traversal_dir) {
+  const fs::path yaml = traversal_dir / "synth.yaml";
+  if (!fs::exists(yaml)) {
+    throw InputError(yaml.string(), "missing: not a traversal written by `bipm synth`");
+  }
+  SynthGroundTruth gt = MakeSynthGroundTruth(SynthOptionsFromYaml(ReadText(yaml), yaml.string()));
+  gt.traversal_dir = traversal_dir;
+  // The poses on disk must match the re-created drive, or synth.yaml was edited.
+  const fs::path poses = traversal_dir / "gt" / "poses.csv";
+  std::istringstream in(ReadText(poses));
+  std::string line;
+  std::getline(in, line);
+  size_t row = 0;
+  int64_t line_number = 1;
+  while (std::getline(in, line)) {
+    ++line_number;
+    if (Trim(line).empty()) continue;
+    const auto fields = SplitString(Trim(line), ',');
+    int64_t timestamp;
+    double v[6];
+    bool ok = fields.size() == 7 && ParseInt64(fields[0], &timestamp);
+    for (int i = 0; ok && i < 6; ++i) ok = ParseDouble(fields[1 + i], &v[i]);
+    if (!ok)
+      throw InputError(poses.string(), line_number, "expected timestamp,x,y,z,roll,pitch,yaw");
+    if (row >= gt.timestamps.size() || timestamp != gt.timestamps[row]) {
+      throw InputError(poses.string(), line_number, "timestamp does not match synth.yaml's drive");
+    }
+    const Eigen::Vector3d t = gt.world_from_vehicle[row].translation();
+    if ((t - Eigen::Vector3d(v[0], v[1], v[2])).norm() > 1e-4) {
+      throw InputError(poses.string(), line_number, "pose does not match synth.yaml's drive");
+    }
+    ++row;
+  }
+  if (row != gt.timestamps.size()) {
+    throw InputError(poses.string(),
+                     Concat("has ", row, " poses, synth.yaml makes ", gt.timestamps.size()));
+  }
+  return gt;
+}
+
+cv::Mat RenderGroundTruthBev(const SynthGroundTruth& gt, size_t frame_index, const RoadPlane& plane,
+                             const BevGrid& grid, int supersample) {
+  cv::Mat bgr;
+  RenderBevLayers(gt, frame_index, plane, grid, supersample, &bgr, nullptr);
+  return bgr;
+}
+
+cv::Mat RenderGroundTruthMarkingBev(const SynthGroundTruth& gt, size_t frame_index,
+                                    const RoadPlane& plane, const BevGrid& grid, int supersample) {
+  cv::Mat paint;
+  RenderBevLayers(gt, frame_index, plane, grid, supersample, nullptr, &paint);
+  return paint;
+}
+
+cv::Mat RenderGroundTruthObjectBev(const SynthGroundTruth& gt, size_t frame_index,
+                                   const RoadPlane& plane, const BevGrid& grid) {
+  grid.Validate();
+  BIPM_CHECK(frame_index < gt.world_from_vehicle.size(), "GT BEV: frame out of range");
+  const Pose world_from_road = gt.world_from_vehicle[frame_index] * plane.VehicleFromRoad();
+  const auto boxes = gt.scene->ObjectsAt(gt.scene->TimeOf(gt.timestamps[frame_index]));
+  cv::Mat mask(grid.rows(), grid.cols(), CV_8UC1, cv::Scalar(0));
+  for (int r = 0; r < mask.rows; ++r) {
+    for (int c = 0; c < mask.cols; ++c) {
+      const Eigen::Vector2d xy = grid.CellCenter(r, c);
+      const Eigen::Vector3d p = world_from_road * Eigen::Vector3d(xy.x(), xy.y(), 0.0);
+      for (const ObjectBox& box : boxes) {
+        const Eigen::Vector3d q = box.world_from_object.inverse() * p;
+        if (std::abs(q.x()) <= box.half_size.x() && std::abs(q.y()) <= box.half_size.y()) {
+          mask.at<uint8_t>(r, c) = 255;
+        }
+      }
+    }
+  }
+  return mask;
+}
+
+cv::Mat LoadGroundTruthObjectMask(const SynthGroundTruth& gt, size_t frame_index) {
+  BIPM_CHECK(frame_index < gt.timestamps.size(), "object mask: frame out of range");
+  const fs::path path =
+      gt.traversal_dir / "gt" / "objects" / (std::to_string(gt.timestamps[frame_index]) + ".png");
+  cv::Mat mask = cv::imread(path.string(), cv::IMREAD_UNCHANGED);
+  const auto& c = gt.scene->options().camera;
+  if (mask.empty() || mask.type() != CV_8UC1 || mask.cols != c.width || mask.rows != c.height) {
+    throw InputError(path.string(), "missing or not a single-channel 8-bit mask of the image size");
+  }
+  return mask;
+}
+
+OrthophotoGeoreference ReadOrthophotoGeoreference(const fs::path& yaml_path) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(ReadText(yaml_path));
+  } catch (const YAML::Exception& e) {
+    throw InputError(yaml_path.string(), e.mark.line + 1, e.msg);
+  }
+  OrthophotoGeoreference g;
+  try {
+    g.resolution = root["resolution"].as<double>();
+    g.x_max = root["x_max"].as<double>();
+    g.y_min = root["y_min"].as<double>();
+    g.width = root["width"].as<int>();
+    g.height = root["height"].as<int>();
+  } catch (const YAML::Exception& e) {
+    throw InputError(yaml_path.string(), "needs resolution, x_max, y_min, width, height");
+  }
+  if (!(g.resolution > 0) || g.width <= 0 || g.height <= 0) {
+    throw InputError(yaml_path.string(), "bad orthophoto size or resolution");
+  }
+  return g;
+}
+
+void RenderOrthophoto(const SynthScene& scene, OrthophotoGeoreference* geo, cv::Mat* bgr,
+                      cv::Mat* markings) {
+  const auto& o = scene.options();
+  double xmin = 1e300, xmax = -1e300, ymin = 1e300, ymax = -1e300;
+  for (size_t i = 0; i < scene.frame_count(); ++i) {
+    const Eigen::Vector3d p = scene.FrameWorldFromVehicle(i).translation();
+    xmin = std::min(xmin, p.x());
+    xmax = std::max(xmax, p.x());
+    ymin = std::min(ymin, p.y());
+    ymax = std::max(ymax, p.y());
+  }
+  const double res = o.gt.orthophoto_resolution, margin = o.gt.orthophoto_margin;
+  geo->resolution = res;
+  geo->x_max = std::ceil((xmax + margin) / res) * res;
+  geo->y_min = std::floor((ymin - margin) / res) * res;
+  geo->height = static_cast<int>(std::ceil((geo->x_max - (xmin - margin)) / res));
+  geo->width = static_cast<int>(std::ceil((ymax + margin - geo->y_min) / res));
+  BIPM_CHECK(static_cast<double>(geo->width) * geo->height <= 64e6, "orthophoto of ", geo->width,
+             "x", geo->height, " pixels is too large; raise gt.orthophoto_resolution");
+  // The orthophoto is a BEV grid with north up in the world frame.
+  SynthGroundTruth gt;
+  gt.scene = std::shared_ptr<const SynthScene>(&scene, [](const SynthScene*) {});
+  gt.world_from_vehicle = {Pose::Identity()};
+  gt.timestamps = {0};
+  BevGrid grid;
+  grid.resolution = res;
+  grid.x_max = geo->x_max;
+  grid.x_min = geo->x_max - geo->height * res;
+  grid.y_min = geo->y_min;
+  grid.y_max = geo->y_min + geo->width * res;
+  // Identity world_from_road: a level plane through the world origin.
+  RoadPlane level{1.0, 0.0, 0.0};
+  Pose world_from_vehicle = level.RoadFromVehicle();
+  gt.world_from_vehicle = {world_from_vehicle};
+  RenderBevLayers(gt, 0, level, grid, o.gt.orthophoto_supersample, bgr, markings);
+}
+
+}  // namespace bipm

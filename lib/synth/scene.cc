@@ -1,0 +1,577 @@
+#include "synth/scene.h"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "core/error.h"
+#include "synth/synth_random.h"
+
+namespace bipm {
+namespace {
+
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// Daytime sky by elevation of a world ray (z down, so elevation = -dir.z).
+Eigen::Vector3f SkyColour(float dir_z, bool night) {
+  if (night) return Eigen::Vector3f(0.020f, 0.015f, 0.012f);
+  const float e = std::clamp(-dir_z, 0.0f, 1.0f);
+  const float w = std::sqrt(e);
+  const Eigen::Vector3f horizon(0.86f, 0.82f, 0.78f), zenith(0.82f, 0.56f, 0.36f);
+  return horizon * (1 - w) + zenith * w;
+}
+
+struct SlabHit {
+  float t = kInf;
+  Eigen::Vector3f normal_local{0, 0, 0};
+  Eigen::Vector3f point_local{0, 0, 0};
+};
+
+// Ray (o, d) in the box frame against [-hx, hx] x [-hy, hy] x [-2hz, 0].
+bool IntersectBox(const Eigen::Vector3f& o, const Eigen::Vector3f& d, const Eigen::Vector3f& h,
+                  SlabHit* hit) {
+  const float lo[3] = {-h.x(), -h.y(), -2 * h.z()};
+  const float hi[3] = {h.x(), h.y(), 0.0f};
+  float t_near = -kInf, t_far = kInf;
+  int axis = -1;
+  float sign = 0;
+  for (int a = 0; a < 3; ++a) {
+    if (std::abs(d[a]) < 1e-12f) {
+      if (o[a] < lo[a] || o[a] > hi[a]) return false;
+      continue;
+    }
+    float t1 = (lo[a] - o[a]) / d[a], t2 = (hi[a] - o[a]) / d[a];
+    float s = -1;
+    if (t1 > t2) {
+      std::swap(t1, t2);
+      s = 1;
+    }
+    if (t1 > t_near) {
+      t_near = t1;
+      axis = a;
+      sign = s;
+    }
+    t_far = std::min(t_far, t2);
+    if (t_near > t_far) return false;
+  }
+  if (t_near <= 0 || axis < 0) return false;
+  hit->t = t_near;
+  hit->normal_local = Eigen::Vector3f::Zero();
+  hit->normal_local[axis] = sign;
+  hit->point_local = o + t_near * d;
+  return true;
+}
+
+// Headlight irradiance at a point in the vehicle frame with surface normal n (vehicle frame).
+float Headlights(const Eigen::Vector3f& p, const Eigen::Vector3f& n, float intensity) {
+  float total = 0;
+  for (float side : {-0.7f, 0.7f}) {
+    const Eigen::Vector3f v = p - Eigen::Vector3f(1.5f, side, 0.9f);
+    const float r2 = std::max(v.squaredNorm(), 0.25f);
+    const float r = std::sqrt(r2);
+    const float horizontal = std::atan2(v.y(), v.x());
+    const float vertical = std::atan2(v.z(), std::hypot(v.x(), v.y())) - 0.03f;
+    if (v.x() <= 0) continue;
+    const float beam =
+        std::exp(-(horizontal * horizontal) / 0.09f - (vertical * vertical) / 0.0064f);
+    const float cosine = std::max(0.0f, -n.dot(v) / r);
+    total += intensity * beam * cosine / r2;
+  }
+  return total;
+}
+
+}  // namespace
+
+SynthScene::SynthScene(const SynthOptions& options) : options_(options) {
+  options_.Validate();
+  const auto& dr = options_.drive;
+  const double T = options_.DurationSeconds();
+  t_brake_ = dr.brake_start_fraction * T;
+  t_stop_ = t_brake_ + dr.brake_fraction * T;
+  t_go_ = t_stop_ + dr.stop_fraction * T;
+  t_cruise_ = t_go_ + dr.accelerate_fraction * T;
+  s_brake_ = dr.speed_start * t_brake_;
+  s_stop_ = s_brake_ + dr.speed_start * (t_stop_ - t_brake_) / 2;
+  s_cruise_ = s_stop_ + dr.speed_end * (t_cruise_ - t_go_) / 2;
+  t_lane_ = dr.lane_change_start_fraction * T;
+  lane_seconds_ = options_.LaneChangeSeconds();
+
+  for (int i = 0; i < dr.frames; ++i) {
+    timestamps_.push_back(dr.start_timestamp + static_cast<int64_t>(std::llround(
+                                                   i * 1e6 / options_.camera.frame_rate_hz)));
+  }
+  RoadLayout layout;
+  layout.drive_length = DriveS(T);
+  layout.stop_s = s_stop_;
+  world_ = std::make_unique<SynthWorld>(options_, layout);
+  d_from_ = world_->kerbside_lane_d();
+  d_to_ = world_->inner_lane_d();
+
+  const auto k = options_.Intrinsics();
+  Eigen::Matrix3d K;
+  K << k[0], 0, k[2], 0, k[1], k[3], 0, 0, 1;
+  RadialTangential lens;
+  lens.k1 = options_.camera.k1;
+  lens.k2 = options_.camera.k2;
+  lens.p1 = options_.camera.p1;
+  lens.p2 = options_.camera.p2;
+  lens.k3 = options_.camera.k3;
+  camera_ = std::make_unique<OpencvCameraModel>(options_.camera.width, options_.camera.height, K, K,
+                                                lens, RobotcarCameraFromImage().inverse());
+  BuildObjects();
+  BuildLighting();
+}
+
+RoadPlane SynthScene::road_plane() const {
+  return RoadPlane{options_.mount.height, options_.mount.pitch, options_.mount.roll};
+}
+
+double SynthScene::TimeOf(int64_t timestamp) const {
+  return static_cast<double>(timestamp - options_.drive.start_timestamp) * 1e-6;
+}
+
+double SynthScene::DriveS(double t) const {
+  const auto& dr = options_.drive;
+  if (t < t_brake_) return dr.speed_start * t;
+  if (t < t_stop_) {
+    const double len = t_stop_ - t_brake_, u = (t - t_brake_) / len;
+    return s_brake_ + dr.speed_start * len * 0.5 * (u + std::sin(M_PI * u) / M_PI);
+  }
+  if (t < t_go_) return s_stop_;
+  if (t < t_cruise_) {
+    const double len = t_cruise_ - t_go_, u = (t - t_go_) / len;
+    return s_stop_ + dr.speed_end * len * 0.5 * (u - std::sin(M_PI * u) / M_PI);
+  }
+  return s_cruise_ + dr.speed_end * (t - t_cruise_);
+}
+
+double SynthScene::DriveD(double t) const {
+  if (lane_seconds_ <= 0 || t <= t_lane_) return d_from_;
+  if (t >= t_lane_ + lane_seconds_) return d_to_;
+  const double u = (t - t_lane_) / lane_seconds_;
+  return d_from_ + (d_to_ - d_from_) * 0.5 * (1 - std::cos(M_PI * u));
+}
+
+Pose SynthScene::WorldFromVehicle(double t) const {
+  const double s = DriveS(t), d = DriveD(t);
+  // Heading offset from the velocity in road coordinates (central differences).
+  const double h = 1e-3;
+  const double ds = (DriveS(t + h) - DriveS(t - h)) / (2 * h);
+  const double dd = (DriveD(t + h) - DriveD(t - h)) / (2 * h);
+  const RoadCentreline& road = world_->road();
+  const double curvature = (road.Heading(s + 0.01) - road.Heading(s - 0.01)) / 0.02;
+  const double along = (1 - curvature * d) * ds;
+  const double psi = (std::abs(along) + std::abs(dd) > 1e-9) ? std::atan2(dd, along) : 0.0;
+  Pose world_from_road = road.WorldFromRoadAt(s, d);
+  world_from_road.linear() = world_from_road.linear() * RotationZ(psi);
+  return world_from_road * road_plane().RoadFromVehicle();
+}
+
+void SynthScene::BuildObjects() {
+  const uint64_t seed = options_.seed;
+  const double W = options_.road.lane_width;
+  const double v_max = std::max(options_.drive.speed_start, options_.drive.speed_end);
+  const Eigen::Vector3f car_colours[] = {{0.15f, 0.15f, 0.70f}, {0.65f, 0.30f, 0.12f},
+                                         {0.62f, 0.62f, 0.60f}, {0.85f, 0.85f, 0.85f},
+                                         {0.08f, 0.08f, 0.09f}, {0.20f, 0.35f, 0.15f}};
+  int same = 0, oncoming = 0, cyclists = 0;
+  for (int i = 0; i < options_.objects.count; ++i) {
+    auto u = [&](int k) { return HashUniform(seed, 500 + i, k); };
+    SynthObject o;
+    const int role = i < 4 ? i : 4 + (i - 4) % 3;
+    if (role == 3) {
+      // A pedestrian on the crossing while the ego waits at the stop line.
+      o.kind = SynthObject::Kind::kPedestrian;
+      o.length = 0.5;
+      o.width = 0.5;
+      o.height = 1.75;
+      o.s0 = s_stop_ + 7.0 + 3.5;
+      o.vd = -1.3;
+      o.d0 = W + 2.0 - o.vd * t_stop_;
+      o.colour_bgr = {0.25f, 0.18f, 0.15f};
+    } else if (role == 1 || role == 5) {
+      o.kind = u(0) < 0.3 ? SynthObject::Kind::kVan : SynthObject::Kind::kCar;
+      o.d0 = world_->oncoming_lane_d();
+      o.vs = -(9.0 + 4.0 * u(1));
+      o.s0 = 60.0 + 40.0 * oncoming++ + 10.0 * u(2);
+    } else if (role == 2 || role == 6) {
+      o.kind = SynthObject::Kind::kCyclist;
+      o.d0 = world_->cycle_lane_d();
+      o.vs = 4.0 + u(1);
+      o.s0 = 12.0 + 30.0 * cyclists++ + 5.0 * u(2);
+      o.length = 1.8;
+      o.width = 0.6;
+      o.height = 1.7;
+      o.colour_bgr = {0.10f, 0.75f, 0.85f};
+    } else {
+      // Same direction, ahead and faster than the ego: never caught up.
+      const bool inner = same % 2 == 0;
+      o.kind = u(0) < 0.25 ? SynthObject::Kind::kVan : SynthObject::Kind::kCar;
+      o.d0 = inner ? world_->inner_lane_d() : world_->kerbside_lane_d();
+      o.vs = v_max + (inner ? 3.0 : 1.5);
+      o.s0 = 16.0 + 25.0 * (same / 2) + 6.0 * u(2) + (inner ? 4.0 : 0.0);
+      ++same;
+    }
+    if (o.kind == SynthObject::Kind::kCar) {
+      o.length = 4.3 + 0.4 * u(3);
+      o.width = 1.8;
+      o.height = 1.45;
+      o.colour_bgr = car_colours[static_cast<int>(u(4) * 6) % 6];
+    } else if (o.kind == SynthObject::Kind::kVan) {
+      o.length = 5.5;
+      o.width = 2.0;
+      o.height = 2.4;
+      o.colour_bgr = {0.88f, 0.88f, 0.86f};
+    }
+    objects_.push_back(o);
+  }
+}
+
+std::vector<ObjectBox> SynthScene::ObjectsAt(double t) const {
+  std::vector<ObjectBox> boxes;
+  for (const SynthObject& o : objects_) {
+    const double s = o.s0 + o.vs * t, d = o.d0 + o.vd * t;
+    ObjectBox box;
+    box.world_from_object = world_->road().WorldFromRoadAt(s, d);
+    box.world_from_object.linear() =
+        box.world_from_object.linear() * RotationZ(std::atan2(o.vd, o.vs));
+    box.half_size = Eigen::Vector3d(o.length / 2, o.width / 2, o.height / 2);
+    box.object = &o;
+    boxes.push_back(box);
+  }
+  return boxes;
+}
+
+void SynthScene::BuildLighting() {
+  const auto& l = options_.lighting;
+  const size_t n = timestamps_.size();
+  brightness_.assign(n, 1.0);
+  const double T = options_.DurationSeconds();
+  double z = HashGaussian(options_.seed, 77, 0);
+  for (size_t f = 0; f < n; ++f) {
+    if (f > 0) z = 0.8 * z + 0.6 * HashGaussian(options_.seed, 77, f);
+    const double t = TimeOf(timestamps_[f]);
+    double scene = 1.0, exposure = 1.0;
+    if (l.sudden_change_gain != 1.0 && t >= l.sudden_change_fraction * T) {
+      scene = l.sudden_change_gain;
+      // Frames since the change; the auto-exposure then compensates gradually.
+      const double k = (t - l.sudden_change_fraction * T) * options_.camera.frame_rate_hz;
+      const double adapt = l.adaptation_frames > 0 ? 1.0 - std::exp(-k / l.adaptation_frames) : 1.0;
+      exposure = 1.0 + (1.0 / scene - 1.0) * adapt;
+    }
+    brightness_[f] = scene * exposure * std::exp(l.exposure_jitter * z);
+  }
+}
+
+const SynthScene::RayTable& SynthScene::Rays() const {
+  std::call_once(rays_once_, [this] {
+    auto table = std::make_unique<RayTable>();
+    const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
+    const size_t per_pixel = static_cast<size_t>(S) * S;
+    table->rays.resize(static_cast<size_t>(w) * h * per_pixel);
+    table->bonnet.assign(table->rays.size(), 0);
+    const auto& b = options_.bonnet;
+    tbb::parallel_for(tbb::blocked_range<int>(0, h, 4), [&](const tbb::blocked_range<int>& range) {
+      for (int v = range.begin(); v < range.end(); ++v) {
+        for (int u = 0; u < w; ++u) {
+          for (int j = 0; j < S; ++j) {
+            for (int i = 0; i < S; ++i) {
+              const Eigen::Vector2d raw(u + (i + 0.5) / S - 0.5, v + (j + 0.5) / S - 0.5);
+              const auto undistorted = camera_->RawToUndistorted(raw);
+              BIPM_CHECK(undistorted, "synth: the lens model has no ray for raw pixel (", raw.x(),
+                         ", ", raw.y(), ")");
+              const Eigen::Vector3d ray = camera_->RayFromUndistorted(*undistorted);
+              const size_t index = (static_cast<size_t>(v) * w + u) * per_pixel + j * S + i;
+              table->rays[index] = ray.cast<float>();
+              if (b.enabled && ray.z() > 1e-6) {
+                const double t = b.drop / ray.z();
+                const double x = t * ray.x(), y = t * ray.y();
+                table->bonnet[index] =
+                    std::abs(y) <= b.half_width && x <= b.front - b.curvature * y * y;
+              }
+            }
+          }
+        }
+      }
+    });
+    rays_ = std::move(table);
+  });
+  return *rays_;
+}
+
+cv::Mat SynthScene::BonnetMask() const {
+  const RayTable& table = Rays();
+  const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
+  cv::Mat mask(h, w, CV_8UC1, cv::Scalar(0));
+  for (int v = 0; v < h; ++v) {
+    for (int u = 0; u < w; ++u) {
+      const size_t base = (static_cast<size_t>(v) * w + u) * S * S;
+      for (int k = 0; k < S * S; ++k) {
+        if (table.bonnet[base + k]) mask.at<uint8_t>(v, u) = 255;
+      }
+    }
+  }
+  return mask;
+}
+
+void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) const {
+  BIPM_CHECK(frame < timestamps_.size(), "synth: frame ", frame, " out of range");
+  const RayTable& table = Rays();
+  const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
+  const int per_pixel = S * S;
+  const double t_frame = TimeOf(timestamps_[frame]);
+  const Pose world_from_vehicle = WorldFromVehicle(t_frame);
+  const Eigen::Matrix3f R = world_from_vehicle.linear().cast<float>();
+  const Eigen::Vector3d origin_d = world_from_vehicle.translation();
+  const Eigen::Vector3f origin = origin_d.cast<float>();
+  const bool night = options_.lighting.night;
+  const float ambient = night ? static_cast<float>(options_.lighting.night_ambient) : 1.0f;
+  const float headlight = static_cast<float>(options_.lighting.headlight_intensity);
+  const float fog = static_cast<float>(options_.lighting.fog_distance);
+  const float brightness = static_cast<float>(brightness_[frame]);
+  const float pixel_angle = static_cast<float>(1.0 / (camera_->K()(0, 0) * S));
+  const float read2 = static_cast<float>(options_.sensor.read_noise * options_.sensor.read_noise);
+  const float shot2 = static_cast<float>(options_.sensor.shot_noise * options_.sensor.shot_noise);
+  const float vignetting = static_cast<float>(options_.sensor.vignetting);
+  const float cx = static_cast<float>(camera_->K()(0, 2)),
+              cy = static_cast<float>(camera_->K()(1, 2));
+  const float r2_corner = std::max({cx * cx + cy * cy, (w - 1 - cx) * (w - 1 - cx) + cy * cy,
+                                    cx * cx + (h - 1 - cy) * (h - 1 - cy),
+                                    (w - 1 - cx) * (w - 1 - cx) + (h - 1 - cy) * (h - 1 - cy)});
+  const Eigen::Vector3f light_dir_world = Eigen::Vector3f(-0.3f, -0.4f, -1.0f).normalized();
+  const RoadCentreline& road = world_->road();
+  const Eigen::Vector3f haze = SkyColour(0.0f, false);
+  const bool slope = road.has_slope();
+  const float z_min = static_cast<float>(road.min_elevation()),
+              z_max = static_cast<float>(road.max_elevation());
+  const Pose vehicle_from_world = world_from_vehicle.inverse();
+  const Eigen::Matrix3f Rvw = vehicle_from_world.linear().cast<float>();
+
+  // Objects in this frame, each with the raw-image rectangle that can contain it.
+  struct FrameObject {
+    Eigen::Matrix3f object_from_world;
+    Eigen::Vector3f origin_in_object;  // camera centre in the object frame
+    Eigen::Vector3f half;
+    int u0, u1, v0, v1;
+    const SynthObject* object;
+  };
+  std::vector<FrameObject> objects;
+  for (const ObjectBox& box : ObjectsAt(t_frame)) {
+    FrameObject fo;
+    fo.object_from_world = box.world_from_object.linear().transpose().cast<float>();
+    fo.origin_in_object = (box.world_from_object.inverse() * origin_d).cast<float>();
+    fo.half = box.half_size.cast<float>();
+    fo.object = box.object;
+    const Pose vehicle_from_object = vehicle_from_world * box.world_from_object;
+    double umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30;
+    bool whole = false;
+    int in_front = 0;
+    for (int c = 0; c < 8; ++c) {
+      const Eigen::Vector3d corner((c & 1 ? 1 : -1) * box.half_size.x(),
+                                   (c & 2 ? 1 : -1) * box.half_size.y(),
+                                   c & 4 ? -2 * box.half_size.z() : 0.0);
+      const Eigen::Vector3d p = vehicle_from_object * corner;
+      if (p.x() > 0) ++in_front;
+      // Near or behind the camera plane the projected corners bound nothing.
+      const auto raw = p.x() > 0.2 ? camera_->ProjectToRaw(p) : std::nullopt;
+      if (!raw) {
+        whole = true;
+        continue;
+      }
+      umin = std::min(umin, raw->x());
+      umax = std::max(umax, raw->x());
+      vmin = std::min(vmin, raw->y());
+      vmax = std::max(vmax, raw->y());
+    }
+    if (in_front == 0) continue;  // entirely behind the camera
+    if (whole) {
+      fo.u0 = 0;
+      fo.u1 = w - 1;
+      fo.v0 = 0;
+      fo.v1 = h - 1;
+    } else {
+      // Edges bow under distortion: pad the corner rectangle.
+      const double pad = 4 + 0.04 * std::max(w, h);
+      fo.u0 = static_cast<int>(std::max(0.0, std::floor(umin - pad)));
+      fo.u1 = static_cast<int>(std::min(w - 1.0, std::ceil(umax + pad)));
+      fo.v0 = static_cast<int>(std::max(0.0, std::floor(vmin - pad)));
+      fo.v1 = static_cast<int>(std::min(h - 1.0, std::ceil(vmax + pad)));
+      if (fo.u0 > fo.u1 || fo.v0 > fo.v1) continue;
+    }
+    objects.push_back(fo);
+  }
+
+  auto ground_t = [&](const Eigen::Vector3f& d) -> float {
+    if (!slope) return d.z() > 1e-7f ? -origin.z() / d.z() : kInf;
+    // Non-planar road: march through the elevation slab, then bisect.
+    float t_in = 0, t_out = 3000.0f;
+    if (d.z() > 1e-7f) {
+      t_in = std::max(0.0f, (z_min - origin.z()) / d.z());
+      t_out = std::min(t_out, (z_max - origin.z()) / d.z() + 1e-3f);
+    } else if (d.z() < -1e-7f) {
+      if (origin.z() < z_min) return kInf;
+      t_out = std::min(t_out, (z_min - origin.z()) / d.z());
+    }
+    auto below = [&](float t) {
+      const Eigen::Vector3f p = origin + t * d;
+      return p.z() >= static_cast<float>(world_->SurfaceZ(p.x(), p.y()));
+    };
+    float prev = t_in;
+    if (below(prev)) return prev;
+    for (float t = t_in; t < t_out;) {
+      const float next = std::min(t_out, t + std::max(0.25f, 0.02f * t));
+      if (below(next)) {
+        float a = t, b = next;
+        for (int it = 0; it < 24; ++it) {
+          const float m = 0.5f * (a + b);
+          (below(m) ? b : a) = m;
+        }
+        return b;
+      }
+      if (next >= t_out) break;
+      t = next;
+    }
+    return kInf;
+  };
+
+  out->mosaic.create(h, w, CV_8UC1);
+  out->object_mask.create(h, w, CV_8UC1);
+  if (with_bgr) out->bgr.create(h, w, CV_8UC3);
+  const uint64_t noise_stream = 1000 + frame;
+
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 2), [&](const tbb::blocked_range<int>& range) {
+    std::vector<const FrameObject*> row_objects;
+    struct GroundHit {
+      SurfaceMaterial material;
+      float light, fog;
+    };
+    std::vector<GroundHit> ground(per_pixel);
+    for (int v = range.begin(); v < range.end(); ++v) {
+      row_objects.clear();
+      for (const auto& fo : objects) {
+        if (v >= fo.v0 && v <= fo.v1) row_objects.push_back(&fo);
+      }
+      uint8_t* mosaic_row = out->mosaic.ptr<uint8_t>(v);
+      uint8_t* mask_row = out->object_mask.ptr<uint8_t>(v);
+      uint8_t* bgr_row = with_bgr ? out->bgr.ptr<uint8_t>(v) : nullptr;
+      for (int u = 0; u < w; ++u) {
+        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+        bool object_hit = false;
+        int ground_count = 0;
+        Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
+        float ground_footprint = 0;
+        const size_t base = (static_cast<size_t>(v) * w + u) * per_pixel;
+        for (int k = 0; k < per_pixel; ++k) {
+          const Eigen::Vector3f& ray = table.rays[base + k];
+          const Eigen::Vector3f d = R * ray;
+          Eigen::Vector3f colour;
+          if (table.bonnet[base + k]) {
+            // Glossy dark paint reflecting the sky.
+            const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
+            if (night) {
+              colour = paint * ambient;
+            } else {
+              colour = paint + 0.30f * SkyColour(-std::abs(d.z()), false) * (0.5f + 0.5f * ray.x());
+            }
+            sum += colour;
+            continue;
+          }
+          float t_hit = ground_t(d);
+          const FrameObject* hit_object = nullptr;
+          SlabHit hit;
+          for (const FrameObject* fo : row_objects) {
+            if (u < fo->u0 || u > fo->u1) continue;
+            SlabHit candidate;
+            const Eigen::Vector3f dl = fo->object_from_world * d;
+            if (IntersectBox(fo->origin_in_object, dl, fo->half, &candidate) &&
+                candidate.t < t_hit) {
+              t_hit = candidate.t;
+              hit = candidate;
+              hit_object = fo;
+            }
+          }
+          float fog_weight = 0;
+          if (!night && fog > 0 && t_hit < 3000.0f) fog_weight = 1.0f - std::exp(-t_hit / fog);
+          if (hit_object) {
+            object_hit = true;
+            const SynthObject& o = *hit_object->object;
+            Eigen::Vector3f albedo = o.colour_bgr;
+            const float zl = hit.point_local.z(), height = 2 * hit_object->half.z();
+            const bool vehicle =
+                o.kind == SynthObject::Kind::kCar || o.kind == SynthObject::Kind::kVan;
+            if (vehicle && hit.normal_local.z() == 0 && zl < -0.6f * height &&
+                zl > -0.92f * height) {
+              albedo = Eigen::Vector3f(0.07f, 0.06f, 0.06f);  // windows
+            }
+            if (vehicle && hit.normal_local.z() == 0 && zl > -0.3f * height) albedo *= 0.45f;
+            const Eigen::Vector3f normal_world =
+                hit_object->object_from_world.transpose() * hit.normal_local;
+            float light;
+            if (night) {
+              const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
+              light = ambient + Headlights(p_vehicle, Rvw * normal_world, headlight);
+            } else {
+              light = 0.45f + 0.55f * std::max(0.0f, normal_world.dot(light_dir_world));
+            }
+            colour = albedo * light;
+          } else if (t_hit < 3000.0f) {
+            const Eigen::Vector3f p = origin + t_hit * d;
+            const Eigen::Vector2d sd = road.ToCurvilinear(p.x(), p.y());
+            GroundHit& g = ground[ground_count++];
+            g.material = world_->Material(sd.x(), sd.y());
+            g.light = 1.0f;
+            if (night) {
+              const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
+              g.light = ambient + Headlights(p_vehicle, Rvw * Eigen::Vector3f(0, 0, -1), headlight);
+            }
+            g.fog = fog_weight;
+            ground_xy += Eigen::Vector2d(p.x(), p.y());
+            ground_footprint += t_hit * pixel_angle / std::sqrt(std::max(std::abs(d.z()), 0.02f));
+            continue;
+          } else {
+            colour = SkyColour(d.z(), night);
+            fog_weight = 0;
+          }
+          sum += colour * (1 - fog_weight) + haze * fog_weight;
+        }
+        if (ground_count > 0) {
+          // Texture once per pixel, filtered over the pixel's footprint on the road.
+          const Eigen::Vector2d xy = ground_xy / ground_count;
+          const Eigen::Vector2f texture = world_->Texture(
+              xy.x(), xy.y(), ground_footprint / ground_count * static_cast<float>(S));
+          for (int k = 0; k < ground_count; ++k) {
+            const GroundHit& g = ground[k];
+            const Eigen::Vector3f colour =
+                SynthWorld::Compose(g.material, texture).albedo_bgr * g.light;
+            sum += colour * (1 - g.fog) + haze * g.fog;
+          }
+        }
+        mask_row[u] = object_hit ? 255 : 0;
+        const float du = u - cx, dv = v - cy;
+        const float gain = 255.0f * brightness *
+                           (1.0f - vignetting * (du * du + dv * dv) / r2_corner) /
+                           static_cast<float>(per_pixel);
+        // Bayer GBRG: even rows G B G B ..., odd rows R G R G ... (BGR channel indices).
+        const int mosaic_channel = (v % 2 == 0) ? (u % 2 == 0 ? 1 : 0) : (u % 2 == 0 ? 2 : 1);
+        const size_t pixel = static_cast<size_t>(v) * w + u;
+        for (int c = 0; c < 3; ++c) {
+          if (!with_bgr && c != mosaic_channel) continue;
+          float value = sum[c] * gain;
+          if (read2 > 0 || shot2 > 0) {
+            const float sigma = std::sqrt(read2 + shot2 * std::max(value, 0.0f));
+            value += sigma *
+                     static_cast<float>(HashGaussian(options_.seed, noise_stream, 3 * pixel + c));
+          }
+          const uint8_t level = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));
+          if (c == mosaic_channel) mosaic_row[u] = level;
+          if (with_bgr) bgr_row[3 * u + c] = level;
+        }
+      }
+    }
+  });
+}
+
+}  // namespace bipm

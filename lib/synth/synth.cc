@@ -1,0 +1,160 @@
+#include "synth/synth.h"
+
+#include <tbb/parallel_for.h>
+
+#include <chrono>
+#include <cstdio>
+#include <opencv2/imgcodecs.hpp>
+#include <sstream>
+
+#include "camera/sdk_model.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/log.h"
+#include "core/progress.h"
+#include "synth/ground_truth.h"
+#include "synth/robotcar_writer.h"
+#include "synth/scene.h"
+
+namespace bipm {
+namespace {
+
+double Since(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+void WritePng(const fs::path& path, const cv::Mat& image) {
+  std::vector<uint8_t> bytes;
+  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 3}), "cannot encode ",
+             path.string());
+  WriteFileAtomic(path, bytes.data(), bytes.size());
+}
+
+std::string Fixed(double value, int digits) {
+  char buffer[64];
+  std::snprintf(buffer, sizeof(buffer), "%.*f", digits, value);
+  return buffer;
+}
+
+void WriteGroundTruthFiles(const SynthScene& scene, const fs::path& gt_dir) {
+  const auto& o = scene.options();
+  std::ostringstream poses;
+  poses << "timestamp,x,y,z,roll,pitch,yaw\n";
+  for (size_t i = 0; i < scene.frame_count(); ++i) {
+    const auto v = XyzRpyFromPose(scene.FrameWorldFromVehicle(i));
+    poses << scene.timestamps()[i];
+    for (double x : v) poses << "," << Fixed(x, 9);
+    poses << "\n";
+  }
+  WriteFileAtomic(gt_dir / "poses.csv", poses.str());
+
+  const RoadPlane plane = scene.road_plane();
+  WriteFileAtomic(
+      gt_dir / "road_plane.yaml",
+      Concat("# True road plane relative to the vehicle (= stereo camera) frame,\n"
+             "# RoadPlane convention: road_from_vehicle = [Ry(pitch) Rx(roll) | (0, 0, -height)].\n"
+             "height: ",
+             Fixed(plane.height, 9), "\npitch: ", Fixed(plane.pitch, 9),
+             "\nroll: ", Fixed(plane.roll, 9), "\n"));
+
+  const SynthGeoreference geo =
+      MakeGeoreference(o.geo.origin_latitude, o.geo.origin_longitude, o.geo.origin_altitude);
+  const std::string georef =
+      Concat("utm_zone: ", geo.ZoneString(), "\norigin_northing: ", Fixed(geo.origin_northing, 6),
+             "\norigin_easting: ", Fixed(geo.origin_easting, 6),
+             "\norigin_altitude: ", Fixed(geo.origin_altitude, 6),
+             "\norigin_latitude: ", Fixed(geo.origin_latitude, 10),
+             "\norigin_longitude: ", Fixed(geo.origin_longitude, 10), "\n");
+  WriteFileAtomic(
+      gt_dir / "world.yaml",
+      "# World frame: x = northing - origin_northing, y = easting - origin_easting,\n"
+      "# z = origin_altitude - altitude (metres; x north, y east, z down, UTM grid axes).\n" +
+          georef);
+
+  OrthophotoGeoreference ortho;
+  cv::Mat bgr, markings;
+  RenderOrthophoto(scene, &ortho, &bgr, &markings);
+  WritePng(gt_dir / "orthophoto.png", bgr);
+  WritePng(gt_dir / "markings.png", markings);
+  WriteFileAtomic(
+      gt_dir / "orthophoto.yaml",
+      Concat("# Road albedo seen from straight above, north up. Pixel (col c, row r) centre:\n"
+             "#   world x (north) = x_max - (r + 0.5) * resolution\n"
+             "#   world y (east)  = y_min + (c + 0.5) * resolution\n"
+             "# markings.png has the same georeference (255 where paint).\n"
+             "resolution: ",
+             Fixed(ortho.resolution, 9), "\nx_max: ", Fixed(ortho.x_max, 9), "\ny_min: ",
+             Fixed(ortho.y_min, 9), "\nwidth: ", ortho.width, "\nheight: ", ortho.height,
+             "\nsupersample: ", o.gt.orthophoto_supersample, "\n", georef));
+  WritePng(gt_dir / "bonnet_mask.png", scene.BonnetMask());
+}
+
+}  // namespace
+
+SynthReport RunSynth(const SynthOptions& options, const fs::path& out_dir) {
+  const auto start = std::chrono::steady_clock::now();
+  options.Validate();
+  const SynthScene scene(options);
+  for (const char* dir : {"stereo/centre", "vo", "gps", "models", "extrinsics", "gt/objects"}) {
+    CreateDirectories(out_dir / dir);
+  }
+  WriteFileAtomic(out_dir / "synth.yaml", SynthOptionsToYaml(scene.options()));
+  WriteSdkModelFiles(out_dir / "models", SdkModelNameForCamera("stereo/centre"), scene.camera());
+  WriteExtrinsicsFile(out_dir / "extrinsics" / "stereo.txt", {0, 0, 0, 0, 0, 0});
+  WriteExtrinsicsFile(out_dir / "extrinsics" / "ins.txt", options.geo.ins_extrinsics);
+  WriteTimestampsFile(out_dir / "stereo.timestamps", scene.timestamps(),
+                      options.drive.chunk_frames);
+  WriteVoCsv(out_dir / "vo" / "vo.csv", scene);
+  WriteInsCsv(out_dir / "gps" / "ins.csv", scene);
+  WriteGpsCsv(out_dir / "gps" / "gps.csv", scene);
+  WriteGroundTruthFiles(scene, out_dir / "gt");
+  LogInfo("synth: world and ground truth written in ", Fixed(Since(start), 1), " s; rendering ",
+          scene.frame_count(), " frames of ", options.camera.width, "x", options.camera.height);
+
+  const auto render_start = std::chrono::steady_clock::now();
+  ProgressBar progress("synth", static_cast<int64_t>(scene.frame_count()));
+  tbb::parallel_for(size_t{0}, scene.frame_count(), [&](size_t i) {
+    RenderedFrame frame;
+    scene.RenderFrame(i, &frame);
+    const std::string name = std::to_string(scene.timestamps()[i]) + ".png";
+    WritePng(out_dir / "stereo" / "centre" / name, frame.mosaic);
+    WritePng(out_dir / "gt" / "objects" / name, frame.object_mask);
+    progress.Advance();
+  });
+  progress.Finish();
+  SynthReport report;
+  report.frames = static_cast<int>(scene.frame_count());
+  report.render_seconds = Since(render_start);
+  report.seconds = Since(start);
+  report.frames_per_second = report.frames / std::max(report.render_seconds, 1e-9);
+  LogInfo("synth: ", report.frames, " frames in ", Fixed(report.seconds, 1), " s (",
+          Fixed(report.frames_per_second, 2), " frames/s rendering) -> ", out_dir.string());
+  return report;
+}
+
+SynthReport BenchmarkSynth(const SynthOptions& options, int frames) {
+  BIPM_CHECK(frames >= 1, "synth bench: frames must be >= 1");
+  SynthOptions o = options;
+  o.drive.frames = std::max(o.drive.frames, frames);
+  const auto start = std::chrono::steady_clock::now();
+  const SynthScene scene(o);
+  RenderedFrame warm;
+  scene.RenderFrame(0, &warm);  // builds the ray table
+  const auto render_start = std::chrono::steady_clock::now();
+  // Frames spread over the drive so that every phase is measured.
+  tbb::parallel_for(0, frames, [&](int k) {
+    RenderedFrame frame;
+    scene.RenderFrame(static_cast<size_t>(k) * (scene.frame_count() - 1) / std::max(frames - 1, 1),
+                      &frame);
+    std::vector<uint8_t> bytes;
+    cv::imencode(".png", frame.mosaic, bytes, {cv::IMWRITE_PNG_COMPRESSION, 3});
+  });
+  SynthReport report;
+  report.frames = frames;
+  report.render_seconds = Since(render_start);
+  report.seconds = Since(start);
+  report.frames_per_second = frames / std::max(report.render_seconds, 1e-9);
+  return report;
+}
+
+}  // namespace bipm

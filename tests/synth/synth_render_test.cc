@@ -1,0 +1,253 @@
+// Rendering: geometric exactness through the written LUT, colour through the
+// Bayer mosaic, objects, determinism across thread counts.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <opencv2/imgproc.hpp>
+
+#include "camera/sdk_model.h"
+#include "core/parallel.h"
+#include "synth/robotcar_writer.h"
+#include "synth/scene.h"
+#include "testing/test_util.h"
+
+namespace bipm {
+namespace {
+
+// A clean scene: flat asphalt, no noise, no haze, no vignetting, no bonnet.
+SynthOptions CleanOptions() {
+  SynthOptions o = SynthPreset("test");
+  o.road.texture_contrast = 0;
+  o.sensor.read_noise = 0;
+  o.sensor.shot_noise = 0;
+  o.sensor.vignetting = 0;
+  o.lighting.fog_distance = 0;
+  o.bonnet.enabled = false;
+  return o;
+}
+
+RoadMarking Square(double s, double d, double side, const Eigen::Vector3f& colour) {
+  RoadMarking m;
+  m.s_min = static_cast<float>(s - side / 2);
+  m.s_max = static_cast<float>(s + side / 2);
+  m.d_min = static_cast<float>(d - side / 2);
+  m.d_max = static_cast<float>(d + side / 2);
+  m.colour_bgr = colour;
+  return m;
+}
+
+// Area centroid of a simple polygon (shoelace).
+Eigen::Vector2d PolygonCentroid(const std::vector<Eigen::Vector2d>& p) {
+  double area = 0, cx = 0, cy = 0;
+  for (size_t i = 0; i < p.size(); ++i) {
+    const Eigen::Vector2d& a = p[i];
+    const Eigen::Vector2d& b = p[(i + 1) % p.size()];
+    const double cross = a.x() * b.y() - b.x() * a.y();
+    area += cross;
+    cx += (a.x() + b.x()) * cross;
+    cy += (a.y() + b.y()) * cross;
+  }
+  return {cx / (3 * area), cy / (3 * area)};
+}
+
+TEST(SynthRender, MarkingsLandWhereTheTruePlaneAndWrittenLutProjectThem) {
+  SynthOptions o = CleanOptions();
+  o.camera.width = 640;
+  o.camera.height = 480;
+  o.road.curve_radius = 10000;  // a straight road ahead of frame 0
+  SynthScene scene(o);
+  // Squares at (s, d0 + y) in road coordinates, d0 = the vehicle's lane at frame 0.
+  const double d0 = scene.DriveD(0.0);
+  const std::vector<Eigen::Vector2d> targets = {
+      {7.0, 0.0}, {9.0, -2.4}, {9.0, 2.6}, {15.0, 0.8}, {6.0, -1.7}};
+  const double side = 0.6;
+  std::vector<RoadMarking> squares;
+  for (const auto& t : targets)
+    squares.push_back(Square(t.x(), t.y() + d0, side, {0.9f, 0.9f, 0.9f}));
+  scene.mutable_world().SetMarkings(squares);
+  RenderedFrame frame;
+  scene.RenderFrame(0, &frame);
+
+  // Undistort with the LUT as written to disk, like any SDK user would.
+  testing::TempDir dir;
+  WriteSdkModelFiles(dir.path(), "stereo_narrow_left", scene.camera());
+  const auto lut_camera =
+      LoadSdkCameraModel(dir.path(), "stereo_narrow_left", o.camera.width, o.camera.height);
+  cv::Mat bgr, grey, undistorted;
+  cv::cvtColor(frame.mosaic, bgr,
+               cv::COLOR_BayerGR2BGR);  // OpenCV's name for GBRG (see the demosaic test)
+  cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+  grey.convertTo(grey, CV_32F);
+  undistorted = lut_camera->Undistort(grey);
+
+  const Pose vehicle_from_world = scene.FrameWorldFromVehicle(0).inverse();
+  const double background = 255.0 * o.road.asphalt_albedo;
+  for (const auto& t : targets) {
+    std::vector<Eigen::Vector2d> corners;
+    for (const auto& c : {Eigen::Vector2d(-1, -1), Eigen::Vector2d(1, -1), Eigen::Vector2d(1, 1),
+                          Eigen::Vector2d(-1, 1)}) {
+      // The square's corners on the road, exactly, in the world.
+      const Eigen::Vector2d p =
+          scene.world().road().Point(t.x() + c.x() * side / 2, d0 + t.y() + c.y() * side / 2);
+      const auto px =
+          lut_camera->ProjectToUndistorted(vehicle_from_world * Eigen::Vector3d(p.x(), p.y(), 0.0));
+      ASSERT_TRUE(px);
+      corners.push_back(*px);
+    }
+    const Eigen::Vector2d expected = PolygonCentroid(corners);
+    // Intensity-weighted centroid above the background in a window around the square.
+    double lo_u = 1e9, hi_u = -1e9, lo_v = 1e9, hi_v = -1e9;
+    for (const auto& c : corners) {
+      lo_u = std::min(lo_u, c.x());
+      hi_u = std::max(hi_u, c.x());
+      lo_v = std::min(lo_v, c.y());
+      hi_v = std::max(hi_v, c.y());
+    }
+    const int u0 = static_cast<int>(lo_u) - 4, u1 = static_cast<int>(hi_u) + 5;
+    const int v0 = static_cast<int>(lo_v) - 4, v1 = static_cast<int>(hi_v) + 5;
+    ASSERT_TRUE(u0 >= 0 && v0 >= 0 && u1 < undistorted.cols && v1 < undistorted.rows);
+    // Background level from the window's border (plain asphalt).
+    double border = 0;
+    int border_count = 0;
+    for (int v = v0; v <= v1; ++v) {
+      for (int u = u0; u <= u1; ++u) {
+        if (u != u0 && u != u1 && v != v0 && v != v1) continue;
+        border += undistorted.at<float>(v, u);
+        ++border_count;
+      }
+    }
+    EXPECT_NEAR(border / border_count, background, 3.0);
+    const double level = border / border_count;
+    double sw = 0, su = 0, sv = 0;
+    for (int v = v0; v <= v1; ++v) {
+      for (int u = u0; u <= u1; ++u) {
+        const double weight = undistorted.at<float>(v, u) - level;
+        sw += weight;
+        su += weight * u;
+        sv += weight * v;
+      }
+    }
+    ASSERT_GT(sw, 100.0);
+    const Eigen::Vector2d measured(su / sw, sv / sw);
+    EXPECT_LT((measured - expected).norm(), 0.5)
+        << "target " << t.transpose() << " expected " << expected.transpose() << " measured "
+        << measured.transpose();
+    // Measured 0.24-0.30 px with an assumed background; the border estimate does better.
+    EXPECT_LT((measured - expected).norm(), 0.3) << "target " << t.transpose();
+  }
+}
+
+TEST(SynthRender, DemosaicingAFlatColourPatchReturnsTheColour) {
+  SynthOptions o = CleanOptions();
+  SynthScene scene(o);
+  const Eigen::Vector3f colour(0.20f, 0.50f, 0.70f);  // BGR
+  RoadMarking patch = Square(50.0, 0.0, 200.0, colour);
+  scene.mutable_world().SetMarkings({patch});
+  RenderedFrame frame;
+  scene.RenderFrame(0, &frame, true);
+  cv::Mat demosaiced;
+  // OpenCV names Bayer codes after the 2x2 block starting at (1, 1): GBRG is COLOR_BayerGR.
+  cv::cvtColor(frame.mosaic, demosaiced, cv::COLOR_BayerGR2BGR);
+  const int v0 = static_cast<int>(0.65 * o.camera.height);
+  int checked = 0;
+  for (int v = v0; v < o.camera.height - 2; ++v) {
+    for (int u = 2; u < o.camera.width - 2; ++u) {
+      const cv::Vec3b px = demosaiced.at<cv::Vec3b>(v, u);
+      for (int c = 0; c < 3; ++c) {
+        ASSERT_NEAR(px[c], 255.0 * colour[c], 1.0) << "pixel " << u << "," << v << " channel " << c;
+      }
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 10000);
+  // The wrong pattern swaps blue and red.
+  cv::cvtColor(frame.mosaic, demosaiced, cv::COLOR_BayerBG2BGR);
+  const cv::Vec3b wrong = demosaiced.at<cv::Vec3b>(o.camera.height - 10, o.camera.width / 2);
+  EXPECT_GT(std::abs(wrong[0] - 255.0 * colour[0]), 20.0);
+  // The mosaic is the BGR rendering sampled on the GBRG pattern.
+  for (int v = 0; v < 4; ++v) {
+    for (int u = 0; u < 4; ++u) {
+      const int channel = v % 2 == 0 ? (u % 2 == 0 ? 1 : 0) : (u % 2 == 0 ? 2 : 1);
+      EXPECT_EQ(frame.mosaic.at<uint8_t>(o.camera.height - 1 - 3 + v, u),
+                frame.bgr.at<cv::Vec3b>(o.camera.height - 1 - 3 + v, u)[channel]);
+    }
+  }
+}
+
+TEST(SynthRender, SameSeedSameBytesWithOneAndTwoThreads) {
+  SynthOptions o = SynthPreset("test");
+  o.objects.count = 5;
+  o.lighting.exposure_jitter = 0.1;
+  const SynthScene scene(o);
+  SetThreadCount(1);
+  RenderedFrame a;
+  scene.RenderFrame(20, &a, true);
+  SetThreadCount(2);
+  RenderedFrame b;
+  scene.RenderFrame(20, &b, true);
+  SetThreadCount(0);
+  EXPECT_EQ(cv::norm(a.mosaic, b.mosaic, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.bgr, b.bgr, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.object_mask, b.object_mask, cv::NORM_INF), 0.0);
+  // A different seed gives different noise.
+  o.seed = 2;
+  const SynthScene other(o);
+  RenderedFrame c;
+  other.RenderFrame(20, &c);
+  EXPECT_GT(cv::norm(a.mosaic, c.mosaic, cv::NORM_L1), 0.0);
+}
+
+TEST(SynthRender, ObjectsOccludeTheRoadAndAreMasked) {
+  SynthOptions o = CleanOptions();
+  o.objects.count = 1;  // a car ahead in the inner lane
+  const SynthScene scene(o);
+  RenderedFrame frame;
+  scene.RenderFrame(0, &frame, true);
+  const ObjectBox box = scene.ObjectsAt(0.0).at(0);
+  const Pose vehicle_from_object = scene.FrameWorldFromVehicle(0).inverse() * box.world_from_object;
+  const Eigen::Vector3d centre = vehicle_from_object * Eigen::Vector3d(0, 0, -box.half_size.z());
+  ASSERT_GT(centre.x(), 5.0);
+  const auto px = scene.camera().ProjectToRaw(centre);
+  ASSERT_TRUE(px);
+  const int u = static_cast<int>(std::lround(px->x())), v = static_cast<int>(std::lround(px->y()));
+  EXPECT_EQ(frame.object_mask.at<uint8_t>(v, u), 255);
+  // Mask area matches the projected box roughly; elsewhere zero.
+  const int area = cv::countNonZero(frame.object_mask);
+  EXPECT_GT(area, 20);
+  EXPECT_LT(area, o.camera.width * o.camera.height / 4);
+  EXPECT_EQ(frame.object_mask.at<uint8_t>(o.camera.height - 5, 5), 0);
+}
+
+TEST(SynthRender, NightIsDarkWithLitRoadAheadAndBonnetIsVisible) {
+  SynthOptions o = SynthPreset("test");
+  SynthOptions night = o;
+  night.lighting.night = true;
+  const SynthScene day_scene(o), night_scene(night);
+  RenderedFrame day, dark;
+  day_scene.RenderFrame(5, &day);
+  night_scene.RenderFrame(5, &dark);
+  EXPECT_LT(cv::mean(dark.mosaic)[0], 0.5 * cv::mean(day.mosaic)[0]);
+  // Sky is nearly black at night; the road just ahead is lit.
+  EXPECT_LT(cv::mean(dark.mosaic(cv::Rect(0, 0, o.camera.width, 20)))[0], 12.0);
+  const cv::Mat bonnet = day_scene.BonnetMask();
+  const int bonnet_pixels = cv::countNonZero(bonnet);
+  EXPECT_GT(bonnet_pixels, o.camera.width * 3);
+  EXPECT_LT(bonnet_pixels, o.camera.width * o.camera.height / 5);
+  EXPECT_EQ(bonnet.at<uint8_t>(o.camera.height - 1, o.camera.width / 2), 255);
+  EXPECT_EQ(bonnet.at<uint8_t>(0, o.camera.width / 2), 0);
+}
+
+TEST(SynthRender, SuddenIlluminationChangeAndExposureRecovery) {
+  SynthOptions o = SynthPreset("test");
+  o.lighting.sudden_change_gain = 0.5;
+  o.lighting.adaptation_frames = 4;
+  const SynthScene scene(o);
+  const size_t change =
+      static_cast<size_t>(std::ceil(o.lighting.sudden_change_fraction * o.drive.frames));
+  EXPECT_NEAR(scene.FrameBrightness(change - 1), 1.0, 1e-12);
+  EXPECT_LT(scene.FrameBrightness(change), 0.6);
+  EXPECT_GT(scene.FrameBrightness(change + 20), 0.95);
+}
+
+}  // namespace
+}  // namespace bipm
