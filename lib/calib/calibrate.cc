@@ -345,8 +345,11 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
     if (frame.grey.empty())
       frame.grey = cv::Mat::zeros(camera->height(), camera->width(), CV_32FC1);
   }
+  const double load_seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
   LogInfo("calibrate: ", pairs.size(), " frame pairs (", frames.size(), " images) from ",
-          candidates.size(), " frames of ", calib.camera_dir);
+          candidates.size(), " frames of ", calib.camera_dir, "; opened and loaded in ",
+          Fixed(load_seconds, 2), " s");
 
   AlignmentCamera align_camera;
   align_camera.K = camera->K();
@@ -375,6 +378,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   initial.plane = calib.road_plane;
   result.alignment = AlignRoadPlane(frames, pairs, align_camera, initial, photometric);
   const PhotometricResult& a = result.alignment;
+  LogInfo("calibrate: alignment took ", Fixed(a.seconds, 2), " s");
   if (!a.success) {
     throw Error(Concat("calibrate: ", a.failure, "; no file written"));
   }

@@ -275,6 +275,12 @@ double RobustCost(ceres::Problem* problem) {
   return cost;
 }
 
+// Stamps the wall time on a result on its way out.
+PhotometricResult Finished(PhotometricResult result, std::chrono::steady_clock::time_point start) {
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
 }  // namespace
 
 void PhotometricOptions::Validate() const {
@@ -368,7 +374,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
   result.final = initial;
   if (pairs.empty()) {
     result.failure = "no frame pairs with enough motion: the data cannot determine the plane";
-    return result;
+    return Finished(std::move(result), start);
   }
 
   const std::vector<Level> pyramid = BuildPyramid(frames, camera, options.pyramid_levels);
@@ -464,7 +470,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
                  " usable pairs (need ", options.min_total_pixels, " in ", options.min_pairs,
                  "); the data cannot determine the plane (untextured road, night, "
                  "or too little of the road in view?)");
-      return result;
+      return Finished(std::move(result), start);
     }
     if (lp->num_pairs == 0) {
       LogInfo("calibrate: level ", l, ": no usable pixels, skipped");
@@ -498,7 +504,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     ceres::Solve(solver_options, lp->problem.get(), &ceres_summary);
     if (!ceres_summary.IsSolutionUsable()) {
       result.failure = Concat("Ceres failed at pyramid level ", l, ": ", ceres_summary.message);
-      return result;
+      return Finished(std::move(result), start);
     }
     estimate.plane.height = plane_block[0];
     estimate.plane.pitch = plane_block[1];
@@ -537,7 +543,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
                    i == 0 ? " m" : " deg",
                    "): the data cannot determine the plane, or the initial calibration is "
                    "too far off");
-        return result;
+        return Finished(std::move(result), start);
       }
     }
   }
@@ -552,7 +558,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     result.failure =
         "the covariance of the plane parameters is rank-deficient: the data cannot determine the "
         "plane (too little motion or texture)";
-    return result;
+    return Finished(std::move(result), start);
   }
   const int num_parameters =
       3 + (options.estimate_yaw ? 1 : 0) + (options.estimate_exposure ? 2 * finest->num_pairs : 0);
@@ -575,17 +581,16 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
         " m, pitch ", result.stddev[1] * 180 / kPi, " deg, roll ", result.stddev[2] * 180 / kPi,
         " deg, yaw ", result.stddev[3] * 180 / kPi, " deg; limits ", options.max_height_stddev,
         " m, ", options.max_angle_stddev_deg, " deg)");
-    return result;
+    return Finished(std::move(result), start);
   }
   try {
     result.final.plane.Validate();
   } catch (const Error& e) {
     result.failure = Concat("the estimate is implausible: ", e.what());
-    return result;
+    return Finished(std::move(result), start);
   }
   result.success = true;
-  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  return result;
+  return Finished(std::move(result), start);
 }
 
 }  // namespace bipm
