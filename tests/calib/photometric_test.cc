@@ -72,10 +72,11 @@ Pose WorldFromVehicle(const Scene& scene, double distance, double yaw_rate) {
 // Renders the road (3x3 supersampled); `occluder` paints a moving textured
 // box over part of the image (a "car" that does not lie on the road).
 cv::Mat Render(const Scene& scene, const Pose& world_from_vehicle, int occluder_shift,
-               bool textured = true) {
+               bool textured = true, double camera_yaw = 0.0) {
   cv::Mat image(scene.height, scene.width, CV_32FC1);
   const Eigen::Matrix3d K_inv = scene.K.inverse();
-  const Eigen::Matrix3d R = world_from_vehicle.linear() * RobotcarCameraFromImage().linear();
+  const Eigen::Matrix3d R =
+      world_from_vehicle.linear() * RotationZ(camera_yaw) * RobotcarCameraFromImage().linear();
   const Eigen::Vector3d o = world_from_vehicle.translation();
   for (int v = 0; v < scene.height; ++v) {
     for (int u = 0; u < scene.width; ++u) {
@@ -116,13 +117,14 @@ struct Data {
 };
 
 Data MakeData(const Scene& scene, int num_frames, double step, double yaw_rate, bool occluder,
-              bool textured = true, int pair_gap = 2) {
+              bool textured = true, int pair_gap = 2, double camera_yaw = 0.0) {
   Data data;
   for (int i = 0; i < num_frames; ++i) {
     AlignmentFrame frame;
     frame.timestamp = 1000000 + i * 100000;
     frame.world_from_vehicle = WorldFromVehicle(scene, i * step, yaw_rate);
-    frame.grey = Render(scene, frame.world_from_vehicle, occluder ? 23 * i : -1, textured);
+    frame.grey =
+        Render(scene, frame.world_from_vehicle, occluder ? 23 * i : -1, textured, camera_yaw);
     data.frames.push_back(frame);
   }
   for (int i = 0; i + pair_gap < num_frames; ++i) data.pairs.push_back({i, i + pair_gap});
@@ -194,6 +196,27 @@ TEST(AlignRoadPlane, RobustToMovingOccluder) {
   const PhotometricResult result =
       AlignRoadPlane(data.frames, data.pairs, scene.Camera(), Perturbed(scene.truth), options);
   ExpectRecovered(result, scene.truth);
+}
+
+TEST(AlignRoadPlane, EstimatesCameraYawOffset) {
+  // The camera is turned 1.5 deg to the right of the driving direction.
+  Scene scene;
+  const double yaw = 1.5 * kDeg;
+  const Data data = MakeData(scene, 7, 1.0, 0.03, false, true, 2, yaw);
+  PhotometricOptions options;
+  options.threads = 2;
+  options.estimate_yaw = true;
+  const PhotometricResult result =
+      AlignRoadPlane(data.frames, data.pairs, scene.Camera(), Perturbed(scene.truth), options);
+  ExpectRecovered(result, scene.truth);
+  EXPECT_NEAR(result.final.yaw_offset, yaw, 0.2 * kDeg);
+  EXPECT_GT(result.stddev[3], 0.0);
+  // Ignoring the offset leaves a worse fit.
+  options.estimate_yaw = false;
+  const PhotometricResult fixed =
+      AlignRoadPlane(data.frames, data.pairs, scene.Camera(), Perturbed(scene.truth), options);
+  ASSERT_TRUE(fixed.success) << fixed.failure;
+  EXPECT_GT(fixed.final_rms, result.final_rms);
 }
 
 TEST(AlignRoadPlane, StationaryVehicleFails) {
