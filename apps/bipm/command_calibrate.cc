@@ -65,6 +65,10 @@ Command RegisterCalibrate(CLI::App& parent) {
                    "Road pixels per pair and level")
       ->capture_default_str();
   command
+      ->add_option("--min-gradient", options->photometric.min_gradient,
+                   "Weakest grey-level gradient of a used pixel (per pixel, [0, 1] grey)")
+      ->capture_default_str();
+  command
       ->add_option("--max-range", options->photometric.max_forward,
                    "Farthest road point used, metres ahead")
       ->capture_default_str();

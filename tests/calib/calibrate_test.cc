@@ -142,6 +142,37 @@ TEST_F(CalibrateSynth, StationaryVehicleFailsAndWritesNothing) {
   EXPECT_FALSE(fs::exists(day_->path() / "stationary.report.yaml"));
 }
 
+TEST(CalibrateNight, NightWithoutTextureFailsAndWritesNothing) {
+  // Headlights only: the road texture drowns in sensor noise, and the plane
+  // must not be "estimated" from it.
+  testing::TempDir dir("bipm_calib_night");
+  SynthOptions night = SynthPreset("night");
+  night.camera.width = 320;
+  night.camera.height = 240;
+  night.drive.frames = 48;
+  night.drive.chunk_frames = 20;
+  night.drive.lane_change_seconds = 0.5;
+  night.gt.orthophoto_resolution = 0.1;
+  night.gt.orthophoto_margin = 10.0;
+  RunSynth(night, dir.path());
+  SaveCalibration(dir.path() / "initial.yaml", InitialCalibration(dir.path(), night), "initial");
+  CalibrateOptions options;
+  options.traversal = dir.path();
+  options.calibration = dir.path() / "initial.yaml";
+  options.output = dir.path() / "refined.yaml";
+  options.frames = 8;
+  options.threads = 2;
+  try {
+    Calibrate(options);
+    FAIL() << "expected an error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("no file written"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(options.output));
+  EXPECT_FALSE(fs::exists(options.ReportPath()));
+  EXPECT_FALSE(fs::exists(options.OverlayPath()));
+}
+
 TEST_F(CalibrateSynth, TooFewFramesFails) {
   const SynthGroundTruth gt = LoadSynthGroundTruth(day_->path());
   CalibrateOptions options = Options(day_->path(), day_->path() / "few.yaml");
