@@ -40,6 +40,10 @@ Command RegisterPairs(CLI::App& parent) {
       ->add_option("--robust-views", options->stitch.robust_views,
                    "Densest views per cell the robust policy combines")
       ->capture_default_str();
+  command
+      ->add_option("--robust-bin-seconds", options->stitch.robust_bin_seconds,
+                   "The robust policy keeps one view per time bin of this length")
+      ->capture_default_str();
   command->add_flag("--no-exposure-compensation", *no_exposure,
                     "Do not equalise the frames' brightness before stitching");
   command->add_option("--stride", options->stride, "A label at every N-th frame")

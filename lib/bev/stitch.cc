@@ -30,6 +30,9 @@ std::string FusionPolicyName(FusionPolicy policy) {
 void StitchOptions::Validate() const {
   BIPM_CHECK(robust_views >= 2 && robust_views <= 16, "robust_views must be in [2, 16], got ",
              robust_views);
+  BIPM_CHECK(
+      std::isfinite(robust_bin_seconds) && robust_bin_seconds >= 0.0 && robust_bin_seconds <= 60.0,
+      "robust_bin_seconds must be in [0, 60], got ", robust_bin_seconds);
   BIPM_CHECK(min_overlap_cells >= 10, "min_overlap_cells must be >= 10, got ", min_overlap_cells);
   BIPM_CHECK(std::isfinite(max_gain) && max_gain >= 1.0 && max_gain <= 100.0,
              "max_gain must be in [1, 100], got ", max_gain);
@@ -41,6 +44,7 @@ std::string StitchOptions::Describe() const {
   std::ostringstream out;
   out.precision(17);
   out << "policy=" << FusionPolicyName(policy) << ";robust_views=" << robust_views
+      << ";robust_bin_seconds=" << robust_bin_seconds
       << ";exposure_compensation=" << (exposure_compensation ? 1 : 0)
       << ";min_overlap_cells=" << min_overlap_cells << ";max_gain=" << max_gain
       << ";min_density=" << min_density;
@@ -119,10 +123,11 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
   counts_.assign(static_cast<size_t>(rows) * cols, 0);
 }
 
-void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset) {
+void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset,
+                           int32_t bin) {
   Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
   uint8_t& count = counts_[index];
-  const Sample sample{bgr, density, offset};
+  const Sample sample{bgr, density, offset, bin};
   switch (options_.policy) {
     case FusionPolicy::kLatest:
       cell[0] = sample;
@@ -134,8 +139,21 @@ void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint1
       count = 1;
       return;
     case FusionPolicy::kRobust: {
-      // Keep the slots_ densest, sorted by decreasing density.
+      // Keep the slots_ densest of distinct time bins, sorted by decreasing
+      // density. A denser view of a bin already held replaces it.
       int pos = count;
+      for (int k = 0; k < count; ++k) {
+        if (cell[k].bin != bin) continue;
+        if (density < cell[k].density) return;
+        for (int m = k; m + 1 < count; ++m) cell[m] = cell[m + 1];
+        pos = count - 1;
+        while (pos > 0 && cell[pos - 1].density <= density) {
+          cell[pos] = cell[pos - 1];
+          --pos;
+        }
+        cell[pos] = sample;
+        return;
+      }
       if (count == slots_) {
         if (density < cell[slots_ - 1].density) return;
         pos = slots_ - 1;
@@ -199,6 +217,10 @@ void LabelStitcher::Add(const BevView& view) {
                        static_cast<float>(gains[2]));
 
   const auto offset = static_cast<uint16_t>(view.frame_offset);
+  const int32_t bin =
+      options_.robust_bin_seconds > 0.0
+          ? static_cast<int32_t>(std::floor(view.time_offset / options_.robust_bin_seconds))
+          : view.frame_offset;
   const float min_density = static_cast<float>(options_.min_density);
   for (int r = 0; r < rows_; ++r) {
     const cv::Vec3f* in = bgr.ptr<cv::Vec3f>(r);
@@ -209,7 +231,7 @@ void LabelStitcher::Add(const BevView& view) {
       const float d = density ? density[c] : 1.0f;
       if (!(d > 0.0f) || d < min_density) continue;
       const cv::Vec3f value(in[c][0] * gain[0], in[c][1] * gain[1], in[c][2] * gain[2]);
-      Insert(r * cols_ + c, value, d, offset);
+      Insert(r * cols_ + c, value, d, offset, bin);
     }
   }
   offsets_.push_back(view.frame_offset);

@@ -27,6 +27,10 @@ std::string FusionPolicyName(FusionPolicy policy);
 struct StitchOptions {
   FusionPolicy policy = FusionPolicy::kLatest;  // default: the paper's rule
   int robust_views = 5;                         // K densest views kept per cell for kRobust (2..16)
+  // kRobust keeps at most one view per time bin of this length (seconds), so
+  // the K views span K bins: an object moving through a cell occupies a
+  // minority of them. 0 = one bin per frame. Default 0.25 s.
+  double robust_bin_seconds = 0.25;
   bool exposure_compensation = true;            // per-frame gains from overlaps (default on)
   int min_overlap_cells = 500;   // fewer common cells: the frame keeps the previous gain
   double max_gain = 3.0;         // gains are clamped to [1/max_gain, max_gain]
@@ -37,10 +41,11 @@ struct StitchOptions {
 
 // One frame's samples on the label grid. All three images are rows x cols.
 struct BevView {
-  int frame_offset = 0;  // j - i, >= 0, increasing across Add() calls
-  cv::Mat bgr;           // CV_8UC3 or CV_32FC3 (0..255)
-  cv::Mat valid;         // CV_8UC1, nonzero where the frame sees the cell
-  cv::Mat density;       // CV_32FC1, raw pixels per cell; empty = 1 everywhere
+  int frame_offset = 0;      // j - i, >= 0, increasing across Add() calls
+  double time_offset = 0.0;  // seconds from frame i to frame j (for kRobust's bins)
+  cv::Mat bgr;               // CV_8UC3 or CV_32FC3 (0..255)
+  cv::Mat valid;             // CV_8UC1, nonzero where the frame sees the cell
+  cv::Mat density;           // CV_32FC1, raw pixels per cell; empty = 1 everywhere
 };
 
 // Marks a cell with no sample in the provenance map.
@@ -79,8 +84,9 @@ class LabelStitcher {
     cv::Vec3f bgr;
     float density;
     uint16_t offset;
+    int32_t bin;
   };
-  void Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset);
+  void Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset, int32_t bin);
   // Current per-cell estimate used as the exposure reference.
   void CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const;
 

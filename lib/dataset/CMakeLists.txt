@@ -6,6 +6,9 @@ set(BIPM_DATASET_SOURCES
   splits.cc
   pairs_manifest.cc
   dataset_writer.cc
+  pairs.cc
+  pairs_ground_truth.cc
+  pairs_bench.cc
 )
 bipm_add_library(NAME dataset
   SOURCES ${BIPM_DATASET_SOURCES}

@@ -524,6 +524,8 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     }
     BevView view;
     view.frame_offset = c.frame_index - item->frame_index;
+    view.time_offset =
+        1e-6 * static_cast<double>(context.stream->timestamps[c.frame_index] - item->timestamp);
     view.bgr = bev;
     view.valid = map.valid;
     view.density = map.density;

@@ -26,6 +26,7 @@ cv::Mat Texture(uint32_t seed = 7) {
 BevView MakeView(int offset, const cv::Mat& bgr, float density, cv::Rect seen) {
   BevView view;
   view.frame_offset = offset;
+  view.time_offset = offset;  // one robust bin per view
   view.bgr = bgr.clone();
   view.valid = cv::Mat(kRows, kCols, CV_8UC1, cv::Scalar(0));
   view.valid(seen).setTo(255);

@@ -5,3 +5,7 @@ set(BIPM_DATASET_TEST_SOURCES
 )
 bipm_add_test(NAME dataset SOURCES ${BIPM_DATASET_TEST_SOURCES} DEPS bipm::dataset bipm_testing)
 add_dependencies(test_dataset bipm)
+# `bipm pairs` (pairs helper): unit tests, and end to end on synthetic traversals.
+bipm_add_test(NAME pairs_units SOURCES pairs_units_test.cc DEPS bipm::dataset bipm_testing)
+bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::synth bipm_testing)
+add_dependencies(test_pairs bipm)
