@@ -28,6 +28,16 @@ std::string Num(double value) {
 std::string Quote(const std::string& text) {
   std::string out = "\"";
   for (const char c : text) {
+    const auto byte = static_cast<unsigned char>(c);
+    if (byte < 0x20 || byte == 0x7f) {
+      // YAML folds raw line breaks and rejects other control characters in a
+      // double-quoted scalar: escape them so the file reads back unchanged.
+      static const char* kHex = "0123456789abcdef";
+      out += "\\x";
+      out += kHex[byte >> 4];
+      out += kHex[byte & 15];
+      continue;
+    }
     if (c == '"' || c == '\\') out += '\\';
     out += c;
   }

@@ -1,0 +1,445 @@
+// Fault injection over whole commands: a `bipm synth --preset test` traversal
+// is generated once, each test copies it, plants one kind of fault and runs
+// the real `bipm` executable. Every test asserts the outcome (a message that
+// names the file or frame, the frame skipped and counted, or a clean stop) and
+// that no output is half written (no temporary files left, every PNG decodes).
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdint>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <opencv2/imgcodecs.hpp>
+#include <regex>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bev/calibration.h"
+#include "camera/sdk_model.h"
+#include "core/error.h"
+#include "core/files.h"
+#include "core/hash.h"
+#include "robotcar/image.h"
+#include "testing/test_util.h"
+
+namespace bipm {
+namespace {
+
+using testing::BipmExecutable;
+using testing::RunCommand;
+using testing::TempDir;
+
+const fs::path kCalib = fs::path(BIPM_SOURCE_DIR) / "calib/synth/test.yaml";
+constexpr int kFrames = 24;
+
+std::string Quote(const fs::path& path) { return "'" + path.string() + "'"; }
+
+// The clean traversal, generated once for the whole binary.
+class Traversal : public ::testing::Environment {
+ public:
+  void SetUp() override {
+    dir_ = std::make_unique<TempDir>("bipm_reliability");
+    path_ = dir_->path() / "clean";
+    std::string output;
+    const int rc = RunCommand(Concat(BipmExecutable(), " synth --preset test --frames ", kFrames,
+                                     " --out ", Quote(path_)),
+                              &output);
+    ASSERT_EQ(rc, 0) << output;
+  }
+  void TearDown() override { dir_.reset(); }
+  static const fs::path& path() { return path_; }
+
+ private:
+  std::unique_ptr<TempDir> dir_;
+  static fs::path path_;
+};
+fs::path Traversal::path_;
+
+struct CommandResult {
+  int rc = -1;
+  std::string output;
+};
+
+CommandResult Bipm(const std::string& args, const std::string& env = "") {
+  CommandResult run;
+  run.rc = RunCommand(env + " " + BipmExecutable() + " " + args, &run.output);
+  return run;
+}
+
+class Faults : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    traversal_ = tmp_.path() / "traversal";
+    fs::copy(Traversal::path(), traversal_, fs::copy_options::recursive);
+    for (const auto& entry : fs::directory_iterator(traversal_ / "stereo/centre")) {
+      frames_.push_back(entry.path());
+    }
+    std::sort(frames_.begin(), frames_.end());
+    ASSERT_EQ(frames_.size(), static_cast<size_t>(kFrames));
+  }
+  std::string Frame(int i) const { return frames_[i].stem().string(); }
+  fs::path Out(const std::string& name) const { return tmp_.path() / name; }
+
+  TempDir tmp_{"bipm_fault"};
+  fs::path traversal_;
+  std::vector<fs::path> frames_;  // sorted by timestamp
+};
+
+void WriteText(const fs::path& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  ASSERT_TRUE(out.good()) << path;
+}
+
+std::vector<std::string> Lines(const fs::path& path) {
+  std::vector<std::string> lines;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);) lines.push_back(line);
+  return lines;
+}
+
+void WriteLines(const fs::path& path, const std::vector<std::string>& lines) {
+  std::string text;
+  for (const auto& line : lines) text += line + "\n";
+  WriteText(path, text);
+}
+
+// No temporary file of WriteFileAtomic is left and every PNG decodes.
+// Returns the number of PNGs.
+int ExpectNoHalfWrittenOutput(const fs::path& dir) {
+  int pngs = 0;
+  if (!fs::exists(dir)) return 0;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (!entry.is_regular_file()) continue;
+    const std::string name = entry.path().filename().string();
+    EXPECT_EQ(name.find(".tmp."), std::string::npos) << "temporary file left: " << entry.path();
+    if (entry.path().extension() == ".png") {
+      ++pngs;
+      EXPECT_FALSE(cv::imread(entry.path().string(), cv::IMREAD_UNCHANGED).empty())
+          << "undecodable PNG: " << entry.path();
+    }
+  }
+  return pngs;
+}
+
+int CountPngs(const fs::path& dir) {
+  int n = 0;
+  if (!fs::exists(dir)) return 0;
+  for (const auto& entry : fs::directory_iterator(dir)) n += entry.path().extension() == ".png";
+  return n;
+}
+
+// Byte hash of every file of a dataset, by relative path.
+std::map<std::string, std::string> HashTree(const fs::path& dir) {
+  std::map<std::string, std::string> hashes;
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    if (!entry.is_regular_file()) continue;
+    hashes[fs::relative(entry.path(), dir).string()] = HashHex(ReadFileToString(entry.path()));
+  }
+  return hashes;
+}
+
+std::string IpmArgs(const fs::path& traversal, const fs::path& out) {
+  return Concat("ipm ", Quote(traversal), " --calib ", Quote(kCalib), " --out ", Quote(out),
+                " --no-progress");
+}
+std::string PairsArgs(const fs::path& traversal, const fs::path& out) {
+  return Concat("pairs ", Quote(traversal), " --calib ", Quote(kCalib), " --out ", Quote(out),
+                " --no-progress");
+}
+
+// --- images -------------------------------------------------------------------
+
+TEST_F(Faults, CorruptImagesAreSkippedAndCountedByIpmInfoAndPairs) {
+  const std::string truncated = ReadFileToString(frames_[3]).substr(0, 300);
+  WriteText(frames_[3], truncated);
+  WriteText(frames_[5], "");
+  WriteText(frames_[7], "this is not a PNG image\n");
+
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_), " --check-images"));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_NE(info.output.find("Problems (3)"), std::string::npos) << info.output;
+  for (int i : {3, 5, 7}) EXPECT_NE(info.output.find(frames_[i].string()), std::string::npos);
+  EXPECT_NE(info.output.find("truncated or corrupt PNG"), std::string::npos);
+  EXPECT_NE(info.output.find("only 0 bytes"), std::string::npos);
+
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")));
+  EXPECT_EQ(ipm.rc, 0) << ipm.output;
+  EXPECT_NE(ipm.output.find(Concat(kFrames - 3, " of ", kFrames, " frames written")),
+            std::string::npos)
+      << ipm.output;
+  EXPECT_NE(ipm.output.find("(3 skipped)"), std::string::npos) << ipm.output;
+  for (int i : {3, 5, 7}) {
+    EXPECT_NE(ipm.output.find("skipped frame " + Frame(i)), std::string::npos) << ipm.output;
+  }
+  EXPECT_EQ(CountPngs(Out("ipm") / "ipm"), kFrames - 3);
+  ExpectNoHalfWrittenOutput(Out("ipm"));
+
+  const CommandResult pairs = Bipm(PairsArgs(traversal_, Out("pairs")));
+  EXPECT_EQ(pairs.rc, 0) << pairs.output;
+  EXPECT_NE(pairs.output.find("unreadable 3"), std::string::npos) << pairs.output;
+  EXPECT_GT(ExpectNoHalfWrittenOutput(Out("pairs")), 0);
+}
+
+TEST_F(Faults, PngOfWrongSizeBitDepthOrChannelsIsSkippedWithItsName) {
+  ASSERT_TRUE(cv::imwrite(frames_[2].string(), cv::Mat(48, 64, CV_8UC1, cv::Scalar(90))));
+  ASSERT_TRUE(cv::imwrite(frames_[4].string(), cv::Mat(240, 320, CV_16UC1, cv::Scalar(900))));
+  ASSERT_TRUE(cv::imwrite(frames_[6].string(), cv::Mat(240, 320, CV_8UC3, cv::Scalar(1, 2, 3))));
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")));
+  EXPECT_EQ(ipm.rc, 0) << ipm.output;
+  EXPECT_NE(ipm.output.find("(3 skipped)"), std::string::npos) << ipm.output;
+  for (int i : {2, 4, 6}) {
+    EXPECT_NE(ipm.output.find(frames_[i].string()), std::string::npos) << ipm.output;
+  }
+  EXPECT_EQ(CountPngs(Out("ipm") / "ipm"), kFrames - 3);
+  ExpectNoHalfWrittenOutput(Out("ipm"));
+}
+
+TEST_F(Faults, HugePngHeaderIsRefusedBeforeDecoding) {
+  // A valid signature and IHDR claiming 100000 x 100000 pixels, no data.
+  std::string png = "\x89PNG\r\n\x1a\n";
+  png += std::string("\0\0\0\x0dIHDR", 8);
+  png += std::string("\x00\x01\x86\xa0\x00\x01\x86\xa0\x08\x00\x00\x00\x00", 13);
+  png += std::string("\0\0\0\0", 4);  // CRC (not checked before the size)
+  WriteText(frames_[1], png);
+  try {
+    LoadBayerImage(frames_[1], BayerPattern::kGBRG);
+    FAIL() << "a 100000x100000 header was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(frames_[1].string()), std::string::npos) << e.what();
+  }
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")));
+  EXPECT_EQ(ipm.rc, 0) << ipm.output;
+  EXPECT_NE(ipm.output.find("skipped frame " + Frame(1)), std::string::npos) << ipm.output;
+  EXPECT_NE(ipm.output.find("(1 skipped)"), std::string::npos) << ipm.output;
+}
+
+TEST_F(Faults, FrameListedInTimestampsButMissingIsSkippedAndCounted) {
+  fs::remove(frames_[8]);
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_)));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_NE(info.output.find(Concat(kFrames - 1, " of ", kFrames, " present, 1 missing")),
+            std::string::npos)
+      << info.output;
+  EXPECT_NE(info.output.find("frame " + Frame(8) + " listed in stereo.timestamps"),
+            std::string::npos)
+      << info.output;
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")));
+  EXPECT_EQ(ipm.rc, 0) << ipm.output;
+  EXPECT_NE(ipm.output.find("skipped frame " + Frame(8)), std::string::npos) << ipm.output;
+  EXPECT_EQ(CountPngs(Out("ipm") / "ipm"), kFrames - 1);
+}
+
+// --- timestamps, VO, INS --------------------------------------------------------
+
+TEST_F(Faults, DuplicatedAndOutOfOrderTimestampsAreReportedByLine) {
+  auto lines = Lines(traversal_ / "stereo.timestamps");
+  ASSERT_EQ(lines.size(), static_cast<size_t>(kFrames));
+  lines.insert(lines.begin() + 5, lines[4]);  // line 6 repeats line 5
+  std::swap(lines[11], lines[12]);            // line 13 goes backwards
+  WriteLines(traversal_ / "stereo.timestamps", lines);
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_)));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_NE(info.output.find("stereo.timestamps:6"), std::string::npos) << info.output;
+  EXPECT_NE(info.output.find("stereo.timestamps:13"), std::string::npos) << info.output;
+  // The duplicate and the backward entry are dropped; every frame still has
+  // its image except the one whose entry was dropped as backwards.
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")));
+  EXPECT_EQ(ipm.rc, 0) << ipm.output;
+  EXPECT_EQ(CountPngs(Out("ipm") / "ipm"), kFrames - 1) << ipm.output;
+  ExpectNoHalfWrittenOutput(Out("ipm"));
+}
+
+TEST_F(Faults, VoRowWithNanIsSkippedAndNamedByLine) {
+  auto lines = Lines(traversal_ / "vo/vo.csv");
+  auto fields = SplitString(lines[6], ',');
+  fields[2] = "nan";
+  std::string row;
+  for (size_t i = 0; i < fields.size(); ++i) row += (i ? "," : "") + fields[i];
+  lines[6] = row;  // line 7 of the file
+  WriteLines(traversal_ / "vo/vo.csv", lines);
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_)));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_NE(info.output.find("vo.csv:7"), std::string::npos) << info.output;
+  const CommandResult pairs = Bipm(PairsArgs(traversal_, Out("pairs")));
+  EXPECT_EQ(pairs.rc, 0) << pairs.output;
+  ExpectNoHalfWrittenOutput(Out("pairs"));
+}
+
+TEST_F(Faults, VoChainBreakIsReportedAndFramesInsideItCounted) {
+  auto lines = Lines(traversal_ / "vo/vo.csv");
+  lines.erase(lines.begin() + 10, lines.begin() + 13);  // three rows missing
+  WriteLines(traversal_ / "vo/vo.csv", lines);
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_)));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_NE(info.output.find("1 chain breaks"), std::string::npos) << info.output;
+  EXPECT_EQ(info.output.find(" 0 frames inside VO chain breaks"), std::string::npos) << info.output;
+  const CommandResult pairs = Bipm(PairsArgs(traversal_, Out("pairs")));
+  EXPECT_EQ(pairs.rc, 0) << pairs.output;
+  EXPECT_GT(ExpectNoHalfWrittenOutput(Out("pairs")), 0);
+}
+
+TEST_F(Faults, InsMissingForPartOfTheDriveLowersCoverageWithoutFailing) {
+  auto lines = Lines(traversal_ / "gps/ins.csv");
+  const size_t keep = 1 + (lines.size() - 1) / 2;  // header + first half
+  lines.resize(keep);
+  WriteLines(traversal_ / "gps/ins.csv", lines);
+  const CommandResult info = Bipm(Concat("info ", Quote(traversal_)));
+  EXPECT_EQ(info.rc, 0) << info.output;
+  EXPECT_EQ(info.output.find("INS 100.0%"), std::string::npos) << info.output;
+  EXPECT_NE(info.output.find("INS "), std::string::npos) << info.output;
+  const CommandResult pairs = Bipm(PairsArgs(traversal_, Out("pairs")));
+  EXPECT_EQ(pairs.rc, 0) << pairs.output;
+  ExpectNoHalfWrittenOutput(Out("pairs"));
+}
+
+// --- outputs ----------------------------------------------------------------------
+
+TEST_F(Faults, UnwritableOutputDirectoryStopsWithItsName) {
+  WriteText(Out("a_file"), "x");  // --out below a regular file cannot be created
+  for (const std::string& args : {IpmArgs(traversal_, Out("a_file") / "ipm"),
+                                  PairsArgs(traversal_, Out("a_file") / "pairs")}) {
+    const CommandResult run = Bipm(args);
+    EXPECT_EQ(run.rc, 1) << args << "\n" << run.output;  // an error, not a signal
+    EXPECT_NE(run.output.find((Out("a_file")).string()), std::string::npos) << run.output;
+  }
+}
+
+TEST_F(Faults, WriteFailureStopsCleanlyAndARerunCompletes) {
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")), "BIPM_FAIL_WRITES_AFTER=5");
+  EXPECT_NE(ipm.rc, 0) << ipm.output;
+  EXPECT_NE(ipm.output.find("write failed"), std::string::npos) << ipm.output;
+  EXPECT_LE(CountPngs(Out("ipm") / "ipm"), 5);
+  ExpectNoHalfWrittenOutput(Out("ipm"));
+
+  const CommandResult failed =
+      Bipm(PairsArgs(traversal_, Out("pairs")), "BIPM_FAIL_WRITES_AFTER=30");
+  EXPECT_NE(failed.rc, 0) << failed.output;
+  EXPECT_NE(failed.output.find("write failed"), std::string::npos) << failed.output;
+  ExpectNoHalfWrittenOutput(Out("pairs"));
+  const CommandResult resumed = Bipm(PairsArgs(traversal_, Out("pairs")));
+  EXPECT_EQ(resumed.rc, 0) << resumed.output;
+  const CommandResult clean = Bipm(PairsArgs(traversal_, Out("clean")));
+  EXPECT_EQ(clean.rc, 0) << clean.output;
+  EXPECT_EQ(HashTree(Out("pairs")), HashTree(Out("clean")));
+}
+
+// Starts bipm with default signal dispositions, output to a log file.
+pid_t Spawn(const std::string& args, const fs::path& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    signal(SIGINT, SIG_DFL);
+    const std::string command =
+        "exec " + BipmExecutable() + " " + args + " >" + Quote(log) + " 2>&1";
+    execl("/bin/sh", "sh", "-c", command.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  return pid;
+}
+
+int CountFiles(const fs::path& dir) {
+  std::error_code ec;
+  int n = 0;
+  for (fs::directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) ++n;
+  return n;
+}
+
+class Interrupt : public Faults, public ::testing::WithParamInterface<int> {};
+
+TEST_P(Interrupt, PairsKilledMidRunThenResumedEqualsAnUninterruptedRun) {
+  const int signal_number = GetParam();
+  const fs::path out = Out("pairs");
+  const pid_t pid = Spawn(PairsArgs(traversal_, out), Out("log"));
+  ASSERT_GT(pid, 0);
+  // Wait until some items are complete, then interrupt.
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  bool exited = false;
+  int status = 0;
+  while (CountFiles(out / ".items") < 4 && std::chrono::steady_clock::now() < deadline) {
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      exited = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_FALSE(exited) << "pairs finished before it could be interrupted";
+  kill(pid, signal_number);
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  EXPECT_TRUE(WIFSIGNALED(status) || WEXITSTATUS(status) != 0);
+  const int done = CountFiles(out / ".items");
+  EXPECT_LT(done, kFrames) << "the run was not interrupted";
+  // Every output on disk is whole (a killed process can leave its own
+  // temporary files behind; they are hidden names that resume ignores).
+  for (const auto& entry : fs::recursive_directory_iterator(out)) {
+    if (entry.path().extension() == ".png" &&
+        entry.path().filename().string().find(".tmp.") == std::string::npos) {
+      EXPECT_FALSE(cv::imread(entry.path().string(), cv::IMREAD_UNCHANGED).empty()) << entry.path();
+    }
+  }
+
+  const CommandResult resumed = Bipm(PairsArgs(traversal_, out));
+  EXPECT_EQ(resumed.rc, 0) << resumed.output;
+  ExpectNoHalfWrittenOutput(out);
+  const CommandResult clean = Bipm(PairsArgs(traversal_, Out("clean")));
+  EXPECT_EQ(clean.rc, 0) << clean.output;
+  EXPECT_EQ(HashTree(out), HashTree(Out("clean")));
+}
+
+INSTANTIATE_TEST_SUITE_P(Signals, Interrupt, ::testing::Values(SIGINT, SIGKILL),
+                         [](const auto& info) {
+                           return std::string(info.param == SIGINT ? "SIGINT" : "SIGKILL");
+                         });
+
+// --- input limits -------------------------------------------------------------------
+
+TEST(InputLimits, LutClaimingTenToTheTwelveEntriesIsRefusedBeforeReading) {
+  TempDir tmp;
+  const fs::path lut = tmp.path() / "model_distortion_lut.bin";
+  WriteText(lut, std::string(64, '\0'));
+  std::vector<double> lut_x, lut_y;
+  try {
+    ReadSdkLut(lut, 1000000, 1000000, &lut_x, &lut_y);  // 10^12 entries
+    FAIL() << "accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find(lut.string()), std::string::npos) << e.what();
+  }
+  EXPECT_TRUE(lut_x.empty());
+}
+
+TEST_F(Faults, GridOfBillionCellsIsRefusedByTheCalibration) {
+  // 16 m x 8 m at 0.25 mm: 64000 x 32000 = 2.05e9 cells.
+  const CommandResult ipm = Bipm(IpmArgs(traversal_, Out("ipm")) + " --set bev.resolution=0.00025");
+  EXPECT_EQ(ipm.rc, 1) << ipm.output;
+  EXPECT_NE(ipm.output.find("cells is more than the limit"), std::string::npos) << ipm.output;
+  EXPECT_FALSE(fs::exists(Out("ipm") / "ipm.yaml"));
+}
+
+// --- regressions found by fuzzing (tests/fuzz) ------------------------------------
+
+// fuzz_calibration: a string with a control character was written raw inside
+// double quotes, so the saved file read back differently (or not at all).
+TEST(FuzzRegressions, CalibrationStringsWithControlCharactersRoundTrip) {
+  Calibration calib;
+  calib.camera_dir = "stereo/centre\x14\nx\t\x7f";
+  calib.model.sdk_name = "name\rwith\x01";
+  const std::string yaml = CalibrationToYaml(calib);
+  const Calibration again = CalibrationFromYaml(yaml, "again.yaml", "/");
+  EXPECT_EQ(again.camera_dir, calib.camera_dir);
+  EXPECT_EQ(again.model.sdk_name, calib.model.sdk_name);
+  EXPECT_EQ(CalibrationToYaml(again), yaml);
+}
+
+}  // namespace
+}  // namespace bipm
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  ::testing::AddGlobalTestEnvironment(new bipm::Traversal);
+  return RUN_ALL_TESTS();
+}
