@@ -40,6 +40,7 @@ Command RegisterBench(CLI::App& parent) {
               options->pairs.stitch.policy = ParseFusionPolicy((*strings)[3]);
             options->threads = *threads;
             options->pairs.progress = false;
+            options->pairs.write_ground_truth = false;  // real data has none; time that path
             options->Validate();
             std::cout << RunPairsBench(*options).ToString() << std::flush;
           }};
