@@ -367,7 +367,13 @@ void PairsRun::OpenTraversals() {
     context.mapper =
         std::make_unique<BevMapper>(context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
                                     calib_.grid, BuildEgoMask(calib_), options_.sampling);
-    if (options_.write_ground_truth) context.ground_truth = OpenGroundTruth(root);
+    if (options_.write_ground_truth) {
+      try {
+        context.ground_truth = OpenGroundTruth(root);
+      } catch (const Error& e) {
+        LogWarning(context.name, ": ground truth not written: ", e.what());
+      }
+    }
     contexts_.push_back(std::move(context));
   }
   // Fix the stream pointers after the moves (vectors of cameras moved with them).
