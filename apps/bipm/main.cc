@@ -29,6 +29,8 @@ int main(int argc, char** argv) {
       "bipm: Boosted IPM dataset toolchain. Turns Oxford RobotCar logs into bird's-eye-view\n"
       "training pairs (stitched labels from future frames) and evaluates BEV generators."};
   app.require_subcommand(1);
+  // Lets global options (--threads, --log-level) follow the subcommand too.
+  app.fallthrough();
   int threads = 0;
   std::string log_level = "info";
   app.add_option("--threads", threads, "Worker threads (0 = all cores)")
