@@ -41,7 +41,8 @@ import re, sys, math
 text = open(sys.argv[1]).read()
 def shift(key, delta):
     global text
-    m = re.search(r"(\n  %s: )([-0-9.eE]+)" % key, text)
+    block = text.index("\nroad_plane:")
+    m = re.compile(r"(\n  %s: )([-0-9.eE]+)" % key).search(text, block)
     text = text[:m.start(2)] + repr(float(m.group(2)) + delta) + text[m.end(2):]
 shift("height", 0.15); shift("pitch", math.radians(2.0)); shift("roll", math.radians(-2.0))
 open(sys.argv[2], "w").write(text)'
@@ -63,7 +64,7 @@ time "${BIPM[@]}" pairs "$TRAV" --calib "$OUT/refined.yaml" --out "$OUT/dataset"
 step "train a tiny Incremental Spatial Transformer generator (CPU smoke run)"
 # A real run trains 200 epochs on a GPU with VGG16 weights (README, Generator).
 time "$PYTHON" scripts/ist_gan/train.py --dataset "$OUT/dataset" --out "$OUT/run" \
-  --untrained-vgg --ngf 4 --max-iters 20 --epochs 1 --num-d 1
+  --untrained-vgg --ngf 4 --max-iters 20 --epochs 1 --decay-epochs 0 --num-d 1
 "$PYTHON" scripts/ist_gan/export_onnx.py --checkpoint "$OUT/run/latest.pt" --out "$OUT/ist.onnx"
 
 step "bipm eval: generator vs homography IPM vs stitched label vs ground truth"
