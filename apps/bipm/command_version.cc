@@ -1,6 +1,6 @@
 // `bipm version`: build facts a bug report needs.
-#include <opencv2/core/version.hpp>
 #include <iostream>
+#include <opencv2/core/version.hpp>
 
 #include "command.h"
 
@@ -10,9 +10,7 @@ namespace {
 Command RegisterVersion(CLI::App& parent) {
   CLI::App* command = parent.add_subcommand("version", "Print version and library versions");
   SetExample(command, "bipm version");
-  return {command, [] {
-            std::cout << "bipm 0.1.0\nOpenCV " << CV_VERSION << "\n";
-          }};
+  return {command, [] { std::cout << "bipm 0.1.0\nOpenCV " << CV_VERSION << "\n"; }};
 }
 
 }  // namespace

@@ -31,12 +31,12 @@ struct StitchOptions {
   // the K views span K bins: an object moving through a cell occupies a
   // minority of them. 0 = one bin per frame. Default 0.25 s.
   double robust_bin_seconds = 0.25;
-  bool exposure_compensation = true;            // per-frame gains from overlaps (default on)
-  int min_overlap_cells = 500;   // fewer common cells: the frame keeps the previous gain
-  double max_gain = 3.0;         // gains are clamped to [1/max_gain, max_gain]
-  double min_density = 0.0;      // samples with a lower density are ignored
-  void Validate() const;         // throws Error
-  std::string Describe() const;  // canonical text for hashing and the dataset.yaml
+  bool exposure_compensation = true;  // per-frame gains from overlaps (default on)
+  int min_overlap_cells = 500;        // fewer common cells: the frame keeps the previous gain
+  double max_gain = 3.0;              // gains are clamped to [1/max_gain, max_gain]
+  double min_density = 0.0;           // samples with a lower density are ignored
+  void Validate() const;              // throws Error
+  std::string Describe() const;       // canonical text for hashing and the dataset.yaml
 };
 
 // One frame's samples on the label grid. All three images are rows x cols.

@@ -34,7 +34,8 @@ std::optional<Eigen::Vector2d> CameraModel::ProjectToRaw(const Eigen::Vector3d& 
 }
 
 Eigen::Vector3d CameraModel::RayFromUndistorted(const Eigen::Vector2d& undistorted) const {
-  const Eigen::Vector3d ray_in_image = K_.inverse() * Eigen::Vector3d(undistorted.x(), undistorted.y(), 1.0);
+  const Eigen::Vector3d ray_in_image =
+      K_.inverse() * Eigen::Vector3d(undistorted.x(), undistorted.y(), 1.0);
   return (image_from_camera_.linear().transpose() * ray_in_image).normalized();
 }
 
@@ -179,7 +180,8 @@ std::optional<Eigen::Vector2d> OpencvCameraModel::UndistortedToRaw(
                          K_raw_(1, 1) * d.y() + K_raw_(1, 2));
 }
 
-std::optional<Eigen::Vector2d> OpencvCameraModel::RawToUndistorted(const Eigen::Vector2d& raw) const {
+std::optional<Eigen::Vector2d> OpencvCameraModel::RawToUndistorted(
+    const Eigen::Vector2d& raw) const {
   const double yd = (raw.y() - K_raw_(1, 2)) / K_raw_(1, 1);
   const double xd = (raw.x() - K_raw_(0, 2) - K_raw_(0, 1) * yd) / K_raw_(0, 0);
   const auto n = distortion_.Undistort(Eigen::Vector2d(xd, yd));
@@ -198,7 +200,10 @@ std::string OpencvCameraModel::Describe() const {
 LutCameraModel::LutCameraModel(int width, int height, const Eigen::Matrix3d& K,
                                const Pose& image_from_camera, std::vector<double> lut_x,
                                std::vector<double> lut_y, std::string name)
-    : width_(width), height_(height), lut_x_(std::move(lut_x)), lut_y_(std::move(lut_y)),
+    : width_(width),
+      height_(height),
+      lut_x_(std::move(lut_x)),
+      lut_y_(std::move(lut_y)),
       name_(std::move(name)) {
   BIPM_CHECK(width > 0 && height > 0, "LUT camera ", name_, ": bad size");
   const size_t n = static_cast<size_t>(width) * static_cast<size_t>(height);
@@ -224,8 +229,8 @@ std::optional<Eigen::Vector2d> LutCameraModel::UndistortedToRaw(const Eigen::Vec
 }
 
 std::optional<Eigen::Vector2d> LutCameraModel::RawToUndistorted(const Eigen::Vector2d& raw) const {
-  Eigen::Vector2d p = raw.cwiseMax(Eigen::Vector2d(0, 0))
-                          .cwiseMin(Eigen::Vector2d(width_ - 1, height_ - 1));
+  Eigen::Vector2d p =
+      raw.cwiseMax(Eigen::Vector2d(0, 0)).cwiseMin(Eigen::Vector2d(width_ - 1, height_ - 1));
   for (int iteration = 0; iteration < 30; ++iteration) {
     const auto f = UndistortedToRaw(p);
     if (!f) return std::nullopt;

@@ -36,7 +36,8 @@ class CameraModel {
 
   // Undistorted pixel -> raw pixel; nullopt where the model has no value
   // (outside the LUT or the valid lens area).
-  virtual std::optional<Eigen::Vector2d> UndistortedToRaw(const Eigen::Vector2d& undistorted) const = 0;
+  virtual std::optional<Eigen::Vector2d> UndistortedToRaw(
+      const Eigen::Vector2d& undistorted) const = 0;
   // Raw pixel -> undistorted pixel (iterative inverse).
   virtual std::optional<Eigen::Vector2d> RawToUndistorted(const Eigen::Vector2d& raw) const = 0;
 
@@ -89,7 +90,8 @@ class OpencvCameraModel : public CameraModel {
 
   int width() const override { return width_; }
   int height() const override { return height_; }
-  std::optional<Eigen::Vector2d> UndistortedToRaw(const Eigen::Vector2d& undistorted) const override;
+  std::optional<Eigen::Vector2d> UndistortedToRaw(
+      const Eigen::Vector2d& undistorted) const override;
   std::optional<Eigen::Vector2d> RawToUndistorted(const Eigen::Vector2d& raw) const override;
   std::string Describe() const override;
   const Eigen::Matrix3d& K_raw() const { return K_raw_; }
@@ -112,7 +114,8 @@ class LutCameraModel : public CameraModel {
   int width() const override { return width_; }
   int height() const override { return height_; }
   // Bilinear interpolation of the LUT (its entries sit at integer pixels).
-  std::optional<Eigen::Vector2d> UndistortedToRaw(const Eigen::Vector2d& undistorted) const override;
+  std::optional<Eigen::Vector2d> UndistortedToRaw(
+      const Eigen::Vector2d& undistorted) const override;
   std::optional<Eigen::Vector2d> RawToUndistorted(const Eigen::Vector2d& raw) const override;
   std::string Describe() const override;
   const std::vector<double>& lut_x() const { return lut_x_; }

@@ -51,8 +51,9 @@ SdkIntrinsics ReadSdkIntrinsics(const std::filesystem::path& path) {
     if (rows.size() > 5) throw InputError(path.string(), line_number, "more than 5 lines");
   }
   if (rows.size() != 5) {
-    throw InputError(path.string(), Concat("expected 5 lines (fx fy cx cy + 4x4 G_camera_image), got ",
-                                           rows.size()));
+    throw InputError(
+        path.string(),
+        Concat("expected 5 lines (fx fy cx cy + 4x4 G_camera_image), got ", rows.size()));
   }
   SdkIntrinsics out;
   out.fx = rows[0][0];
@@ -87,16 +88,15 @@ void WriteSdkIntrinsics(const std::filesystem::path& path, const SdkIntrinsics& 
 
 void ReadSdkLut(const std::filesystem::path& path, int width, int height,
                 std::vector<double>* lut_x, std::vector<double>* lut_y) {
-  BIPM_CHECK(width > 0 && height > 0 && width <= 20000 && height <= 20000,
-             path.string(), ": bad image size ", width, "x", height);
+  BIPM_CHECK(width > 0 && height > 0 && width <= 20000 && height <= 20000, path.string(),
+             ": bad image size ", width, "x", height);
   std::error_code ec;
   const uintmax_t size = std::filesystem::file_size(path, ec);
   if (ec) throw InputError(path.string(), "cannot read distortion LUT: " + ec.message());
   const uintmax_t n = static_cast<uintmax_t>(width) * static_cast<uintmax_t>(height);
   if (size != 2 * n * sizeof(double)) {
-    throw InputError(path.string(),
-                     Concat("distortion LUT has ", size, " bytes; a ", width, "x", height,
-                            " image needs 2*", n, "*8 = ", 2 * n * 8));
+    throw InputError(path.string(), Concat("distortion LUT has ", size, " bytes; a ", width, "x",
+                                           height, " image needs 2*", n, "*8 = ", 2 * n * 8));
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) throw InputError(path.string(), "cannot open distortion LUT");

@@ -36,8 +36,8 @@ std::string Concat(const Args&... args) {
   return out.str();
 }
 
-#define BIPM_CHECK(cond, ...)                                    \
-  do {                                                           \
+#define BIPM_CHECK(cond, ...)                                      \
+  do {                                                             \
     if (!(cond)) throw ::bipm::Error(::bipm::Concat(__VA_ARGS__)); \
   } while (0)
 

@@ -56,8 +56,7 @@ void SetWriteFaultHook(std::function<bool(const fs::path&)> hook) {
 void WriteFileAtomic(const fs::path& path, const void* data, size_t size) {
   const fs::path dir = path.has_parent_path() ? path.parent_path() : fs::path(".");
   const std::string temp_name =
-      Concat(".", path.filename().string(), ".tmp.", ::getpid(), ".",
-             g_temp_counter.fetch_add(1));
+      Concat(".", path.filename().string(), ".tmp.", ::getpid(), ".", g_temp_counter.fetch_add(1));
   const fs::path temp = dir / temp_name;
   const int fd = ::open(temp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
   if (fd < 0) {

@@ -14,12 +14,10 @@ int g_threads = 0;
 void SetThreadCount(int threads) {
   BIPM_CHECK(threads >= 0, "--threads must be >= 0, got ", threads);
   g_threads = threads == 0 ? tbb::info::default_concurrency() : threads;
-  g_control = std::make_unique<tbb::global_control>(
-      tbb::global_control::max_allowed_parallelism, static_cast<size_t>(g_threads));
+  g_control = std::make_unique<tbb::global_control>(tbb::global_control::max_allowed_parallelism,
+                                                    static_cast<size_t>(g_threads));
 }
 
-int GetThreadCount() {
-  return g_threads == 0 ? tbb::info::default_concurrency() : g_threads;
-}
+int GetThreadCount() { return g_threads == 0 ? tbb::info::default_concurrency() : g_threads; }
 
 }  // namespace bipm

@@ -219,7 +219,7 @@ TEST(LutModel, MatchesTheAnalyticLens) {
   // The ray through the projected pixel points back at the point.
   EXPECT_LT((model.RayFromUndistorted(*undistorted) - p_in_camera.normalized()).norm(), 1e-12);
   // Raw -> undistorted inverts the LUT.
-  for (const Eigen::Vector2d p :
+  for (const Eigen::Vector2d& p :
        {Eigen::Vector2d(31.5, 23.5), Eigen::Vector2d(10.3, 7.7), Eigen::Vector2d(50.2, 40.9)}) {
     const auto back = model.RawToUndistorted(*model.UndistortedToRaw(p));
     ASSERT_TRUE(back) << p.transpose();
@@ -259,7 +259,7 @@ TEST(OpencvModel, AgreesWithOpencvProjectPoints) {
                                 lens.distortion, RobotcarCameraFromImage().inverse());
   cv::Mat K_raw = (cv::Mat_<double>(3, 3) << 42, 0, 32, 0, 41, 24, 0, 0, 1);
   cv::Mat dist = (cv::Mat_<double>(1, 5) << -0.3, 0.1, 0.001, -0.0005, 0.0);
-  for (const Eigen::Vector2d n :
+  for (const Eigen::Vector2d& n :
        {Eigen::Vector2d(0.1, -0.2), Eigen::Vector2d(-0.5, 0.4), Eigen::Vector2d(0.7, 0.55)}) {
     std::vector<cv::Point3d> object = {{n.x(), n.y(), 1.0}};
     std::vector<cv::Point2d> projected;

@@ -1,7 +1,8 @@
+#include "core/files.h"
+
 #include <gtest/gtest.h>
 
 #include "core/error.h"
-#include "core/files.h"
 #include "core/hash.h"
 #include "testing/test_util.h"
 

@@ -1,9 +1,10 @@
+#include "geometry/pose.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "core/error.h"
-#include "geometry/pose.h"
 #include "geometry/trajectory.h"
 
 namespace bipm {
@@ -29,8 +30,8 @@ TEST(Pose, SdkRotationOrderIsRzRyRx) {
 
 TEST(Trajectory, InterpolatesWithRealFractionAndSlerp) {
   // Yaw 0 -> 90 degrees about z, x 0 -> 10 m, over 1000 us.
-  Trajectory trajectory({1000, 2000}, {PoseFromXyzRpy(0, 0, 0, 0, 0, 0),
-                                       PoseFromXyzRpy(10, 0, 0, 0, 0, M_PI / 2)});
+  Trajectory trajectory(
+      {1000, 2000}, {PoseFromXyzRpy(0, 0, 0, 0, 0, 0), PoseFromXyzRpy(10, 0, 0, 0, 0, M_PI / 2)});
   const auto mid = trajectory.At(1250);
   ASSERT_TRUE(mid.has_value());
   // Hand-computed: fraction 0.25 -> x 2.5 m, yaw 22.5 degrees (SLERP about a fixed axis is linear).
@@ -44,14 +45,15 @@ TEST(Trajectory, InterpolatesWithRealFractionAndSlerp) {
 }
 
 TEST(Trajectory, RelativePoseIsVehicleIFromVehicleJ) {
-  Trajectory trajectory({0, 100}, {PoseFromXyzRpy(5, 0, 0, 0, 0, 0),
-                                   PoseFromXyzRpy(5, 3, 0, 0, 0, M_PI / 2)});
+  Trajectory trajectory(
+      {0, 100}, {PoseFromXyzRpy(5, 0, 0, 0, 0, 0), PoseFromXyzRpy(5, 3, 0, 0, 0, M_PI / 2)});
   const auto i_from_j = trajectory.Relative(0, 100);
   ASSERT_TRUE(i_from_j.has_value());
   // The origin of vehicle j is 3 m to the right of vehicle i.
   EXPECT_LT((*i_from_j * Eigen::Vector3d::Zero() - Eigen::Vector3d(0, 3, 0)).norm(), 1e-12);
   // j's forward axis is i's right axis.
-  EXPECT_LT((i_from_j->linear() * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm(), 1e-12);
+  EXPECT_LT((i_from_j->linear() * Eigen::Vector3d::UnitX() - Eigen::Vector3d::UnitY()).norm(),
+            1e-12);
 }
 
 TEST(Trajectory, RejectsNonIncreasingTimestamps) {

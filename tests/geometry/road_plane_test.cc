@@ -1,9 +1,10 @@
+#include "geometry/road_plane.h"
+
 #include <gtest/gtest.h>
 
 #include <cmath>
 
 #include "core/error.h"
-#include "geometry/road_plane.h"
 
 namespace bipm {
 namespace {
@@ -23,10 +24,12 @@ TEST(RoadPlane, NegativePitchMeansCameraLooksDown) {
   EXPECT_GT(forward_in_road.z(), 0.0);  // z is down in the road frame
   // The vehicle's optical axis hits the road at distance height / tan(5 deg).
   const double distance = 1.5 / std::tan(5.0 * M_PI / 180.0);
-  const Eigen::Vector3d hit_in_vehicle = distance / std::cos(5.0 * M_PI / 180.0) * Eigen::Vector3d::UnitX();
+  const Eigen::Vector3d hit_in_vehicle =
+      distance / std::cos(5.0 * M_PI / 180.0) * Eigen::Vector3d::UnitX();
   EXPECT_NEAR((road_from_vehicle * hit_in_vehicle).z(), 0.0, 1e-9);
   // The vehicle origin is straight above the road-frame origin.
-  EXPECT_LT((road_from_vehicle * Eigen::Vector3d::Zero() - Eigen::Vector3d(0, 0, -1.5)).norm(), 1e-12);
+  EXPECT_LT((road_from_vehicle * Eigen::Vector3d::Zero() - Eigen::Vector3d(0, 0, -1.5)).norm(),
+            1e-12);
 }
 
 TEST(BevGrid, CellCentresFollowConvention) {
@@ -39,8 +42,8 @@ TEST(BevGrid, CellCentresFollowConvention) {
   EXPECT_EQ(grid.rows(), 16);
   EXPECT_EQ(grid.cols(), 8);
   const Eigen::Vector2d top_left = grid.CellCenter(0, 0);
-  EXPECT_DOUBLE_EQ(top_left.x(), 9.75);  // far edge
-  EXPECT_DOUBLE_EQ(top_left.y(), -1.75);  // left
+  EXPECT_DOUBLE_EQ(top_left.x(), 9.75);                                              // far edge
+  EXPECT_DOUBLE_EQ(top_left.y(), -1.75);                                             // left
   const Eigen::Vector3d road = grid.RoadFromBevPixel() * Eigen::Vector3d(7, 15, 1);  // u=col, v=row
   EXPECT_DOUBLE_EQ(road.x(), grid.CellCenter(15, 7).x());
   EXPECT_DOUBLE_EQ(road.y(), grid.CellCenter(15, 7).y());

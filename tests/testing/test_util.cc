@@ -1,5 +1,6 @@
 #include "testing/test_util.h"
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <array>
@@ -7,7 +8,6 @@
 #include <cstdio>
 #include <cstdlib>
 #include <vector>
-#include <sys/wait.h>
 
 #include "core/error.h"
 
