@@ -64,7 +64,7 @@ time "${BIPM[@]}" pairs "$TRAV" --calib "$OUT/refined.yaml" --out "$OUT/dataset"
 step "train a tiny Incremental Spatial Transformer generator (CPU smoke run)"
 # A real run trains 200 epochs on a GPU with VGG16 weights (README, Generator).
 time "$PYTHON" scripts/ist_gan/train.py --dataset "$OUT/dataset" --out "$OUT/run" \
-  --untrained-vgg --ngf 4 --max-iters 20 --epochs 1 --decay-epochs 0 --num-d 1
+  --untrained-vgg --ngf 4 --max-iters 8 --epochs 1 --decay-epochs 0 --num-d 1
 "$PYTHON" scripts/ist_gan/export_onnx.py --checkpoint "$OUT/run/latest.pt" --out "$OUT/ist.onnx"
 
 step "bipm eval: generator vs homography IPM vs stitched label vs ground truth"
