@@ -89,4 +89,32 @@ std::optional<UtmPoint> GeodeticToUtm(double latitude, double longitude, const U
   }
 }
 
+std::optional<UtmZone> ValidateGeodeticRow(double latitude, double longitude,
+                                           const std::string& zone_field, int64_t timestamp,
+                                           const int64_t* previous_timestamp,
+                                           const std::string& file, int64_t line,
+                                           std::vector<Problem>* problems) {
+  if (!ValidLatLon(latitude, longitude)) {
+    AddProblem(
+        problems, file, line,
+        Concat("latitude/longitude ", latitude, ", ", longitude, " out of range; row skipped"));
+    return std::nullopt;
+  }
+  const auto zone = ParseUtmZone(zone_field);
+  if (!zone) {
+    AddProblem(problems, file, line,
+               "utm_zone '" + Trim(zone_field) + "' is not a UTM zone like 30U; row skipped");
+    return std::nullopt;
+  }
+  if (previous_timestamp != nullptr && timestamp <= *previous_timestamp) {
+    AddProblem(problems, file, line,
+               Concat("timestamp ", timestamp,
+                      timestamp == *previous_timestamp ? " repeats the previous row"
+                                                       : " is earlier than the previous row",
+                      " (not monotonic); row skipped"));
+    return std::nullopt;
+  }
+  return zone;
+}
+
 }  // namespace bipm

@@ -6,6 +6,9 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
+
+#include "robotcar/problems.h"
 
 namespace GeographicLib {
 class LocalCartesian;
@@ -57,5 +60,15 @@ std::optional<UtmPoint> GeodeticToUtm(double latitude, double longitude, const U
 
 // Plausible WGS84 coordinates.
 bool ValidLatLon(double latitude, double longitude);
+
+// The checks every geodetic CSV row (ins.csv, gps.csv) shares: latitude and
+// longitude in range, a parseable UTM zone, a timestamp after the previous
+// row's (nullptr for the first row). On failure it records a Problem naming
+// file and line and returns nullopt, so the caller skips the row.
+std::optional<UtmZone> ValidateGeodeticRow(double latitude, double longitude,
+                                           const std::string& zone_field, int64_t timestamp,
+                                           const int64_t* previous_timestamp,
+                                           const std::string& file, int64_t line,
+                                           std::vector<Problem>* problems);
 
 }  // namespace bipm

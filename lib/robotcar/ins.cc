@@ -67,29 +67,11 @@ InsData ReadIns(const std::filesystem::path& ins_csv, const Pose& vehicle_from_i
     row.roll = values[9];
     row.pitch = values[10];
     row.yaw = values[11];
-    if (!ValidLatLon(row.latitude, row.longitude)) {
-      AddProblem(&data.problems, file, line,
-                 Concat("latitude/longitude ", row.latitude, ", ", row.longitude,
-                        " out of range; row skipped"));
-      continue;
-    }
-    const auto zone = ParseUtmZone(fields[zone_column]);
-    if (!zone) {
-      AddProblem(
-          &data.problems, file, line,
-          "utm_zone '" + Trim(fields[zone_column]) + "' is not a UTM zone like 30U; row skipped");
-      continue;
-    }
+    const auto zone = ValidateGeodeticRow(
+        row.latitude, row.longitude, fields[zone_column], row.timestamp,
+        data.rows.empty() ? nullptr : &data.rows.back().timestamp, file, line, &data.problems);
+    if (!zone) continue;
     row.zone = *zone;
-    if (!data.rows.empty() && row.timestamp <= data.rows.back().timestamp) {
-      AddProblem(
-          &data.problems, file, line,
-          Concat("timestamp ", row.timestamp,
-                 row.timestamp == data.rows.back().timestamp ? " repeats the previous row"
-                                                             : " is earlier than the previous row",
-                 " (not monotonic); row skipped"));
-      continue;
-    }
     if (const auto check = GeodeticToUtm(row.latitude, row.longitude, row.zone)) {
       const double metres =
           std::hypot(check->northing - row.northing, check->easting - row.easting);
