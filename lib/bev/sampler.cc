@@ -38,31 +38,17 @@ cv::Mat HalveBox(const cv::Mat& src) {
   return dst;
 }
 
-struct Level {
-  const uint8_t* data;
-  size_t step;
-  int width, height;
-  float scale;  // level pixels per level-0 pixel
-};
-
-// Bilinear read of level `l` at level-0 raw position (x, y), clamped to the image.
-inline void AddBilinear(const Level& l, float x, float y, float weight, float* acc) {
-  float lx = (x + 0.5f) * l.scale - 0.5f, ly = (y + 0.5f) * l.scale - 0.5f;
-  lx = std::clamp(lx, 0.f, static_cast<float>(l.width - 1));
-  ly = std::clamp(ly, 0.f, static_cast<float>(l.height - 1));
-  const int x0 = std::min(static_cast<int>(lx), l.width - 2);
-  const int y0 = std::min(static_cast<int>(ly), l.height - 2);
-  const float ax = lx - x0, ay = ly - y0;
-  const uint8_t* p0 = l.data + y0 * l.step + 3 * x0;
-  const uint8_t* p1 = p0 + l.step;
-  const float w00 = (1 - ax) * (1 - ay) * weight, w01 = ax * (1 - ay) * weight;
-  const float w10 = (1 - ax) * ay * weight, w11 = ax * ay * weight;
-  acc[0] += w00 * p0[0] + w01 * p0[3] + w10 * p1[0] + w11 * p1[3];
-  acc[1] += w00 * p0[1] + w01 * p0[4] + w10 * p1[1] + w11 * p1[4];
-  acc[2] += w00 * p0[2] + w01 * p0[5] + w10 * p1[2] + w11 * p1[5];
-}
-
 }  // namespace
+
+PyramidSampler::PyramidSampler(const RawPyramid& pyramid) {
+  BIPM_CHECK(pyramid.levels() > 0, "sample BEV: empty pyramid");
+  levels_.resize(pyramid.levels());
+  for (int k = 0; k < pyramid.levels(); ++k) {
+    const cv::Mat& m = pyramid.level(k);
+    levels_[k] = {m.ptr<uint8_t>(0), m.step[0], m.cols, m.rows, std::ldexp(1.f, -k)};
+  }
+  top_ = pyramid.levels() - 1;
+}
 
 RawPyramid::RawPyramid(const cv::Mat& raw_bgr, int levels) {
   BIPM_CHECK(raw_bgr.type() == CV_8UC3, "raw pyramid: need an 8-bit BGR image, got type ",
@@ -84,12 +70,7 @@ void SampleBev(const RawPyramid& pyramid, const BevSamplingMap& map, cv::Mat* be
              " but the map was built for ", map.image_width, "x", map.image_height);
   BIPM_CHECK(options.output_depth == CV_8U || options.output_depth == CV_32F,
              "sample BEV: output depth must be CV_8U or CV_32F");
-  std::vector<Level> levels(pyramid.levels());
-  for (int k = 0; k < pyramid.levels(); ++k) {
-    const cv::Mat& m = pyramid.level(k);
-    levels[k] = {m.ptr<uint8_t>(0), m.step[0], m.cols, m.rows, std::ldexp(1.f, -k)};
-  }
-  const int top = pyramid.levels() - 1;
+  const PyramidSampler sampler(pyramid);
   const bool to_float = options.output_depth == CV_32F;
   bev->create(map.rows, map.cols, to_float ? CV_32FC3 : CV_8UC3);
   tbb::parallel_for(
@@ -106,26 +87,7 @@ void SampleBev(const RawPyramid& pyramid, const BevSamplingMap& map, cv::Mat* be
             if (!valid[c]) {
               acc[0] = acc[1] = acc[2] = options.fill;
             } else {
-              const cv::Vec4f& f = footprint[c];
-              int l0 = static_cast<int>(f[0]);
-              float frac = f[0] - l0;
-              if (l0 >= top) {
-                l0 = top;
-                frac = 0.f;
-              }
-              const int taps = static_cast<int>(f[3]);
-              const float first = -0.5f * (taps - 1);
-              const float tap_weight = 1.f / taps;
-              for (int k = 0; k < taps; ++k) {
-                const float x = px[c] + (first + k) * f[1];
-                const float y = py[c] + (first + k) * f[2];
-                if (frac < 1e-3f) {
-                  AddBilinear(levels[l0], x, y, tap_weight, acc);
-                } else {
-                  AddBilinear(levels[l0], x, y, tap_weight * (1.f - frac), acc);
-                  AddBilinear(levels[l0 + 1], x, y, tap_weight * frac, acc);
-                }
-              }
+              sampler.Sample(px[c], py[c], footprint[c], acc);
             }
             if (to_float) {
               out32[3 * c] = acc[0];

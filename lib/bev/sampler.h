@@ -8,6 +8,8 @@
 // so each BEV pixel is close to the mean of the image area it covers.
 #pragma once
 
+#include <algorithm>
+#include <cstdint>
 #include <opencv2/core.hpp>
 #include <vector>
 
@@ -31,6 +33,62 @@ class RawPyramid {
 
  private:
   std::vector<cv::Mat> levels_;
+};
+
+// One cell at a time, with the arithmetic of SampleBev (which is built on it),
+// for callers that sample only some cells (lib/bev/label_builder.h).
+class PyramidSampler {
+ public:
+  explicit PyramidSampler(const RawPyramid& pyramid);
+  // acc += the anti-aliased BGR sample at raw (x, y) with a BevSamplingMap
+  // footprint (mip level, step_x, step_y, taps); acc must start at zero.
+  void Sample(float x, float y, const cv::Vec4f& footprint, float acc[3]) const {
+    int l0 = static_cast<int>(footprint[0]);
+    float frac = footprint[0] - l0;
+    if (l0 >= top_) {
+      l0 = top_;
+      frac = 0.f;
+    }
+    const int taps = static_cast<int>(footprint[3]);
+    const float first = -0.5f * (taps - 1);
+    const float tap_weight = 1.f / taps;
+    for (int k = 0; k < taps; ++k) {
+      const float tx = x + (first + k) * footprint[1];
+      const float ty = y + (first + k) * footprint[2];
+      if (frac < 1e-3f) {
+        AddBilinear(levels_[l0], tx, ty, tap_weight, acc);
+      } else {
+        AddBilinear(levels_[l0], tx, ty, tap_weight * (1.f - frac), acc);
+        AddBilinear(levels_[l0 + 1], tx, ty, tap_weight * frac, acc);
+      }
+    }
+  }
+
+ private:
+  struct Level {
+    const uint8_t* data;
+    size_t step;
+    int width, height;
+    float scale;  // level pixels per level-0 pixel
+  };
+  // Bilinear read of level l at level-0 position (x, y), pixel centres at integers.
+  static void AddBilinear(const Level& l, float x, float y, float weight, float* acc) {
+    float lx = (x + 0.5f) * l.scale - 0.5f, ly = (y + 0.5f) * l.scale - 0.5f;
+    lx = std::clamp(lx, 0.f, static_cast<float>(l.width - 1));
+    ly = std::clamp(ly, 0.f, static_cast<float>(l.height - 1));
+    const int x0 = std::min(static_cast<int>(lx), l.width - 2);
+    const int y0 = std::min(static_cast<int>(ly), l.height - 2);
+    const float ax = lx - x0, ay = ly - y0;
+    const uint8_t* p0 = l.data + y0 * l.step + 3 * x0;
+    const uint8_t* p1 = p0 + l.step;
+    const float w00 = (1 - ax) * (1 - ay) * weight, w01 = ax * (1 - ay) * weight;
+    const float w10 = (1 - ax) * ay * weight, w11 = ax * ay * weight;
+    acc[0] += w00 * p0[0] + w01 * p0[3] + w10 * p1[0] + w11 * p1[3];
+    acc[1] += w00 * p0[1] + w01 * p0[4] + w10 * p1[1] + w11 * p1[4];
+    acc[2] += w00 * p0[2] + w01 * p0[5] + w10 * p1[2] + w11 * p1[5];
+  }
+  std::vector<Level> levels_;
+  int top_ = 0;
 };
 
 struct SampleOptions {

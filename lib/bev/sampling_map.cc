@@ -126,6 +126,120 @@ Footprint FootprintFromJacobian(double ax, double ay, double bx, double by,
 
 }  // namespace
 
+bool BevMapper::RowColumnRange(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane,
+                               int r, int* c0, int* c1) const {
+  const int cols = grid_.cols();
+  if (!camera_above_plane) return false;
+  // q(c) = q0 + c dq. Each condition is a linear inequality a + b c >= 0:
+  // depth q_z > min_depth, and 0 <= u + margin <= table width - 1 (times q_z),
+  // the same for v.
+  const Eigen::Vector3d q0 = image_from_bev * Eigen::Vector3d(0.0, r, 1.0);
+  const Eigen::Vector3d dq = image_from_bev.col(0);
+  const double margin = lens_->margin();
+  const double max_u = camera_->width() + 2.0 * margin - 1.0;
+  const double max_v = camera_->height() + 2.0 * margin - 1.0;
+  double lo = 0.0, hi = cols - 1.0;
+  auto require = [&](double a, double b) {  // a + b c >= 0
+    if (b == 0.0) {
+      if (a < 0.0) lo = hi + 1.0;  // never
+      return;
+    }
+    const double root = -a / b;
+    if (b > 0.0) {
+      lo = std::max(lo, root);
+    } else {
+      hi = std::min(hi, root);
+    }
+  };
+  require(q0.z() - options_.min_depth, dq.z());
+  require(q0.x() + margin * q0.z(), dq.x() + margin * dq.z());
+  require(max_u * q0.z() - (q0.x() + margin * q0.z()), max_u * dq.z() - (dq.x() + margin * dq.z()));
+  require(q0.y() + margin * q0.z(), dq.y() + margin * dq.z());
+  require(max_v * q0.z() - (q0.y() + margin * q0.z()), max_v * dq.z() - (dq.y() + margin * dq.z()));
+  if (!(lo <= hi)) return false;
+  constexpr double kWiden = 2.0;
+  *c0 = static_cast<int>(std::max(0.0, std::floor(lo - kWiden)));
+  *c1 = static_cast<int>(std::min(static_cast<double>(cols), std::floor(hi + kWiden) + 1.0));
+  return *c0 < *c1;
+}
+
+void BevMapper::MapRow(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane, int r,
+                       int c0, int c1, float* px, float* py, uint8_t* st) const {
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const double min_depth = options_.min_depth;
+  const LensTable& lens = *lens_;
+  // Row r: q(c) = q0 + c * dq.
+  const Eigen::Vector3d q0 = image_from_bev * Eigen::Vector3d(0.0, r, 1.0);
+  const Eigen::Vector3d dq = image_from_bev.col(0);
+  for (int c = c0; c < c1; ++c) {
+    const Eigen::Vector3d q = q0 + c * dq;
+    px[c] = py[c] = nan;
+    CellStatus status = CellStatus::kValid;
+    if (!camera_above_plane || !(q.z() > min_depth)) {
+      status = CellStatus::kBehindCamera;
+    } else {
+      const double inv = 1.0 / q.z();
+      if (!lens.Lookup(q.x() * inv, q.y() * inv, &px[c], &py[c])) {
+        px[c] = py[c] = nan;
+        status = CellStatus::kOutsideLens;
+      }
+    }
+    if (st) st[c] = static_cast<uint8_t>(status);
+  }
+}
+
+CellStatus BevMapper::FinishCell(const float* px, const float* py, const float* px_up,
+                                 const float* py_up, const float* px_down, const float* py_down,
+                                 int c, float* density, cv::Vec4f* footprint) const {
+  const int cols = grid_.cols();
+  const float max_x = static_cast<float>(camera_->width() - 1);
+  const float max_y = static_cast<float>(camera_->height() - 1);
+  auto has = [](float value) { return value == value; };
+  const float x = px[c], y = py[c];
+  if (!(x >= 0.f && y >= 0.f && x <= max_x && y <= max_y)) return CellStatus::kOutsideImage;
+  if (!ego_mask_.empty() &&
+      ego_mask_.at<uint8_t>(static_cast<int>(y + 0.5f), static_cast<int>(x + 0.5f)) != 0) {
+    return CellStatus::kEgoVehicle;
+  }
+  // Jacobian by differences between neighbouring cells: central where both
+  // neighbours have positions, one-sided at the edges.
+  const bool left = c > 0 && has(px[c - 1]);
+  const bool right = c + 1 < cols && has(px[c + 1]);
+  double ax = 0, ay = 0, bx = 0, by = 0;
+  if (left && right) {
+    ax = 0.5 * (px[c + 1] - px[c - 1]);
+    ay = 0.5 * (py[c + 1] - py[c - 1]);
+  } else if (right) {
+    ax = px[c + 1] - x;
+    ay = py[c + 1] - y;
+  } else if (left) {
+    ax = x - px[c - 1];
+    ay = y - py[c - 1];
+  }
+  const bool up = px_up && has(px_up[c]);
+  const bool down = px_down && has(px_down[c]);
+  if (up && down) {
+    bx = 0.5 * (px_down[c] - px_up[c]);
+    by = 0.5 * (py_down[c] - py_up[c]);
+  } else if (down) {
+    bx = px_down[c] - x;
+    by = py_down[c] - y;
+  } else if (up) {
+    bx = x - px_up[c];
+    by = y - py_up[c];
+  }
+  if (!(left || right) || !(up || down)) {
+    // An isolated cell (a one-cell grid or a lens hole around it): treat it
+    // as a point sample.
+    ax = by = 1.0;
+    ay = bx = 0.0;
+  }
+  const Footprint f = FootprintFromJacobian(ax, ay, bx, by, options_);
+  *density = f.density;
+  *footprint = cv::Vec4f(f.level, f.step_x, f.step_y, f.taps);
+  return CellStatus::kValid;
+}
+
 void BevMapper::MapHomography(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane,
                               BevSamplingMap* map) const {
   const int rows = grid_.rows(), cols = grid_.cols();
@@ -140,44 +254,16 @@ void BevMapper::MapHomography(const Eigen::Matrix3d& image_from_bev, bool camera
   map->status.create(rows, cols, CV_8UC1);
   map->density.create(rows, cols, CV_32FC1);
   map->footprint.create(rows, cols, CV_32FC4);
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  const double min_depth = options_.min_depth;
-  const LensTable& lens = *lens_;
 
-  // Pass 1: raw position of every cell the lens can place (NaN otherwise);
-  // the status says why a cell has no position.
+  // Pass 1: raw position of every cell the lens can place (NaN otherwise).
   tbb::parallel_for(tbb::blocked_range<int>(0, rows, 8), [&](const tbb::blocked_range<int>& range) {
     for (int r = range.begin(); r < range.end(); ++r) {
-      float* px = map->raw_x.ptr<float>(r);
-      float* py = map->raw_y.ptr<float>(r);
-      uint8_t* st = map->status.ptr<uint8_t>(r);
-      // Row r: q(c) = q0 + c * dq, incrementally.
-      const Eigen::Vector3d q0 = image_from_bev * Eigen::Vector3d(0.0, r, 1.0);
-      const Eigen::Vector3d dq = image_from_bev.col(0);
-      for (int c = 0; c < cols; ++c) {
-        const Eigen::Vector3d q = q0 + c * dq;
-        px[c] = py[c] = nan;
-        if (!camera_above_plane || !(q.z() > min_depth)) {
-          st[c] = static_cast<uint8_t>(CellStatus::kBehindCamera);
-          continue;
-        }
-        const double inv = 1.0 / q.z();
-        if (!lens.Lookup(q.x() * inv, q.y() * inv, &px[c], &py[c])) {
-          px[c] = py[c] = nan;
-          st[c] = static_cast<uint8_t>(CellStatus::kOutsideLens);
-          continue;
-        }
-        st[c] = static_cast<uint8_t>(CellStatus::kValid);
-      }
+      MapRow(image_from_bev, camera_above_plane, r, 0, cols, map->raw_x.ptr<float>(r),
+             map->raw_y.ptr<float>(r), map->status.ptr<uint8_t>(r));
     }
   });
 
-  // Pass 2: Jacobian by differences between neighbouring cells (central where
-  // both neighbours have positions, one-sided at the edges), footprint,
-  // density and the image and ego-mask tests.
-  const float max_x = static_cast<float>(camera_->width() - 1);
-  const float max_y = static_cast<float>(camera_->height() - 1);
-  auto has = [](float value) { return value == value; };
+  // Pass 2: footprint, density and the image and ego-mask tests.
   tbb::parallel_for(tbb::blocked_range<int>(0, rows, 8), [&](const tbb::blocked_range<int>& range) {
     for (int r = range.begin(); r < range.end(); ++r) {
       const float* px = map->raw_x.ptr<float>(r);
@@ -195,52 +281,10 @@ void BevMapper::MapHomography(const Eigen::Matrix3d& image_from_bev, bool camera
         density[c] = 0.f;
         footprint[c] = cv::Vec4f(0, 0, 0, 0);
         if (st[c] != static_cast<uint8_t>(CellStatus::kValid)) continue;
-        const float x = px[c], y = py[c];
-        if (!(x >= 0.f && y >= 0.f && x <= max_x && y <= max_y)) {
-          st[c] = static_cast<uint8_t>(CellStatus::kOutsideImage);
-          continue;
-        }
-        if (!ego_mask_.empty() &&
-            ego_mask_.at<uint8_t>(static_cast<int>(y + 0.5f), static_cast<int>(x + 0.5f)) != 0) {
-          st[c] = static_cast<uint8_t>(CellStatus::kEgoVehicle);
-          continue;
-        }
-        // d/du
-        const bool left = c > 0 && has(px[c - 1]);
-        const bool right = c + 1 < cols && has(px[c + 1]);
-        double ax = 0, ay = 0, bx = 0, by = 0;
-        if (left && right) {
-          ax = 0.5 * (px[c + 1] - px[c - 1]);
-          ay = 0.5 * (py[c + 1] - py[c - 1]);
-        } else if (right) {
-          ax = px[c + 1] - x;
-          ay = py[c + 1] - y;
-        } else if (left) {
-          ax = x - px[c - 1];
-          ay = y - py[c - 1];
-        }
-        const bool up = px_up && has(px_up[c]);
-        const bool down = px_down && has(px_down[c]);
-        if (up && down) {
-          bx = 0.5 * (px_down[c] - px_up[c]);
-          by = 0.5 * (py_down[c] - py_up[c]);
-        } else if (down) {
-          bx = px_down[c] - x;
-          by = py_down[c] - y;
-        } else if (up) {
-          bx = x - px_up[c];
-          by = y - py_up[c];
-        }
-        if (!(left || right) || !(up || down)) {
-          // An isolated cell (a one-cell grid or a lens hole around it):
-          // treat it as a point sample.
-          ax = by = 1.0;
-          ay = bx = 0.0;
-        }
-        const Footprint f = FootprintFromJacobian(ax, ay, bx, by, options_);
-        density[c] = f.density;
-        footprint[c] = cv::Vec4f(f.level, f.step_x, f.step_y, f.taps);
-        valid[c] = 255;
+        const CellStatus status =
+            FinishCell(px, py, px_up, py_up, px_down, py_down, c, &density[c], &footprint[c]);
+        st[c] = static_cast<uint8_t>(status);
+        if (status == CellStatus::kValid) valid[c] = 255;
       }
     }
   });

@@ -124,6 +124,28 @@ class BevMapper {
   void MapHomography(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane,
                      BevSamplingMap* map) const;
 
+  // The building blocks of MapHomography, for callers that map only some cells
+  // (lib/bev/label_builder.h). MapHomography is made of them, so a cell gets
+  // the same bits whichever way it is mapped.
+  //
+  // Columns [*c0, *c1) of row r outside which no cell can have a raw position
+  // (depth <= min_depth, or undistorted position outside the lens table),
+  // solved exactly from the row's linear homography and widened by two
+  // columns against rounding. False when the row has no such column.
+  bool RowColumnRange(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane, int r,
+                      int* c0, int* c1) const;
+  // Pass 1 for columns [c0, c1) of row r: raw position of each cell, NaN where
+  // it has none; status (may be null) kValid, kBehindCamera or kOutsideLens.
+  void MapRow(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane, int r, int c0, int c1,
+              float* raw_x, float* raw_y, uint8_t* status) const;
+  // Pass 2 for cell c of a row whose pass-1 positions are px/py (indexed by
+  // column, NaN where none), with the rows above and below (null at the grid
+  // edge). For a cell with a position: kValid with *density and *footprint
+  // set, or kOutsideImage / kEgoVehicle.
+  CellStatus FinishCell(const float* px, const float* py, const float* px_up, const float* py_up,
+                        const float* px_down, const float* py_down, int c, float* density,
+                        cv::Vec4f* footprint) const;
+
   const CameraModel& camera() const { return *camera_; }
   const BevGrid& grid() const { return grid_; }
   const RoadPlane& plane() const { return plane_; }

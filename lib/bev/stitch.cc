@@ -125,49 +125,25 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
 
 void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset,
                            int32_t bin) {
-  Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
-  uint8_t& count = counts_[index];
-  const Sample sample{bgr, density, offset, bin};
-  switch (options_.policy) {
-    case FusionPolicy::kLatest:
-      cell[0] = sample;
-      count = 1;
-      return;
-    case FusionPolicy::kBest:
-      // Ties go to the later frame, as in kLatest.
-      if (count == 0 || density >= cell[0].density) cell[0] = sample;
-      count = 1;
-      return;
-    case FusionPolicy::kRobust: {
-      // Keep the slots_ densest of distinct time bins, sorted by decreasing
-      // density. A denser view of a bin already held replaces it.
-      int pos = count;
-      for (int k = 0; k < count; ++k) {
-        if (cell[k].bin != bin) continue;
-        if (density < cell[k].density) return;
-        for (int m = k; m + 1 < count; ++m) cell[m] = cell[m + 1];
-        pos = count - 1;
-        while (pos > 0 && cell[pos - 1].density <= density) {
-          cell[pos] = cell[pos - 1];
-          --pos;
-        }
-        cell[pos] = sample;
-        return;
-      }
-      if (count == slots_) {
-        if (density < cell[slots_ - 1].density) return;
-        pos = slots_ - 1;
-      } else {
-        ++count;
-      }
-      while (pos > 0 && cell[pos - 1].density <= density) {
-        cell[pos] = cell[pos - 1];
-        --pos;
-      }
-      cell[pos] = sample;
-      return;
-    }
-  }
+  stitch_detail::InsertRanked(options_.policy, slots_,
+                              &samples_[static_cast<size_t>(index) * slots_], &counts_[index],
+                              Sample{bgr, density, offset, bin});
+}
+
+int32_t LabelStitcher::TimeBin(int frame_offset, double time_offset) const {
+  return options_.robust_bin_seconds > 0.0
+             ? static_cast<int32_t>(std::floor(time_offset / options_.robust_bin_seconds))
+             : frame_offset;
+}
+
+void LabelStitcher::DeclareView(int frame_offset, const double gains[3]) {
+  BIPM_CHECK(frame_offset >= 0 && frame_offset < kNoProvenance,
+             "LabelStitcher: frame offset out of range: ", frame_offset);
+  BIPM_CHECK(offsets_.empty() || frame_offset > offsets_.back(),
+             "LabelStitcher: views must come in increasing frame offset");
+  offsets_.push_back(frame_offset);
+  gains_.push_back((gains[0] + gains[1] + gains[2]) / 3.0);
+  channel_gains_.emplace_back(gains[0], gains[1], gains[2]);
 }
 
 void LabelStitcher::CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const {
@@ -217,10 +193,7 @@ void LabelStitcher::Add(const BevView& view) {
                        static_cast<float>(gains[2]));
 
   const auto offset = static_cast<uint16_t>(view.frame_offset);
-  const int32_t bin =
-      options_.robust_bin_seconds > 0.0
-          ? static_cast<int32_t>(std::floor(view.time_offset / options_.robust_bin_seconds))
-          : view.frame_offset;
+  const int32_t bin = TimeBin(view.frame_offset, view.time_offset);
   const float min_density = static_cast<float>(options_.min_density);
   for (int r = 0; r < rows_; ++r) {
     const cv::Vec3f* in = bgr.ptr<cv::Vec3f>(r);
@@ -236,6 +209,7 @@ void LabelStitcher::Add(const BevView& view) {
   }
   offsets_.push_back(view.frame_offset);
   gains_.push_back((gains[0] + gains[1] + gains[2]) / 3.0);
+  channel_gains_.emplace_back(gains[0], gains[1], gains[2]);
 }
 
 StitchResult LabelStitcher::Finish() const {

@@ -71,6 +71,58 @@ struct StitchResult {
 bool EstimateExposureGain(const cv::Mat& view, const cv::Mat& view_valid, const cv::Mat& reference,
                           const cv::Mat& reference_valid, int min_cells, double gains[3]);
 
+namespace stitch_detail {
+
+// The per-cell slot rule of every policy, on any sample type T with fields
+// `density` (float) and `bin` (int32_t): kLatest keeps the last sample, kBest
+// the densest (ties to the later one), kRobust the `slots` densest of distinct
+// time bins, sorted by decreasing density (ties: the later sample first). The
+// order of the kept samples depends only on which are kept, so inserting just
+// the survivors, in the same relative order, gives the same slots.
+template <typename T>
+void InsertRanked(FusionPolicy policy, int slots, T* cell, uint8_t* count, const T& sample) {
+  switch (policy) {
+    case FusionPolicy::kLatest:
+      cell[0] = sample;
+      *count = 1;
+      return;
+    case FusionPolicy::kBest:
+      if (*count == 0 || sample.density >= cell[0].density) cell[0] = sample;
+      *count = 1;
+      return;
+    case FusionPolicy::kRobust: {
+      // A denser view of a bin already held replaces it.
+      int pos = *count;
+      for (int k = 0; k < *count; ++k) {
+        if (cell[k].bin != sample.bin) continue;
+        if (sample.density < cell[k].density) return;
+        for (int m = k; m + 1 < *count; ++m) cell[m] = cell[m + 1];
+        pos = *count - 1;
+        while (pos > 0 && cell[pos - 1].density <= sample.density) {
+          cell[pos] = cell[pos - 1];
+          --pos;
+        }
+        cell[pos] = sample;
+        return;
+      }
+      if (*count == slots) {
+        if (sample.density < cell[slots - 1].density) return;
+        pos = slots - 1;
+      } else {
+        ++*count;
+      }
+      while (pos > 0 && cell[pos - 1].density <= sample.density) {
+        cell[pos] = cell[pos - 1];
+        --pos;
+      }
+      cell[pos] = sample;
+      return;
+    }
+  }
+}
+
+}  // namespace stitch_detail
+
 class LabelStitcher {
  public:
   LabelStitcher(int rows, int cols, const StitchOptions& options);
@@ -78,6 +130,23 @@ class LabelStitcher {
   // exposure reference (gain 1).
   void Add(const BevView& view);
   StitchResult Finish() const;
+
+  // Low-level use, for builders that choose the samples themselves
+  // (lib/bev/label_builder.h): declare every view first, in increasing
+  // offset, with the per-channel gains applied to its samples, then insert
+  // gain-applied samples cell by cell (distinct cells may be inserted from
+  // different threads).
+  void DeclareView(int frame_offset, const double gains[3]);
+  void InsertSample(int row, int col, const cv::Vec3f& bgr, float density, int frame_offset,
+                    double time_offset) {
+    Insert(row * cols_ + col, bgr, density, static_cast<uint16_t>(frame_offset),
+           TimeBin(frame_offset, time_offset));
+  }
+  // The time bin of kRobust for a view.
+  int32_t TimeBin(int frame_offset, double time_offset) const;
+  // Per added or declared view: the gains applied to (B, G, R).
+  const std::vector<cv::Vec3d>& channel_gains() const { return channel_gains_; }
+  int slots() const { return slots_; }
 
  private:
   struct Sample {
@@ -97,6 +166,7 @@ class LabelStitcher {
   std::vector<uint8_t> counts_;  // samples per cell
   std::vector<int> offsets_;
   std::vector<double> gains_;
+  std::vector<cv::Vec3d> channel_gains_;
   double last_gains_[3] = {1.0, 1.0, 1.0};
 };
 

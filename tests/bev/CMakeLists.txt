@@ -9,4 +9,4 @@ if(TARGET bipm_synth)
   add_dependencies(test_bev_ipm bipm)
 endif()
 # Label stitching (pairs helper).
-bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc DEPS bipm::bev bipm_testing)
+bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc label_builder_test.cc DEPS bipm::bev bipm_testing)
