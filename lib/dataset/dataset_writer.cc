@@ -77,7 +77,9 @@ std::vector<std::string> DatasetWriter::StoredIds() const {
 
 std::vector<uint8_t> EncodePng(const cv::Mat& image) {
   std::vector<uint8_t> bytes;
-  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 3}),
+  // Level 1: deflate was a third of a `bipm pairs` run at level 3, for files
+  // only about 10 % smaller.
+  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1}),
              "PNG encoding failed");
   return bytes;
 }

@@ -16,6 +16,7 @@
 
 #include "bev/calibration.h"
 #include "bev/homography.h"
+#include "bev/label_builder.h"
 #include "bev/sampler.h"
 #include "core/error.h"
 #include "core/files.h"
@@ -502,19 +503,19 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     commit_skip(item->plan_skip);
     return;
   }
-  const BevGrid& grid = calib_.grid;
-  LabelStitcher stitcher(grid.rows(), grid.cols(), options_.stitch);
-  BevSamplingMap map;
-  cv::Mat bev;
-  cv::Mat ipm, front;
-  SampleOptions sample_options;
-  sample_options.output_depth = CV_32F;
+  if (item->candidates.empty()) {  // no VO from the label frame on: nothing to stitch
+    commit_skip(kReasonCoverage);
+    return;
+  }
+  // All candidate frames at once: the builder samples each cell from the one
+  // (or K) views the policy keeps.
+  std::vector<std::shared_ptr<const DecodedFrame>> frames(item->candidates.size());
+  std::vector<LabelCandidate> candidates;
   int missing = 0;
   for (size_t k = 0; k < item->candidates.size(); ++k) {
     const Candidate& c = item->candidates[k];
-    std::shared_ptr<const DecodedFrame> frame = cache_->Get(keys[k]);
-    if (!frame->error.empty()) {
-      releaser.Upto(k + 1);
+    frames[k] = cache_->Get(keys[k]);
+    if (!frames[k]->error.empty()) {
       if (k == 0) {
         commit_skip(kReasonOriginUnreadable);
         return;
@@ -522,24 +523,34 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
       ++missing;
       continue;
     }
-    context.mapper->MapPair(c.vehicle_j_from_vehicle_i, &map);
-    SampleBev(frame->pyramid, map, &bev, sample_options);
-    if (k == 0) {
-      bev.convertTo(ipm, CV_8UC3);
-      front = MakeFrontImage(*context.camera, frame->bgr, front_);
-    }
-    BevView view;
-    view.frame_offset = c.frame_index - item->frame_index;
-    view.time_offset =
+    LabelCandidate candidate;
+    candidate.frame_offset = c.frame_index - item->frame_index;
+    candidate.time_offset =
         1e-6 * static_cast<double>(context.stream->timestamps[c.frame_index] - item->timestamp);
-    view.bgr = bev;
-    view.valid = map.valid;
-    view.density = map.density;
-    stitcher.Add(view);
-    frame.reset();
-    releaser.Upto(k + 1);
+    candidate.vehicle_j_from_vehicle_i = c.vehicle_j_from_vehicle_i;
+    candidate.pyramid = &frames[k]->pyramid;
+    candidates.push_back(candidate);
   }
-  const StitchResult result = stitcher.Finish();
+  // The baseline: frame i's own homography IPM.
+  cv::Mat ipm, front;
+  {
+    BevSamplingMap map;
+    cv::Mat bev;
+    SampleOptions sample_options;
+    sample_options.output_depth = CV_32F;
+    context.mapper->MapPair(item->candidates[0].vehicle_j_from_vehicle_i, &map);
+    SampleBev(frames[0]->pyramid, map, &bev, sample_options);
+    bev.convertTo(ipm, CV_8UC3);
+    front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
+  }
+  LabelBuildStats build_stats;
+  const StitchResult result =
+      BuildLabel(*context.mapper, candidates, options_.stitch, &build_stats);
+  LogDebug(item->id, ": ", candidates.size(), " views, ", build_stats.cells_mapped,
+           " cells mapped, ", build_stats.samples, " samples, gain lattice step ",
+           build_stats.lattice_stride);
+  frames.clear();
+  releaser.Upto(keys.size());
   record.frames_used = result.frames_used;
   record.frames_missing = missing;
   record.coverage = result.coverage_fraction;
@@ -731,16 +742,12 @@ PairsSummary PairsRun::Run() {
   cache_ = std::make_unique<FrameCache<DecodedFrame>>(capacity,
                                                       [this](int64_t key) { return Decode(key); });
   Build(*writer);
+  // Written and regenerated count pairs; skipped labels are in `skipped`.
   for (const Item& item : items_) {
-    if (item.action == Item::Action::kKeep) continue;
+    if (item.action == Item::Action::kKeep || item.record.status != "ok") continue;
     ++summary_.written;
     if (item.action == Item::Action::kRegenerate) ++summary_.regenerated;
   }
-  // Written counts pairs; skipped labels are in `skipped`.
-  int64_t skipped_now = 0;
-  for (const Item& item : items_)
-    if (item.action != Item::Action::kKeep && item.record.status != "ok") ++skipped_now;
-  summary_.written -= skipped_now;
   Finish(writer.get());
   const FrameCacheStats stats = cache_->stats();
   summary_.frames_decoded = stats.decodes;
