@@ -40,8 +40,6 @@ Command RegisterCalibrate(CLI::App& parent) {
   command->add_option("--end", options->end, "Last timestamp (microseconds; 0 = traversal end)");
   command->add_flag("--estimate-yaw", options->estimate_yaw,
                     "Also estimate the camera's yaw offset about the vehicle z axis");
-  command->add_option("--threads", options->threads, "Threads (0 = the global --threads)")
-      ->capture_default_str();
   command
       ->add_option("--baseline", options->target_baseline,
                    "VO distance between the frames of a pair, metres")

@@ -207,6 +207,8 @@ std::string CalibrateReportYaml(const CalibrateOptions& options, const Calibrate
       << "rms_grey:  # raw residual RMS, grey levels of [0, 1]\n"
       << "  before: " << Fixed(a.initial_rms, 6) << "\n"
       << "  after: " << Fixed(a.final_rms, 6) << "\n"
+      << "  unmoved: " << Fixed(a.static_rms, 6)
+      << "  # same pixel in both frames: far above `after` when the road texture moved\n"
       << "initial:\n"
       << PlaneYaml("  ", a.initial) << "refined:\n"
       << PlaneYaml("  ", a.final) << "change:\n"
@@ -246,6 +248,7 @@ std::string CalibrateReportYaml(const CalibrateOptions& options, const Calibrate
       << "  cell_size: " << p.cell_size << "\n"
       << "  max_pixels_per_pair: " << p.max_pixels_per_pair << "\n"
       << "  min_gradient: " << p.min_gradient << "\n"
+      << "  min_gradient_snr: " << p.min_gradient_snr << "\n"
       << "  min_forward: " << p.min_forward << "\n"
       << "  max_forward: " << p.max_forward << "\n"
       << "  max_lateral: " << p.max_lateral << "\n"

@@ -5,6 +5,7 @@
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <memory>
@@ -97,6 +98,14 @@ struct PhotometricResidual {
   }
 };
 
+// Sensor noise sigma per brightness bin (see EstimateNoiseLevels).
+constexpr int kNoiseBins = 16;
+using NoiseLevels = std::array<float, kNoiseBins>;
+
+int NoiseBin(float grey) {
+  return std::clamp(static_cast<int>(grey * kNoiseBins), 0, kNoiseBins - 1);
+}
+
 struct Sample {
   Eigen::Vector3d ray;
   double value;
@@ -105,9 +114,10 @@ struct Sample {
 };
 
 struct Level {
-  std::vector<cv::Mat> grey;      // per frame, CV_32FC1, continuous
-  std::vector<cv::Mat> gradient;  // per frame, CV_32FC1
-  cv::Mat mask;                   // CV_8UC1
+  std::vector<cv::Mat> grey;       // per frame, CV_32FC1, continuous
+  std::vector<cv::Mat> gradient;   // per frame, CV_32FC1
+  std::vector<NoiseLevels> noise;  // per frame: noise sigma by brightness (grey of [0, 1])
+  cv::Mat mask;                    // CV_8UC1
   Eigen::Matrix3d K;
   int width = 0, height = 0;
   int index = 0;  // pyramid level, 0 = full resolution
@@ -116,6 +126,61 @@ struct Level {
 std::unique_ptr<ceres::LossFunction> MakeLoss(const PhotometricOptions& options) {
   if (options.loss == "huber") return std::make_unique<ceres::HuberLoss>(options.loss_scale);
   return std::make_unique<ceres::CauchyLoss>(options.loss_scale);
+}
+
+// Noise level function: sensor noise grows with brightness (shot noise), so
+// one sigma per image would be dominated by black, clipped areas at night.
+// Per brightness bin, Immerkaer's estimate made robust: the kernel
+// [1 -2 1; -2 4 -2; 1 -2 1] cancels smooth image content, its response to
+// white noise of sigma s has sigma 6 s, and the median of |response|
+// (x 1.4826) ignores the edges of markings. Fine texture raises it a little,
+// which only makes selection stricter. Clipped pixels (0 or 1 nearby) and
+// unusable ones do not count; bins with too few pixels take the nearest
+// populated bin's value.
+NoiseLevels EstimateNoiseLevels(const cv::Mat& grey, const cv::Mat& mask) {
+  static const cv::Mat kernel = (cv::Mat_<float>(3, 3) << 1, -2, 1, -2, 4, -2, 1, -2, 1);
+  cv::Mat response, low, high;
+  cv::filter2D(grey, response, CV_32F, kernel);
+  cv::erode(grey, low, cv::Mat());
+  cv::dilate(grey, high, cv::Mat());
+  std::vector<float> values[kNoiseBins];
+  for (int v = 1; v + 1 < grey.rows; v += 2) {
+    const float* g = grey.ptr<float>(v);
+    const float* row = response.ptr<float>(v);
+    const float* lo = low.ptr<float>(v);
+    const float* hi = high.ptr<float>(v);
+    const uint8_t* ok = mask.ptr<uint8_t>(v);
+    for (int u = 1; u + 1 < grey.cols; u += 2) {
+      if (!ok[u] || lo[u] <= 1.0f / 255.0f || hi[u] >= 254.0f / 255.0f) continue;
+      values[NoiseBin(g[u])].push_back(std::abs(row[u]));
+    }
+  }
+  constexpr size_t kMinPixels = 200;
+  NoiseLevels levels;
+  levels.fill(-1.f);
+  for (int b = 0; b < kNoiseBins; ++b) {
+    auto& bin = values[b];
+    if (bin.size() < kMinPixels) continue;
+    auto middle = bin.begin() + bin.size() / 2;
+    std::nth_element(bin.begin(), middle, bin.end());
+    levels[b] = static_cast<float>(1.4826 * *middle / 6.0);
+  }
+  NoiseLevels filled = levels;
+  for (int b = 0; b < kNoiseBins; ++b) {
+    if (levels[b] >= 0.f) continue;
+    filled[b] = 0.f;
+    for (int d = 1; d < kNoiseBins; ++d) {
+      if (b - d >= 0 && levels[b - d] >= 0.f) {
+        filled[b] = levels[b - d];
+        break;
+      }
+      if (b + d < kNoiseBins && levels[b + d] >= 0.f) {
+        filled[b] = levels[b + d];
+        break;
+      }
+    }
+  }
+  return filled;
 }
 
 cv::Mat GradientMagnitude(const cv::Mat& grey) {
@@ -137,6 +202,7 @@ std::vector<Level> BuildPyramid(const std::vector<AlignmentFrame>& frames,
     level.index = l;
     level.grey.resize(frames.size());
     level.gradient.resize(frames.size());
+    level.noise.resize(frames.size());
     const double scale = std::ldexp(1.0, -l);
     // cv::pyrDown keeps pixel centre 2x of the finer level at x of the coarser one.
     level.K = camera.K;
@@ -170,6 +236,7 @@ std::vector<Level> BuildPyramid(const std::vector<AlignmentFrame>& frames,
       }
       pyramid[l].grey[f] = current.isContinuous() ? current : current.clone();
       pyramid[l].gradient[f] = GradientMagnitude(current);
+      pyramid[l].noise[f] = EstimateNoiseLevels(pyramid[l].grey[f], pyramid[l].mask);
     }
   });
   return pyramid;
@@ -204,16 +271,20 @@ std::vector<Sample> SelectPixels(const Level& level, int reference, const PairGe
   const double yaw[1] = {estimate.yaw_offset};
   const double margin = options.border_margin;
   const int cell = std::max(2, options.cell_size >> level.index);
+  const NoiseLevels& noise = level.noise[reference];
+  const float snr = static_cast<float>(options.min_gradient_snr);
+  const float floor_gradient = static_cast<float>(options.min_gradient);
   std::vector<Sample> samples;
   for (int cv0 = 1; cv0 < level.height - 1; cv0 += cell) {
     for (int cu0 = 1; cu0 < level.width - 1; cu0 += cell) {
       Sample best;
-      best.gradient = static_cast<float>(options.min_gradient);
+      best.gradient = floor_gradient;
       bool found = false;
       for (int v = cv0; v < std::min(cv0 + cell, level.height - 1); ++v) {
         for (int u = cu0; u < std::min(cu0 + cell, level.width - 1); ++u) {
           const float grad = gradient.at<float>(v, u);
           if (!(grad >= best.gradient) || (found && grad == best.gradient)) continue;
+          if (grad < snr * noise[NoiseBin(grey.at<float>(v, u))]) continue;
           if (level.mask.at<uint8_t>(v, u) == 0) continue;
           const Eigen::Vector3d ray =
               g.R_vc * (camera_from_image * (K_inv * Eigen::Vector3d(u, v, 1.0))).normalized();
@@ -294,6 +365,8 @@ void PhotometricOptions::Validate() const {
              "calibrate: max_pixels_per_pair must be in [10, 1e6], got ", max_pixels_per_pair);
   BIPM_CHECK(std::isfinite(min_gradient) && min_gradient >= 0,
              "calibrate: min_gradient must be >= 0");
+  BIPM_CHECK(std::isfinite(min_gradient_snr) && min_gradient_snr >= 0 && min_gradient_snr <= 100,
+             "calibrate: min_gradient_snr must be in [0, 100]");
   BIPM_CHECK(std::isfinite(min_forward) && std::isfinite(max_forward) && min_forward >= 0 &&
                  max_forward > min_forward,
              "calibrate: need 0 <= min_forward < max_forward, got ", min_forward, ", ",
@@ -405,6 +478,22 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
       samples[p] =
           SelectPixels(level, pairs[p].reference, lp->geometry[p], camera, estimate, options);
     });
+    if (l == options.finest_level) {
+      // The residual if nothing moved between the frames: texture that moves
+      // with the camera (a headlight pattern at night, lens dirt) matches
+      // better this way than through any road plane.
+      double sum = 0.0;
+      int64_t count = 0;
+      for (size_t p = 0; p < pairs.size(); ++p) {
+        const cv::Mat& target = level.grey[pairs[p].target];
+        for (const Sample& s : samples[p]) {
+          const double d = target.at<float>(s.index / level.width, s.index % level.width) - s.value;
+          sum += d * d;
+          ++count;
+        }
+      }
+      result.static_rms = count > 0 ? std::sqrt(sum / count) : 0.0;
+    }
     lp->grids.resize(frames.size());
     lp->interpolators.resize(frames.size());
     lp->loss = MakeLoss(options);
@@ -542,7 +631,14 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
                    i == 0 ? options.max_height_change : options.max_angle_change_deg,
                    i == 0 ? " m" : " deg",
                    "): the data cannot determine the plane, or the initial calibration is "
-                   "too far off");
+                   "too far off",
+                   result.static_rms <= result.final_rms
+                       ? Concat(" (the frames agree better unmoved, rms grey ", result.static_rms,
+                                ", than through the best plane, ", result.final_rms,
+                                ": the image structure moves with the camera, not with the road: "
+                                "a headlight pattern at night, lens dirt, or too little road "
+                                "texture)")
+                       : std::string());
         return Finished(std::move(result), start);
       }
     }

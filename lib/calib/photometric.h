@@ -76,6 +76,11 @@ struct PhotometricOptions {
   // Minimum grey-level gradient magnitude (per pixel of the level, of [0,1]
   // grey levels) for a pixel to be used. Default 0.01.
   double min_gradient = 0.01;
+  // ... and at least this many times the image noise (the sigma of the
+  // reference frame's level, estimated robustly from its Laplacian), so that
+  // at night or on untextured road sensor noise is not taken for texture.
+  // 0 = off. Default 3.
+  double min_gradient_snr = 3.0;
   // Road region (vehicle frame, metres) a reference pixel's plane point must
   // lie in: forward distance and lateral half-width. Defaults 3, 20, 6.
   double min_forward = 3.0;
@@ -134,6 +139,9 @@ struct PhotometricResult {
   // RMS of the raw (non-robustified) residuals over the same set, grey levels.
   double initial_rms = 0;
   double final_rms = 0;
+  // Raw residual rms at the finest level if the frames had not moved (same
+  // pixel in both): at or below final_rms, the texture moves with the camera.
+  double static_rms = 0;
   int num_residuals = 0;
   int num_pairs_used = 0;
   // Standard deviations of height (m), pitch, roll, yaw offset (rad; yaw 0

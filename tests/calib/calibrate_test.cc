@@ -6,12 +6,14 @@
 
 #include <cmath>
 #include <iostream>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "bev/calibration.h"
 #include "bev/homography.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "dataset/pairs.h"
 #include "robotcar/image.h"
 #include "synth/ground_truth.h"
 #include "synth/synth.h"
@@ -81,6 +83,8 @@ class CalibrateSynth : public ::testing::Test {
     EXPECT_NEAR(got.roll, truth.roll, 0.2 * kDeg);
     EXPECT_LT(result.alignment.final_cost, result.alignment.initial_cost);
     EXPECT_LT(result.alignment.final_rms, result.alignment.initial_rms);
+    // Daytime road texture moves with the road: unmoved frames disagree far more.
+    EXPECT_GT(result.alignment.static_rms, 2.0 * result.alignment.final_rms);
   }
   // The daytime calibration, run once and shared by the tests that inspect it.
   static const CalibrateResult& DayResult() {
@@ -167,6 +171,9 @@ TEST(CalibrateNight, NightWithoutTextureFailsAndWritesNothing) {
     FAIL() << "expected an error";
   } catch (const Error& e) {
     EXPECT_NE(std::string(e.what()).find("no file written"), std::string::npos) << e.what();
+    // The reason, not only the symptom: the headlight pattern moves with the
+    // camera, so the frames agree better unmoved than through any plane.
+    EXPECT_NE(std::string(e.what()).find("moves with the camera"), std::string::npos) << e.what();
   }
   EXPECT_FALSE(fs::exists(options.output));
   EXPECT_FALSE(fs::exists(options.ReportPath()));
@@ -231,6 +238,74 @@ TEST_F(CalibrateSynth, RefinedCalibrationGivesBevCloserToGroundTruth) {
             << " dB, true plane " << best << " dB\n";
   EXPECT_GT(after, before + 1.0) << "before " << before << " after " << after << " truth " << best;
   EXPECT_NEAR(after, best, 0.5) << "before " << before << " after " << after;
+}
+
+// Issue 6, end to end: `bipm pairs` labels (stitched from future frames) built
+// with the initial calibration, then regenerated in the same dataset with the
+// refined one: every item is regenerated (the calibration hash changed) and
+// the labels come measurably closer to the true BEV the dataset stores beside
+// them (<split>_gt, rendered with the true road plane on the same grid).
+double MeanLabelPsnr(const fs::path& dataset, int* labels) {
+  double sum = 0.0;
+  *labels = 0;
+  for (const char* split : {"train", "test"}) {
+    const fs::path b_dir = dataset / (std::string(split) + "_B");
+    if (!fs::exists(b_dir)) continue;
+    for (const auto& entry : fs::directory_iterator(b_dir)) {
+      const std::string name = entry.path().filename().string();
+      const cv::Mat label = cv::imread(entry.path().string(), cv::IMREAD_GRAYSCALE);
+      const cv::Mat truth = cv::imread((dataset / (std::string(split) + "_gt") / name).string(),
+                                       cv::IMREAD_GRAYSCALE);
+      const cv::Mat mask = cv::imread((dataset / (std::string(split) + "_mask") / name).string(),
+                                      cv::IMREAD_GRAYSCALE);
+      EXPECT_FALSE(label.empty() || truth.empty() || mask.empty()) << name;
+      if (label.empty() || truth.empty() || mask.empty()) continue;
+      cv::Mat a, b;
+      label.convertTo(a, CV_32F, 1.0 / 255.0);
+      truth.convertTo(b, CV_32F, 1.0 / 255.0);
+      // The label has the camera's exposure, the truth the orthophoto's.
+      const double gain = cv::mean(b, mask)[0] / std::max(1e-6, cv::mean(a, mask)[0]);
+      sum += Psnr(a * gain, b, mask);
+      ++*labels;
+    }
+  }
+  return *labels > 0 ? sum / *labels : 0.0;
+}
+
+TEST_F(CalibrateSynth, RegeneratedPairsLabelsAreCloserToGroundTruth) {
+  const CalibrateResult& result = DayResult();
+  ASSERT_TRUE(fs::exists(day_->path() / "out" / "refined.yaml"));
+  PairsOptions pairs;
+  pairs.traversals = {day_->path()};
+  pairs.calibration = day_->path() / "initial.yaml";
+  pairs.out = day_->path() / "pairs";
+  pairs.stride = 6;
+  pairs.min_coverage = 0.2;
+  pairs.progress = false;
+  const PairsSummary initial = RunPairs(pairs);
+  ASSERT_GT(initial.written, 3);
+  int labels_before = 0, labels_after = 0;
+  const double before = MeanLabelPsnr(pairs.out, &labels_before);
+
+  pairs.calibration = day_->path() / "out" / "refined.yaml";
+  pairs.dry_run = true;
+  const PairsSummary plan = RunPairs(pairs);
+  EXPECT_EQ(plan.kept, 0);
+  int inputs_changed = 0;
+  for (const std::string& line : plan.plan)
+    inputs_changed += line.find("(inputs changed)") != std::string::npos ? 1 : 0;
+  EXPECT_EQ(inputs_changed, plan.items);
+  pairs.dry_run = false;
+  const PairsSummary refined = RunPairs(pairs);
+  EXPECT_EQ(refined.kept, 0);
+  EXPECT_EQ(refined.regenerated, refined.written);
+  const double after = MeanLabelPsnr(pairs.out, &labels_after);
+  std::cout << "stitched label PSNR vs ground truth over " << labels_after << " labels: initial "
+            << before << " dB, refined " << after << " dB (plane height "
+            << result.initial.road_plane.height << " -> " << result.refined.road_plane.height
+            << ")\n";
+  EXPECT_GE(labels_after, labels_before - 1);
+  EXPECT_GT(after, before + 1.0) << "before " << before << " after " << after;
 }
 
 TEST_F(CalibrateSynth, CommandLine) {
