@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "core/shard.h"
+
 namespace bipm::app {
 
 struct Command {
@@ -23,6 +25,10 @@ std::vector<std::pair<int, CommandRegistrar>>& Registry();
 
 // Adds the "Example:" footer every subcommand shows under --help.
 void SetExample(CLI::App* command, const std::string& example);
+
+// The one `--shard K/N` option of pairs, ipm and eval: parsed and validated by
+// ParseShard (core/shard.h) into *shard.
+void AddShardOption(CLI::App* command, ShardSpec* shard);
 
 }  // namespace bipm::app
 

@@ -77,6 +77,7 @@ Command RegisterPairs(CLI::App& parent) {
   command->add_flag("--dry-run", options->dry_run,
                     "List the items that would be (re)generated; write nothing");
   command->add_flag("--no-progress", *no_progress, "No progress bar");
+  AddShardOption(command, &options->shard);
   SetExample(
       command,
       "bipm pairs /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "

@@ -22,6 +22,20 @@ void SetExample(CLI::App* command, const std::string& example) {
   command->footer("Example:\n  " + example);
 }
 
+void AddShardOption(CLI::App* command, ShardSpec* shard) {
+  command->add_option_function<std::string>(
+      "--shard",
+      [shard](const std::string& text) {
+        try {
+          *shard = ParseShard(text);
+        } catch (const Error& e) {
+          throw CLI::ValidationError("--shard", e.what());
+        }
+      },
+      "Do only block K of N of the work list (K 0-based, e.g. $SLURM_ARRAY_TASK_ID/"
+      "$SLURM_ARRAY_TASK_COUNT); then `bipm merge` the output. See docs/cluster.md");
+}
+
 }  // namespace bipm::app
 
 int main(int argc, char** argv) {

@@ -7,6 +7,7 @@ set(BIPM_DATASET_SOURCES
   pairs_manifest.cc
   dataset_writer.cc
   pairs.cc
+  pairs_shards.cc
   pairs_ground_truth.cc
   pairs_bench.cc
 )

@@ -27,6 +27,7 @@
 #include "dataset/frame_cache.h"
 #include "dataset/manifest_select.h"
 #include "dataset/pairs_ground_truth.h"
+#include "dataset/pairs_shards.h"
 #include "dataset/splits.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
@@ -66,6 +67,7 @@ void PairsOptions::Validate() const {
              "x", a_height);
   BIPM_CHECK(gt_supersample >= 1 && gt_supersample <= 8, "pairs: gt_supersample must be in [1, 8]");
   BIPM_CHECK(cache_frames >= 0 && cache_frames <= 100000, "pairs: --cache-frames must be >= 0");
+  shard.Validate("pairs");
 }
 
 std::string PairsOptions::ItemDescribe() const {
@@ -116,6 +118,10 @@ std::string PairsOptions::ToYaml() const {
 
 std::string PairsSummary::ToString() const {
   std::ostringstream out;
+  if (shard.enabled()) {
+    out << "pairs shard " << shard.ToString() << ": labels [" << shard_begin << ", "
+        << shard_begin + items << ") of " << total_items << "\n";
+  }
   out << "pairs: " << items << " labels: " << written << " written (" << regenerated
       << " regenerated), " << kept << " kept, " << skipped << " skipped";
   for (const auto& [reason, count] : skipped_by_reason)
@@ -323,7 +329,7 @@ class PairsRun {
   void ProcessItem(Item* item, const DatasetWriter& writer);
   std::shared_ptr<const DecodedFrame> Decode(int64_t key) const;
   void Finish(DatasetWriter* writer);
-  std::string DatasetYaml(const std::vector<PairRecord>& records) const;
+  std::string DatasetYamlTemplate() const;
   static int64_t Key(int traversal, int frame) {
     return (static_cast<int64_t>(traversal) << 40) | frame;
   }
@@ -338,6 +344,8 @@ class PairsRun {
   std::unique_ptr<FrameCache<DecodedFrame>> cache_;
   FrontGeometry front_;
   std::string list_hash_;
+  std::string dataset_yaml_template_;
+  std::string work_list_digest_;
   mutable std::atomic<int64_t> frames_failed_{0};
   PairsSummary summary_;
 };
@@ -382,10 +390,26 @@ void PairsRun::OpenTraversals() {
 }
 
 void PairsRun::Plan() {
+  // The whole work list is only counted and digested (cheap); the items of
+  // this shard's block are planned in full. Candidates come from the whole
+  // camera stream, so a block's last labels read the frames after it.
+  uint64_t total = 0;
+  for (const TraversalContext& context : contexts_) {
+    const uint64_t frames = context.stream->timestamps.size();
+    total += (frames + options_.stride - 1) / options_.stride;
+  }
+  const auto [begin, end] = options_.shard.Range(total);
+  summary_.total_items = static_cast<int64_t>(total);
+  summary_.shard = options_.shard;
+  summary_.shard_begin = static_cast<int64_t>(begin);
+  PairsWorkListDigest digest;
+  uint64_t position = 0;
   for (size_t t = 0; t < contexts_.size(); ++t) {
     const TraversalContext& context = contexts_[t];
     const auto& timestamps = context.stream->timestamps;
-    for (size_t i = 0; i < timestamps.size(); i += options_.stride) {
+    for (size_t i = 0; i < timestamps.size(); i += options_.stride, ++position) {
+      digest.AddId(Concat(context.name, "_", timestamps[i]));
+      if (position < begin || position >= end) continue;
       Item item;
       item.traversal = static_cast<int>(t);
       item.frame_index = static_cast<int>(i);
@@ -431,6 +455,7 @@ void PairsRun::Plan() {
       items_.push_back(std::move(item));
     }
   }
+  work_list_digest_ = digest.Finish(dataset_yaml_template_);
 }
 
 void PairsRun::Decide(DatasetWriter* writer) {
@@ -606,7 +631,9 @@ void PairsRun::Build(const DatasetWriter& writer) {
   if (!first_error.empty()) throw Error(Concat("pairs: ", first_error));
 }
 
-std::string PairsRun::DatasetYaml(const std::vector<PairRecord>& records) const {
+// dataset.yaml with the split counts as placeholders: the one text every
+// shard computes alike, filled from the records by FinalizePairsDataset.
+std::string PairsRun::DatasetYamlTemplate() const {
   const BevGrid& grid = calib_.grid;
   const CameraModel& camera = *contexts_.front().camera;
   const Eigen::Matrix3d image_from_bev =
@@ -615,10 +642,6 @@ std::string PairsRun::DatasetYaml(const std::vector<PairRecord>& records) const 
   Eigen::Matrix3d bev_from_front = front_from_bev.inverse();
   bev_from_front /= bev_from_front(2, 2);
   const Eigen::Matrix3d k_front = front_.a_from_undistorted * camera.K();
-  std::map<std::string, int64_t> counts;
-  for (const auto& split : splits_) counts[split.name] = 0;
-  for (const auto& r : records)
-    if (r.status == "ok") ++counts[r.split];
   std::ostringstream out;
   out << "# bipm pairs dataset; folders <split>_{A,B,ipm,mask,provenance[,gt,gtmark]}/<id>.png\n"
       << "format: bipm-pairs-1\n"
@@ -644,7 +667,7 @@ std::string PairsRun::DatasetYaml(const std::vector<PairRecord>& records) const 
       << "splits:\n";
   for (const auto& split : splits_)
     out << "  " << split.name << ": {fraction: " << FormatDouble(split.fraction)
-        << ", pairs: " << counts[split.name] << "}\n";
+        << ", pairs: " << SplitCountPlaceholder(split.name) << "}\n";
   out << "traversals:\n";
   for (const auto& context : contexts_) out << "  - \"" << JsonEscape(context.name) << "\"\n";
   if (!list_hash_.empty()) out << "traversal_list_hash: " << list_hash_ << "\n";
@@ -659,17 +682,15 @@ std::string PairsRun::DatasetYaml(const std::vector<PairRecord>& records) const 
 
 void PairsRun::Finish(DatasetWriter* writer) {
   std::vector<PairRecord> records;
-  std::set<std::string> ids;
-  for (const Item& item : items_) {
+  for (const Item& item : items_)
     records.push_back(item.action == Item::Action::kKeep ? *item.stored : item.record);
-    ids.insert(item.id);
-  }
-  for (const std::string& id : writer->StoredIds()) {
-    if (ids.count(id)) continue;
-    if (auto stale = writer->ReadRecord(id)) {
-      writer->Remove(*stale);
-      ++summary_.removed_stale;
-    }
+  if (!options_.shard.enabled()) {
+    const FinalizeSummary done = FinalizePairsDataset(*writer, records, dataset_yaml_template_);
+    summary_.removed_stale = done.removed_stale;
+    summary_.skipped = done.skipped;
+    summary_.skipped_by_reason = done.skipped_by_reason;
+    summary_.pairs_by_split = done.pairs_by_split;
+    return;
   }
   for (const auto& r : records) {
     if (r.status == "ok") {
@@ -679,10 +700,16 @@ void PairsRun::Finish(DatasetWriter* writer) {
       ++summary_.skipped_by_reason[r.reason];
     }
   }
-  writer->WriteText("manifest.csv", FormatManifestCsv(records));
-  writer->WriteText("manifest.jsonl", FormatManifestJsonl(records));
-  writer->WriteText("labels.geojson", FormatGeoJson(records));
-  writer->WriteText("dataset.yaml", DatasetYaml(records));
+  // Written after every item of the block is committed: the shard is done.
+  PairsShardRecord shard;
+  shard.shard = options_.shard;
+  shard.begin = static_cast<uint64_t>(summary_.shard_begin);
+  shard.end = shard.begin + items_.size();
+  shard.total = static_cast<uint64_t>(summary_.total_items);
+  shard.digest = work_list_digest_;
+  for (const auto& r : records) shard.items.emplace_back(r.id, r.hash);
+  shard.dataset_yaml_template = dataset_yaml_template_;
+  writer->WriteText(ShardRecordName(options_.shard), FormatShardRecord(shard));
 }
 
 PairsSummary PairsRun::Run() {
@@ -694,6 +721,7 @@ PairsSummary PairsRun::Run() {
   OpenTraversals();
   calib_hash_ = HashHex(CalibrationToYaml(calib_) + "|" + contexts_.front().camera->Describe());
   front_ = MakeFrontGeometry(options_, calib_.image_width, calib_.image_height);
+  dataset_yaml_template_ = DatasetYamlTemplate();
   Plan();
   summary_.items = static_cast<int64_t>(items_.size());
 
@@ -701,8 +729,12 @@ PairsSummary PairsRun::Run() {
   if (!options_.dry_run || fs::exists(options_.out)) {
     if (!options_.dry_run) {
       writer = std::make_unique<DatasetWriter>(options_.out);
-      const int removed = writer->RemoveTemporaries();
-      if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
+      // Another shard may be writing beside this one: its temporaries are
+      // live. `bipm merge` removes those of killed shards.
+      if (!options_.shard.enabled()) {
+        const int removed = writer->RemoveTemporaries();
+        if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
+      }
     } else if (fs::exists(options_.out / ".items")) {
       writer = std::make_unique<DatasetWriter>(options_.out);
     }

@@ -20,6 +20,7 @@
 
 #include "bev/sampling_map.h"
 #include "bev/stitch.h"
+#include "core/shard.h"
 
 namespace bipm {
 
@@ -83,6 +84,12 @@ struct PairsOptions {
   int cache_frames = 0;
   // Only report what would be (re)generated; write nothing. Default false.
   bool dry_run = false;
+  // --shard K/N: build only block K of the work list (core/shard.h), write
+  // only those items and the shard record .shards/K-of-N.txt; the
+  // dataset-level files are left to `bipm merge` (lib/dataset/pairs_shards.h).
+  // Not part of ItemDescribe or ToYaml: a shard's items and a merged dataset
+  // are the bytes of an unsharded run. Default: not sharded.
+  ShardSpec shard;
   // Progress bar on stderr (when it is a terminal). Default true.
   bool progress = true;
 
@@ -95,7 +102,10 @@ struct PairsOptions {
 };
 
 struct PairsSummary {
-  int64_t items = 0;        // labels in the work list
+  int64_t items = 0;        // labels in the work list (of this shard, when sharded)
+  int64_t total_items = 0;  // labels in the whole work list (all shards)
+  ShardSpec shard;          // the shard run (disabled: the whole list)
+  int64_t shard_begin = 0;  // this shard's block [shard_begin, shard_begin + items)
   int64_t written = 0;      // pairs (re)generated in this run
   int64_t kept = 0;         // items already complete with the same hash
   int64_t regenerated = 0;  // of `written`: items whose hash or files changed
@@ -114,7 +124,9 @@ struct PairsSummary {
 };
 
 // Validates, plans, builds every missing or outdated item in parallel (TBB),
-// then writes manifest.csv, manifest.jsonl, labels.geojson and dataset.yaml.
+// then writes manifest.csv, manifest.jsonl, labels.geojson and dataset.yaml
+// (FinalizePairsDataset). With options.shard: only the shard's items, then
+// its shard record; `bipm merge` (MergeShards) writes the rest.
 PairsSummary RunPairs(const PairsOptions& options);
 
 // The largest multiple of 16 not above value / 2 (at least 16).

@@ -9,3 +9,6 @@ add_dependencies(test_dataset bipm)
 bipm_add_test(NAME pairs_units SOURCES pairs_units_test.cc DEPS bipm::dataset bipm_testing)
 bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::synth bipm_testing)
 add_dependencies(test_pairs bipm)
+# --shard K/N + `bipm merge` (issue 9), without Slurm.
+bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::dataset bipm::synth bipm_testing)
+add_dependencies(test_shard_merge bipm)

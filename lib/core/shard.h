@@ -1,0 +1,38 @@
+// `--shard K/N`: which contiguous block of a command's work list this process
+// does. Shared by `bipm pairs`, `bipm ipm` and `bipm eval`, so the three
+// commands parse, validate and cut their work lists the same way.
+//
+// K is 0-based (0 <= K < N), like SLURM_ARRAY_TASK_ID of `sbatch --array=0-(N-1)`.
+// Shard K of a list of n items is the block [n*K/N, n*(K+1)/N): blocks are
+// contiguous (a shard of `pairs` is a range of traversals and times), cover the
+// list exactly once, and differ in size by at most one item.
+#pragma once
+
+#include <cstddef>
+#include <string>
+#include <utility>
+
+namespace bipm {
+
+struct ShardSpec {
+  int index = 0;  // K, 0-based
+  int count = 0;  // N; 0 = not sharded (the whole work list, dataset-level files written)
+
+  bool enabled() const { return count > 0; }
+  // "K/N", or "" when not sharded.
+  std::string ToString() const;
+  // Throws Error naming `command` unless disabled or 0 <= K < N <= kMaxShards.
+  void Validate(const std::string& command) const;
+  // [begin, end) of the block of a work list of `items` items; the whole list
+  // when not sharded.
+  std::pair<size_t, size_t> Range(size_t items) const;
+  // The shard that owns item `position` of a list of `items` items.
+  int OwnerOf(size_t position, size_t items) const;
+
+  static constexpr int kMaxShards = 100000;
+};
+
+// Parses "K/N" (decimal, no spaces). Throws Error with the text on failure.
+ShardSpec ParseShard(const std::string& text);
+
+}  // namespace bipm

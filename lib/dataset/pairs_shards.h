@@ -1,0 +1,111 @@
+// Sharded `bipm pairs` runs and `bipm merge`.
+//
+// A shard run (`--shard K/N`) writes only its own items and, after the last
+// of them is committed, a shard record DATASET/.shards/K-of-N.txt: the shard's
+// block of the work list (ids and hashes), the size and digest of the whole
+// work list, and the dataset.yaml template. The dataset-level files
+// (manifest.csv, manifest.jsonl, labels.geojson, dataset.yaml) and the removal
+// of stale items are left to `bipm merge`, which checks that every shard's
+// record is there and agrees with the others, that every item is committed
+// with the planned hash and files, and then calls FinalizePairsDataset: the
+// very function an unsharded run ends with, so both give the same bytes.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/shard.h"
+#include "dataset/dataset_writer.h"
+#include "dataset/pairs_manifest.h"
+
+namespace bipm {
+
+namespace fs = std::filesystem;
+
+// Folder of the shard records inside a dataset.
+inline constexpr const char* kShardsDir = ".shards";
+
+struct PairsShardRecord {
+  ShardSpec shard;
+  uint64_t begin = 0, end = 0;  // the shard's block [begin, end) of the work list
+  uint64_t total = 0;           // items in the whole work list
+  std::string digest;           // PairsWorkListDigest of the whole work list
+  std::vector<std::pair<std::string, std::string>> items;  // (id, hash) of the block, in order
+  std::string dataset_yaml_template;                       // see FillPairsDatasetYaml
+};
+
+// Line-based text (ids and hashes hold no spaces; the template is stored as a
+// counted block of lines), ending with "end" so a cut file is detected.
+std::string FormatShardRecord(const PairsShardRecord& record);
+// Throws InputError naming `source` and the line.
+PairsShardRecord ParseShardRecord(const std::string& text, const std::string& source);
+// ".shards/<K>-of-<N>.txt"
+std::string ShardRecordName(const ShardSpec& shard);
+
+// Incremental digest of the work list: every id in order, then the template.
+class PairsWorkListDigest {
+ public:
+  void AddId(const std::string& id);
+  std::string Finish(const std::string& dataset_yaml_template) const;
+
+ private:
+  uint64_t hash_ = 0xcbf29ce484222325ULL;
+};
+
+// The placeholder of a split's pair count in the dataset.yaml template.
+std::string SplitCountPlaceholder(const std::string& split);
+// dataset.yaml: the template with each split's count of "ok" records.
+std::string FillPairsDatasetYaml(const std::string& dataset_yaml_template,
+                                 const std::vector<PairRecord>& records);
+
+struct FinalizeSummary {
+  int64_t removed_stale = 0;  // stored items no longer in the work list
+  int64_t skipped = 0;
+  std::map<std::string, int64_t> skipped_by_reason;
+  std::map<std::string, int64_t> pairs_by_split;
+};
+
+// The end of every complete dataset, sharded or not: removes stored items not
+// among `records` (the whole work list, in order) and any shard records, then
+// writes manifest.csv, manifest.jsonl, labels.geojson and dataset.yaml.
+FinalizeSummary FinalizePairsDataset(const DatasetWriter& writer,
+                                     const std::vector<PairRecord>& records,
+                                     const std::string& dataset_yaml_template);
+
+struct MergeOptions {
+  // Dataset directory the shards wrote to. Required.
+  fs::path dataset;
+  // Number of shards N. Default 0: taken from the shard records (they must
+  // then all have the same N).
+  int shards = 0;
+  // Only check and report; write nothing. Default false.
+  bool check_only = false;
+  // Throws Error naming the option.
+  void Validate() const;
+};
+
+struct MergeSummary {
+  std::string kind;                   // "pairs" or "ipm": what the shard records are of
+  int shards = 0;                     // N
+  int64_t items = 0;                  // items of the whole work list (0 when unknown)
+  bool complete = false;              // every shard and item present and consistent
+  bool written = false;               // the dataset-level files were written
+  std::vector<int> resubmit;          // shards to run again, sorted
+  std::vector<std::string> problems;  // one line per problem found
+  FinalizeSummary finalize;
+  // Human-readable result; for an incomplete dataset it ends with the
+  // `sbatch --array=` list of the shards to resubmit.
+  std::string ToString() const;
+};
+
+// Checks the shards of a dataset and, when complete, writes the dataset-level
+// files (unless check_only). An incomplete dataset is not an exception: see
+// summary.complete and summary.resubmit. Throws Error when there is nothing
+// to merge (no shard records).
+MergeSummary MergeShards(const MergeOptions& options);
+
+}  // namespace bipm
