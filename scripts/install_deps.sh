@@ -8,6 +8,7 @@ PACKAGES=(
   libopencv-dev libeigen3-dev libceres-dev libgeographiclib-dev libtbb-dev
   libgtest-dev libgmock-dev libcli11-dev libyaml-cpp-dev
   python3 python3-numpy python3-yaml python3-torch python3-onnx
+  slurm-wlm munge
 )
 missing=()
 for p in "${PACKAGES[@]}"; do
