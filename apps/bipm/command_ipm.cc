@@ -14,6 +14,7 @@ struct IpmCli {
   int every = 1;
   int64_t start = 0, end = 0;
   bool print_homography = false, no_anti_alias = false, bench = false, no_progress = false;
+  ShardSpec shard;
 };
 
 Command RegisterIpm(CLI::App& parent) {
@@ -43,6 +44,7 @@ Command RegisterIpm(CLI::App& parent) {
   c->add_flag("--bench", cli->bench,
               "Time decoding and IPM per frame (single thread, nothing written)");
   c->add_flag("--no-progress", cli->no_progress, "No progress bar");
+  AddShardOption(c, &cli->shard);
   SetExample(c,
              "bipm ipm /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "
              "--models-dir /data/robotcar-sdk/models --out /tmp/ipm --every 10 --set "
@@ -62,6 +64,7 @@ Command RegisterIpm(CLI::App& parent) {
         options.sampling.anti_alias = !cli->no_anti_alias;
         options.bench = cli->bench;
         options.progress = !cli->no_progress;
+        options.shard = cli->shard;
         options.print_only = cli->print_homography && cli->out.empty() && !cli->bench;
         const IpmSummary summary = RunIpm(options);
         if (cli->print_homography) {
@@ -76,8 +79,15 @@ Command RegisterIpm(CLI::App& parent) {
               summary.bev_cols, 1e3 * summary.map_seconds, summary.decode_ms, summary.ipm_ms,
               summary.point_ipm_ms, summary.undistort_warp_ms, summary.map_pair_ms);
         } else if (!options.print_only) {
+          if (options.shard.enabled()) {
+            std::printf(
+                "ipm shard %s: %d of the %d selected frames; run `bipm merge %s` after "
+                "all shards\n",
+                options.shard.ToString().c_str(), summary.frames_in_shard, summary.frames_selected,
+                cli->out.c_str());
+          }
           std::printf("ipm: %d of %d frames written to %s (%zu skipped) in %.2f s, %.1f frames/s\n",
-                      summary.frames_written, summary.frames_selected, cli->out.c_str(),
+                      summary.frames_written, summary.frames_in_shard, cli->out.c_str(),
                       summary.failures.size(), summary.seconds, summary.FramesPerSecond());
         }
       }};

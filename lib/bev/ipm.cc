@@ -9,12 +9,14 @@
 #include <mutex>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <optional>
 #include <sstream>
 
 #include "bev/homography.h"
 #include "bev/sampler.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "core/hash.h"
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
@@ -47,6 +49,77 @@ void WritePng(const fs::path& path, const cv::Mat& image) {
   WriteFileAtomic(path, bytes.data(), bytes.size());
 }
 
+constexpr const char* kFramesWrittenPlaceholder = "{{bipm:ipm:frames_written}}";
+
+std::string Hex(uint64_t value) {
+  char buffer[17];
+  std::snprintf(buffer, sizeof(buffer), "%016llx", static_cast<unsigned long long>(value));
+  return buffer;
+}
+
+// An ipm shard's record: its block, the digest of the whole frame list and
+// the ipm.yaml template (so shards of other inputs are told apart), its rows
+// of homographies.csv. Line based, ending in "end" (a cut file is detected).
+struct IpmShardRecord {
+  ShardSpec shard;
+  int64_t begin = 0, end = 0, total = 0;
+  std::string digest;
+  std::vector<std::string> rows;
+  std::string yaml_template;
+};
+
+std::string FormatIpmShardRecord(const IpmShardRecord& r) {
+  std::string out =
+      Concat(kIpmShardFormat, "\nshard ", r.shard.index, " ", r.shard.count, "\nrange ", r.begin,
+             " ", r.end, " ", r.total, "\ndigest ", r.digest, "\nrows ", r.rows.size(), "\n");
+  for (const auto& row : r.rows) out += row + "\n";
+  std::vector<std::string> lines = SplitString(r.yaml_template, '\n');
+  if (!lines.empty() && lines.back().empty()) lines.pop_back();
+  out += Concat("ipm_yaml ", lines.size(), "\n");
+  for (const auto& line : lines) out += line + "\n";
+  return out + "end\n";
+}
+
+IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& source) {
+  const std::vector<std::string> lines = SplitString(text, '\n');
+  size_t at = 0;
+  auto next = [&]() -> const std::string& {
+    if (at >= lines.size())
+      throw InputError(source, static_cast<int64_t>(at), "record is cut short");
+    return lines[at++];
+  };
+  auto numbers = [&](const std::string& key, size_t n) {
+    const std::vector<std::string> f = SplitString(next(), ' ');
+    std::vector<int64_t> values(n);
+    if (f.size() != n + 1 || f[0] != key) {
+      throw InputError(source, static_cast<int64_t>(at), Concat("expected '", key, "'"));
+    }
+    for (size_t i = 0; i < n; ++i) {
+      if (!ParseInt64(f[i + 1], &values[i]) || values[i] < 0) {
+        throw InputError(source, static_cast<int64_t>(at), Concat("bad number '", f[i + 1], "'"));
+      }
+    }
+    return values;
+  };
+  IpmShardRecord r;
+  if (next() != kIpmShardFormat) throw InputError(source, 1, "not an ipm shard record");
+  auto v = numbers("shard", 2);
+  r.shard = ShardSpec{static_cast<int>(v[0]), static_cast<int>(v[1])};
+  v = numbers("range", 3);
+  r.begin = v[0], r.end = v[1], r.total = v[2];
+  {
+    const std::vector<std::string> f = SplitString(next(), ' ');
+    if (f.size() != 2 || f[0] != "digest") throw InputError(source, 4, "expected 'digest'");
+    r.digest = f[1];
+  }
+  const int64_t rows = numbers("rows", 1)[0];
+  for (int64_t i = 0; i < rows; ++i) r.rows.push_back(next());
+  const int64_t yaml_lines = numbers("ipm_yaml", 1)[0];
+  for (int64_t i = 0; i < yaml_lines; ++i) r.yaml_template += next() + "\n";
+  if (next() != "end") throw InputError(source, static_cast<int64_t>(at), "expected 'end'");
+  return r;
+}
+
 BayerPattern PatternOf(const Calibration& calib, const std::string& camera_dir) {
   return calib.bayer.empty() ? DefaultBayerPattern(camera_dir) : ParseBayerPattern(calib.bayer);
 }
@@ -61,6 +134,9 @@ void IpmOptions::Validate() const {
   BIPM_CHECK(start >= 0 && end >= 0, "ipm: --start/--end must be timestamps >= 0");
   BIPM_CHECK(end == 0 || end >= start, "ipm: --end (", end, ") is before --start (", start, ")");
   sampling.Validate();
+  shard.Validate("ipm");
+  BIPM_CHECK(!shard.enabled() || !(print_only || bench),
+             "ipm: --shard goes with an output (not --bench or --print-homography alone)");
 }
 
 std::string IpmOptions::ToYaml() const {
@@ -84,6 +160,87 @@ std::string IpmOptions::ToYaml() const {
       << "  min_depth: " << sampling.min_depth << "\n"
       << "  lens_margin: " << sampling.lens_margin << "\n";
   return out.str();
+}
+
+void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows,
+                       const std::string& ipm_yaml_template) {
+  std::string csv = "timestamp,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
+  for (const auto& row : rows) csv += row + "\n";
+  std::string yaml = ipm_yaml_template;
+  const size_t at = yaml.find(kFramesWrittenPlaceholder);
+  BIPM_CHECK(at != std::string::npos, "ipm: ipm.yaml template without frames_written");
+  yaml.replace(at, std::string(kFramesWrittenPlaceholder).size(), std::to_string(rows.size()));
+  std::error_code ec;
+  fs::remove_all(out / kShardsDir, ec);
+  WriteFileAtomic(out / "homographies.csv", csv);
+  WriteFileAtomic(out / "ipm.yaml", yaml);
+}
+
+IpmMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
+                              bool check_only) {
+  IpmMergeResult result;
+  std::vector<std::optional<IpmShardRecord>> records(n);
+  std::map<std::string, int> votes;
+  for (int k = 0; k < n; ++k) {
+    const auto it = paths.find(k);
+    if (it == paths.end()) {
+      result.problems.push_back(Concat("shard ", k, "/", n,
+                                       ": no shard record (not run, still "
+                                       "running, or failed)"));
+      continue;
+    }
+    try {
+      records[k] = ParseIpmShardRecord(ReadFileToString(it->second), it->second.string());
+      ++votes[records[k]->digest];
+    } catch (const Error& e) {
+      result.problems.push_back(Concat("shard ", k, "/", n, ": ", e.what()));
+    }
+  }
+  std::string digest;
+  int most = 0;
+  for (const auto& [d, count] : votes)
+    if (count > most) digest = d, most = count;
+  std::vector<std::string> rows;
+  for (int k = 0; k < n; ++k) {
+    if (!records[k]) {
+      result.resubmit.push_back(k);
+      continue;
+    }
+    const IpmShardRecord& r = *records[k];
+    std::string problem;
+    const auto [begin, end] = ShardSpec{k, n}.Range(static_cast<size_t>(r.total));
+    if (r.digest != digest) {
+      problem = "made from other inputs or options";
+    } else if (r.shard.index != k || r.shard.count != n || r.begin != static_cast<int64_t>(begin) ||
+               r.end != static_cast<int64_t>(end)) {
+      problem = "record names another block of the frames";
+    } else {
+      result.frames = r.total;
+      int64_t missing = 0;
+      std::string first;
+      for (const auto& row : r.rows) {
+        const std::string ts = row.substr(0, row.find(','));
+        std::error_code ec;
+        if (!fs::is_regular_file(out / "ipm" / (ts + ".png"), ec) ||
+            !fs::is_regular_file(out / "mask" / (ts + ".png"), ec)) {
+          if (missing++ == 0) first = ts;
+        }
+      }
+      if (missing > 0)
+        problem = Concat(missing, " frames with images missing (first: ", first, ")");
+      if (k == 0 && !fs::is_regular_file(out / "density.png")) problem = "density.png missing";
+    }
+    if (!problem.empty()) {
+      result.problems.push_back(Concat("shard ", k, "/", n, ": ", problem));
+      result.resubmit.push_back(k);
+      continue;
+    }
+    rows.insert(rows.end(), r.rows.begin(), r.rows.end());
+  }
+  if (!result.resubmit.empty()) return result;
+  result.complete = true;
+  if (!check_only) FinalizeIpmOutput(out, rows, records[0]->yaml_template);
+  return result;
 }
 
 std::string DescribeHomography(const Eigen::Matrix3d& h, const BevGrid& grid) {
@@ -134,6 +291,9 @@ IpmSummary RunIpm(const IpmOptions& options) {
   BIPM_CHECK(!frames.empty(), "ipm: no frames of ", calib.camera_dir, " in ",
              options.traversal.string(), " between --start ", options.start, " and --end ",
              options.end);
+  // A shard does a contiguous block of the selected frames.
+  const auto [block_begin, block_end] = options.shard.Range(frames.size());
+  summary.frames_in_shard = static_cast<int>(block_end - block_begin);
 
   const Clock::time_point map_start = Clock::now();
   const BevMapper mapper(camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid,
@@ -166,7 +326,8 @@ IpmSummary RunIpm(const IpmOptions& options) {
       for (int k = 0; k < 20; ++k) mapper.MapPair(j_from_i, &pair_map);
       summary.map_pair_ms = 1e3 * SecondsSince(t0) / 20;
     }
-    for (const int64_t ts : frames) {
+    for (size_t f = block_begin; f < block_end; ++f) {
+      const int64_t ts = frames[f];
       cv::Mat raw;
       Clock::time_point t0 = Clock::now();
       try {
@@ -204,7 +365,9 @@ IpmSummary RunIpm(const IpmOptions& options) {
 
   CreateDirectories(options.out / "ipm");
   CreateDirectories(options.out / "mask");
-  {
+  // Every shard would write the same density.png; one does, so two machines
+  // never write one file at once.
+  if (!options.shard.enabled() || options.shard.index == 0) {
     cv::Mat density16;
     map.density.convertTo(density16, CV_16U, 256.0);
     WritePng(options.out / "density.png", density16);
@@ -212,9 +375,8 @@ IpmSummary RunIpm(const IpmOptions& options) {
   std::vector<uint8_t> written(frames.size(), 0);
   std::vector<std::string> errors(frames.size());
   std::unique_ptr<ProgressBar> progress;
-  if (options.progress)
-    progress = std::make_unique<ProgressBar>("ipm", static_cast<int64_t>(frames.size()));
-  tbb::parallel_for(size_t{0}, frames.size(), [&](size_t i) {
+  if (options.progress) progress = std::make_unique<ProgressBar>("ipm", summary.frames_in_shard);
+  tbb::parallel_for(block_begin, block_end, [&](size_t i) {
     const int64_t ts = frames[i];
     try {
       const cv::Mat raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern,
@@ -233,18 +395,17 @@ IpmSummary RunIpm(const IpmOptions& options) {
   });
   if (progress) progress->Finish();
 
-  std::string csv = "timestamp,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
+  std::vector<std::string> rows;
   const std::string row = HomographyRow(summary.image_from_bev);
-  for (size_t i = 0; i < frames.size(); ++i) {
+  for (size_t i = block_begin; i < block_end; ++i) {
     if (written[i]) {
-      csv += Concat(frames[i], ",", row, "\n");
+      rows.push_back(Concat(frames[i], ",", row));
       ++summary.frames_written;
     } else {
       LogWarning("ipm: skipped ", errors[i]);
       summary.failures.push_back(errors[i]);
     }
   }
-  WriteFileAtomic(options.out / "homographies.csv", csv);
 
   std::ostringstream yaml;
   yaml << "# bipm ipm: homography IPM of " << options.traversal.string() << "\n"
@@ -253,12 +414,27 @@ IpmSummary RunIpm(const IpmOptions& options) {
        << options.ToYaml() << "bev_rows: " << summary.bev_rows << "\nbev_cols: " << summary.bev_cols
        << "\nvalid_cells: " << summary.valid_cells
        << "\nframes_selected: " << summary.frames_selected
-       << "\nframes_written: " << summary.frames_written << "\ncamera_model: \""
+       << "\nframes_written: " << kFramesWrittenPlaceholder << "\ncamera_model: \""
        << camera->Describe() << "\"\nimage_from_bev: [" << row << "]\ncalibration:\n";
   std::istringstream calib_lines(CalibrationToYaml(calib));
   std::string line;
   while (std::getline(calib_lines, line)) yaml << "  " << line << "\n";
-  WriteFileAtomic(options.out / "ipm.yaml", yaml.str());
+  if (!options.shard.enabled()) {
+    FinalizeIpmOutput(options.out, rows, yaml.str());
+  } else {
+    IpmShardRecord record;
+    record.shard = options.shard;
+    record.begin = static_cast<int64_t>(block_begin);
+    record.end = static_cast<int64_t>(block_end);
+    record.total = static_cast<int64_t>(frames.size());
+    uint64_t digest = 0xcbf29ce484222325ULL;
+    for (const int64_t ts : frames) digest = Fnv1a64(&ts, sizeof(ts), digest);
+    record.digest = Hex(Fnv1a64(yaml.str().data(), yaml.str().size(), digest));
+    record.rows = rows;
+    record.yaml_template = yaml.str();
+    CreateDirectories(options.out / kShardsDir);
+    WriteFileAtomic(options.out / ShardRecordName(options.shard), FormatIpmShardRecord(record));
+  }
   summary.seconds = SecondsSince(run_start);
   return summary;
 }

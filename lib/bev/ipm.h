@@ -8,16 +8,23 @@
 //                          3x3 row-major in OpenCV's convention, mapping BEV pixel
 //                          (u = col, v = row, 1) to the UNDISTORTED image pixel
 //   ipm.yaml               the validated options, the calibration used, grid size
+//
+// With --shard K/N a run writes only the images of its block of the frames
+// (shard 0 also density.png) and the shard record .shards/K-of-N.txt; `bipm
+// merge DIR` checks the shards and writes homographies.csv and ipm.yaml with
+// FinalizeIpmOutput, the function an unsharded run ends with (same bytes).
 #pragma once
 
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
 #include "bev/calibration.h"
 #include "bev/sampling_map.h"
+#include "core/shard.h"
 
 namespace bipm {
 
@@ -35,6 +42,10 @@ struct IpmOptions {
   bool print_only = false;             // only compute the homography (no frames read)
   bool bench = false;                  // time decode and IPM per frame; writes nothing
   bool progress = true;                // progress bar on stderr (when it is a terminal)
+  // --shard K/N: only block K of the selected frames (core/shard.h); then
+  // `bipm merge`. Not in ToYaml: merged shards give an unsharded run's bytes.
+  // Default: not sharded.
+  ShardSpec shard;
   // Throws Error naming the bad field.
   void Validate() const;
   std::string ToYaml() const;
@@ -45,8 +56,9 @@ struct IpmSummary {
   BevGrid grid;  // the grid used (after overrides)
   int bev_rows = 0, bev_cols = 0;
   int valid_cells = 0;
-  int frames_selected = 0;
-  int frames_written = 0;
+  int frames_selected = 0;            // of the whole traversal (all shards)
+  int frames_in_shard = 0;            // of this run's block (= frames_selected unless sharded)
+  int frames_written = 0;             // of this run's block
   std::vector<std::string> failures;  // one line per frame that was skipped
   double seconds = 0;                 // the whole run, including opening and the map
   double map_seconds = 0;             // building the lens table + sampling map
@@ -63,6 +75,26 @@ struct IpmSummary {
 // Runs the command. A frame that cannot be read is reported (LogWarning and
 // summary.failures) and skipped.
 IpmSummary RunIpm(const IpmOptions& options);
+
+// The end of a complete IPM output, sharded or not: homographies.csv (header
+// + `rows`, in frame order), ipm.yaml from its template (frames_written =
+// rows), and the shard records removed.
+void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows,
+                       const std::string& ipm_yaml_template);
+
+// First line of an ipm shard record.
+inline constexpr const char* kIpmShardFormat = "bipm-ipm-shard 1";
+
+struct IpmMergeResult {
+  int64_t frames = 0;                 // frames selected (the whole work list)
+  bool complete = false;              // every shard present, consistent, its files there
+  std::vector<int> resubmit;          // shards to run again
+  std::vector<std::string> problems;  // one line each
+};
+// Checks the N shards of an `ipm --shard` output (records: K -> path of
+// .shards/K-of-N.txt) and, when complete and not check_only, finalizes it.
+IpmMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& records,
+                              bool check_only);
 
 // The homography as the user should see it: row-major text with its
 // convention and the OpenCV call that reproduces the IPM.

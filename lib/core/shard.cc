@@ -36,6 +36,10 @@ int ShardSpec::OwnerOf(size_t position, size_t items) const {
   return k;
 }
 
+std::string ShardRecordName(const ShardSpec& shard) {
+  return Concat(kShardsDir, "/", shard.index, "-of-", shard.count, ".txt");
+}
+
 ShardSpec ParseShard(const std::string& text) {
   const std::vector<std::string> parts = SplitString(text, '/');
   int64_t k = -1, n = -1;

@@ -32,6 +32,12 @@ struct ShardSpec {
   static constexpr int kMaxShards = 100000;
 };
 
+// Folder of the shard records inside an output directory, and the record of
+// one shard: ".shards/<K>-of-<N>.txt". A shard writes its record after all
+// its outputs, so the record marks the shard done; `bipm merge` reads them.
+inline constexpr const char* kShardsDir = ".shards";
+std::string ShardRecordName(const ShardSpec& shard);
+
 // Parses "K/N" (decimal, no spaces). Throws Error with the text on failure.
 ShardSpec ParseShard(const std::string& text);
 

@@ -8,6 +8,7 @@
 #include <set>
 #include <sstream>
 
+#include "bev/ipm.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/hash.h"
@@ -38,10 +39,6 @@ std::string ShardList(const std::vector<int>& shards) {
 }
 
 }  // namespace
-
-std::string ShardRecordName(const ShardSpec& shard) {
-  return Concat(kShardsDir, "/", shard.index, "-of-", shard.count, ".txt");
-}
 
 void PairsWorkListDigest::AddId(const std::string& id) {
   hash_ = Fnv1a64(id.data(), id.size(), hash_);
@@ -383,6 +380,18 @@ MergeSummary MergeShards(const MergeOptions& options) {
   std::string format = kPairsFormat;
   if (!paths.empty()) format = FirstLine(paths.begin()->second);
   if (format == kPairsFormat) return MergePairsShards(options, n, paths);
+  if (format == kIpmShardFormat) {
+    const IpmMergeResult ipm = MergeIpmShards(options.dataset, n, paths, options.check_only);
+    MergeSummary summary;
+    summary.kind = "ipm";
+    summary.shards = n;
+    summary.items = ipm.frames;
+    summary.complete = ipm.complete;
+    summary.written = ipm.complete && !options.check_only;
+    summary.resubmit = ipm.resubmit;
+    summary.problems = ipm.problems;
+    return summary;
+  }
   throw InputError(paths.begin()->second.string(), 1,
                    Concat("unknown shard record '", format, "'"));
 }

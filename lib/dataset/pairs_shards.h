@@ -26,9 +26,6 @@ namespace bipm {
 
 namespace fs = std::filesystem;
 
-// Folder of the shard records inside a dataset.
-inline constexpr const char* kShardsDir = ".shards";
-
 struct PairsShardRecord {
   ShardSpec shard;
   uint64_t begin = 0, end = 0;  // the shard's block [begin, end) of the work list
@@ -43,8 +40,6 @@ struct PairsShardRecord {
 std::string FormatShardRecord(const PairsShardRecord& record);
 // Throws InputError naming `source` and the line.
 PairsShardRecord ParseShardRecord(const std::string& text, const std::string& source);
-// ".shards/<K>-of-<N>.txt"
-std::string ShardRecordName(const ShardSpec& shard);
 
 // Incremental digest of the work list: every id in order, then the template.
 class PairsWorkListDigest {

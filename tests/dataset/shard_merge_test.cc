@@ -7,6 +7,7 @@
 #include <map>
 #include <set>
 
+#include "bev/ipm.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/shard.h"
@@ -291,6 +292,47 @@ TEST_F(ShardMergeTest, MergeCommandExitCodeAndShardOptionErrors) {
   ASSERT_EQ(testing::RunCommand(base + " --shard 1/3 --threads 1", &log), 0) << log;
   ASSERT_EQ(testing::RunCommand(Concat(exe, " merge ", dataset.string()), &log), 0) << log;
   ExpectSameTree(Out("single"), dataset);
+}
+
+TEST_F(ShardMergeTest, IpmShardsMergeToTheSingleRunBytes) {
+  IpmOptions options;
+  options.traversal = dir_->path() / "drive_a";
+  options.calibration = kCalib;
+  options.progress = false;
+  options.every = 3;  // 7 of the 20 frames: blocks of 2, 2 and 3
+  options.out = Out("ipm_single");
+  const IpmSummary single = RunIpm(options);
+  ASSERT_EQ(single.frames_written, 7);
+  options.out = Out("ipm_sharded");
+  int frames = 0;
+  for (int k : {1, 2}) {
+    options.shard = ShardSpec{k, kShards};
+    const IpmSummary shard = RunIpm(options);
+    EXPECT_EQ(shard.frames_selected, 7);
+    frames += shard.frames_written;
+  }
+  EXPECT_FALSE(fs::exists(Out("ipm_sharded") / "homographies.csv"));
+  EXPECT_FALSE(fs::exists(Out("ipm_sharded") / "density.png")) << "only shard 0 writes it";
+  MergeSummary merge = Merge(Out("ipm_sharded"));
+  EXPECT_EQ(merge.kind, "ipm");
+  EXPECT_FALSE(merge.complete);
+  EXPECT_EQ(merge.resubmit, std::vector<int>{0}) << merge.ToString();
+  options.shard = ShardSpec{0, kShards};
+  frames += RunIpm(options).frames_written;
+  EXPECT_EQ(frames, 7);
+  // An image lost after the shard finished: merge names its shard.
+  const std::string lost = ReadFileToString(Out("ipm_sharded") / ".shards/2-of-3.txt");
+  const size_t row = lost.find("rows ");
+  const std::string ts = lost.substr(lost.find('\n', row) + 1, 16);
+  ASSERT_TRUE(fs::remove(Out("ipm_sharded") / "mask" / (ts + ".png"))) << ts;
+  merge = Merge(Out("ipm_sharded"));
+  EXPECT_EQ(merge.resubmit, std::vector<int>{2}) << merge.ToString();
+  options.shard = ShardSpec{2, kShards};
+  RunIpm(options);
+  merge = Merge(Out("ipm_sharded"));
+  ASSERT_TRUE(merge.complete) << merge.ToString();
+  EXPECT_EQ(merge.items, 7);
+  ExpectSameTree(Out("ipm_single"), Out("ipm_sharded"));
 }
 
 }  // namespace
