@@ -38,12 +38,19 @@ Command RegisterEval(CLI::App& parent) {
       ->capture_default_str();
   command->add_option("--tokens", options->pipeline_tokens, "pairs in flight in the pipeline")
       ->capture_default_str();
+  AddShardOption(command, &options->shard);
   return {command, [=] {
             options->model = *model;
             options->dataset = *dataset;
             options->out = *out;
             options->Validate();
             const EvalSummary summary = RunEval(*options);
+            if (options->shard.enabled()) {
+              std::cout << "eval shard " << options->shard.ToString() << ": evaluated "
+                        << summary.pairs << " pairs; run `bipm merge " << options->out.string()
+                        << "` after all shards\n";
+              return;
+            }
             std::cout << "evaluated " << summary.pairs << " pairs, " << summary.images_per_second
                       << " images/s; report: " << summary.report_html.string() << "\n";
           }};

@@ -4,6 +4,7 @@
 
 #include "command.h"
 #include "dataset/pairs_shards.h"
+#include "infer/eval.h"
 
 namespace bipm::app {
 namespace {
@@ -11,7 +12,8 @@ namespace {
 Command RegisterMerge(CLI::App& parent) {
   CLI::App* command = parent.add_subcommand(
       "merge",
-      "Merge the shards of `bipm pairs|ipm --shard K/N` runs: check that every shard and item is "
+      "Merge the shards of `bipm pairs|ipm|eval --shard K/N` runs: check that every shard and item "
+      "is "
       "there and consistent, then write the dataset-level files (byte-identical to an unsharded "
       "run). Exit code 3 and the shards to resubmit when incomplete");
   command->fallthrough();
@@ -24,14 +26,16 @@ Command RegisterMerge(CLI::App& parent) {
       ->capture_default_str();
   command->add_flag("--check", options->check_only, "Only check and report; write nothing");
   SetExample(command, "bipm merge /shared/pairs_night");
-  return {command, [=] {
-            options->dataset = *dataset;
-            options->Validate();
-            const MergeSummary summary = MergeShards(*options);
-            std::cout << summary.ToString() << std::endl;
-            // Distinct from errors (1): the run worked, the dataset is not complete.
-            if (!summary.complete) std::exit(3);
-          }};
+  return {
+      command, [=] {
+        options->dataset = *dataset;
+        options->Validate();
+        // eval lives in a layer above the merge; it hands its merger in.
+        const MergeSummary summary = MergeShards(*options, {{kEvalShardFormat, MergeEvalShards}});
+        std::cout << summary.ToString() << std::endl;
+        // Distinct from errors (1): the run worked, the dataset is not complete.
+        if (!summary.complete) std::exit(3);
+      }};
 }
 
 }  // namespace

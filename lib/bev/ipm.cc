@@ -176,9 +176,9 @@ void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows
   WriteFileAtomic(out / "ipm.yaml", yaml);
 }
 
-IpmMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
-                              bool check_only) {
-  IpmMergeResult result;
+ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
+                                bool check_only) {
+  ShardMergeResult result;
   std::vector<std::optional<IpmShardRecord>> records(n);
   std::map<std::string, int> votes;
   for (int k = 0; k < n; ++k) {
@@ -215,7 +215,7 @@ IpmMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs
                r.end != static_cast<int64_t>(end)) {
       problem = "record names another block of the frames";
     } else {
-      result.frames = r.total;
+      result.items = r.total;
       int64_t missing = 0;
       std::string first;
       for (const auto& row : r.rows) {

@@ -85,16 +85,10 @@ void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows
 // First line of an ipm shard record.
 inline constexpr const char* kIpmShardFormat = "bipm-ipm-shard 1";
 
-struct IpmMergeResult {
-  int64_t frames = 0;                 // frames selected (the whole work list)
-  bool complete = false;              // every shard present, consistent, its files there
-  std::vector<int> resubmit;          // shards to run again
-  std::vector<std::string> problems;  // one line each
-};
 // Checks the N shards of an `ipm --shard` output (records: K -> path of
 // .shards/K-of-N.txt) and, when complete and not check_only, finalizes it.
-IpmMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& records,
-                              bool check_only);
+ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& records,
+                                bool check_only);
 
 // The homography as the user should see it: row-major text with its
 // convention and the OpenCV call that reproduces the IPM.

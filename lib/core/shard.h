@@ -9,8 +9,10 @@
 #pragma once
 
 #include <cstddef>
+#include <cstdint>
 #include <string>
 #include <utility>
+#include <vector>
 
 namespace bipm {
 
@@ -37,6 +39,15 @@ struct ShardSpec {
 // its outputs, so the record marks the shard done; `bipm merge` reads them.
 inline constexpr const char* kShardsDir = ".shards";
 std::string ShardRecordName(const ShardSpec& shard);
+
+// What checking the N shard records of one output found (each command's
+// merger fills it; `bipm merge` reports it).
+struct ShardMergeResult {
+  int64_t items = 0;                  // items of the whole work list (0 when unknown)
+  bool complete = false;              // every shard present, consistent, its files there
+  std::vector<int> resubmit;          // shards to run again, sorted
+  std::vector<std::string> problems;  // one line each, naming the shard
+};
 
 // Parses "K/N" (decimal, no spaces). Throws Error with the text on failure.
 ShardSpec ParseShard(const std::string& text);

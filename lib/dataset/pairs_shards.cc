@@ -357,7 +357,8 @@ MergeSummary MergePairsShards(const MergeOptions& options, int n,
 
 }  // namespace
 
-MergeSummary MergeShards(const MergeOptions& options) {
+MergeSummary MergeShards(const MergeOptions& options,
+                         const std::map<std::string, ShardMerger>& mergers) {
   options.Validate();
   const auto found = FindShardRecords(options.dataset);
   BIPM_CHECK(!found.empty(), "merge: no shard records in ", (options.dataset / kShardsDir).string(),
@@ -380,16 +381,21 @@ MergeSummary MergeShards(const MergeOptions& options) {
   std::string format = kPairsFormat;
   if (!paths.empty()) format = FirstLine(paths.begin()->second);
   if (format == kPairsFormat) return MergePairsShards(options, n, paths);
-  if (format == kIpmShardFormat) {
-    const IpmMergeResult ipm = MergeIpmShards(options.dataset, n, paths, options.check_only);
+  std::map<std::string, ShardMerger> all = mergers;
+  all[kIpmShardFormat] = MergeIpmShards;
+  const auto merger = all.find(format);
+  if (merger != all.end()) {
+    const ShardMergeResult result = merger->second(options.dataset, n, paths, options.check_only);
     MergeSummary summary;
-    summary.kind = "ipm";
+    // "bipm-ipm-shard 1" -> "ipm"
+    const size_t dash = format.find('-'), second = format.find('-', dash + 1);
+    summary.kind = format.substr(dash + 1, second - dash - 1);
     summary.shards = n;
-    summary.items = ipm.frames;
-    summary.complete = ipm.complete;
-    summary.written = ipm.complete && !options.check_only;
-    summary.resubmit = ipm.resubmit;
-    summary.problems = ipm.problems;
+    summary.items = result.items;
+    summary.complete = result.complete;
+    summary.written = result.complete && !options.check_only;
+    summary.resubmit = result.resubmit;
+    summary.problems = result.problems;
     return summary;
   }
   throw InputError(paths.begin()->second.string(), 1,

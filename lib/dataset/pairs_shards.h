@@ -13,6 +13,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <utility>
@@ -97,10 +98,19 @@ struct MergeSummary {
   std::string ToString() const;
 };
 
-// Checks the shards of a dataset and, when complete, writes the dataset-level
-// files (unless check_only). An incomplete dataset is not an exception: see
-// summary.complete and summary.resubmit. Throws Error when there is nothing
-// to merge (no shard records).
-MergeSummary MergeShards(const MergeOptions& options);
+// The merger of one kind of shard record (its first line): checks the N
+// records (K -> path) of `out` and, when complete and not check_only, writes
+// the output's aggregate files.
+using ShardMerger = std::function<ShardMergeResult(
+    const fs::path& out, int n, const std::map<int, fs::path>& records, bool check_only)>;
+
+// Checks the shards of an output directory and, when complete, writes its
+// aggregate files (unless check_only): pairs datasets and ipm outputs here,
+// other kinds through `mergers` (first line of the record -> merger; `bipm
+// merge` passes the eval one, lib/infer being above this layer). An
+// incomplete output is not an exception: see summary.complete and
+// summary.resubmit. Throws Error when there is nothing to merge.
+MergeSummary MergeShards(const MergeOptions& options,
+                         const std::map<std::string, ShardMerger>& mergers = {});
 
 }  // namespace bipm

@@ -9,6 +9,8 @@
 #include <string>
 #include <vector>
 
+#include "core/shard.h"
+
 namespace bipm {
 
 struct EvalOptions {
@@ -22,7 +24,12 @@ struct EvalOptions {
   int paint_contrast = 25;        // ... and >= this above the local (31x31 box) mean
   int report_images = 12;         // pairs shown inline in report.html (0..1000)
   int pipeline_tokens = 4;        // pairs in flight in the TBB pipeline, 1..64
-  void Validate() const;          // throws Error
+  // --shard K/N: evaluate block K of the sorted pair ids (core/shard.h),
+  // write its generated/ and pairs/ images and the shard record
+  // OUT/.shards/K-of-N.txt (exact per-pair values); `bipm merge OUT` writes
+  // metrics.csv, bands.csv, summary.json and report.html. Default: not sharded.
+  ShardSpec shard;
+  void Validate() const;  // throws Error
 };
 
 // Per-image-kind figures; "kind" is one of ipm, generated, label.
@@ -43,5 +50,16 @@ struct EvalSummary {
 };
 
 EvalSummary RunEval(const EvalOptions& options);
+
+// First line of an eval shard record.
+inline constexpr const char* kEvalShardFormat = "bipm-eval-shard 1";
+// Checks the N eval shard records (K -> path) of `out` and, when complete and
+// not check_only, writes the aggregate files with the function an unsharded
+// run ends with: metrics.csv and bands.csv are byte-identical to an unsharded
+// run; summary.json and report.html too except the timing figures (sums over
+// the shards). Reads the dataset's dataset.yaml (the path in the records).
+ShardMergeResult MergeEvalShards(const std::filesystem::path& out, int n,
+                                 const std::map<int, std::filesystem::path>& records,
+                                 bool check_only);
 
 }  // namespace bipm

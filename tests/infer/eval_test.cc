@@ -211,6 +211,53 @@ TEST(Eval, BrokenPairIsSkippedAndMaxPairsHonoured) {
   EXPECT_EQ(one.per_band.at("ipm.marking_recall").size(), 2u);
 }
 
+// Lines of a text file, without those holding timings (they differ between
+// any two runs, sharded or not).
+std::string WithoutTimings(const std::string& text) {
+  std::string out;
+  for (const std::string& line : SplitString(text, '\n')) {
+    if (line.find("timing") != std::string::npos || line.find("images/s") != std::string::npos)
+      continue;
+    out += line + "\n";
+  }
+  return out;
+}
+
+TEST(Eval, ShardsMergedGiveTheUnshardedOutputs) {
+  BIPM_REQUIRE_TORCH_FIXTURES(dir);
+  testing::TempDir tmp;
+  const std::string base = testing::BipmExecutable() + " eval --model " +
+                           (dir / "trained.onnx").string() + " --dataset " +
+                           (dir / "dataset").string() + " --report-images 2 --out ";
+  const fs::path single = tmp.path() / "single", sharded = tmp.path() / "sharded";
+  std::string log;
+  ASSERT_EQ(testing::RunCommand(base + single.string(), &log), 0) << log;
+  ASSERT_EQ(testing::RunCommand(base + sharded.string() + " --shard 1/2", &log), 0) << log;
+  EXPECT_FALSE(fs::exists(sharded / "metrics.csv"));
+  const std::string merge = testing::BipmExecutable() + " merge " + sharded.string();
+  EXPECT_EQ(testing::RunCommand(merge, &log), 3) << log;
+  EXPECT_NE(log.find("resubmit shards 0 of 2"), std::string::npos) << log;
+  ASSERT_EQ(testing::RunCommand(base + sharded.string() + " --shard 0/2", &log), 0) << log;
+  ASSERT_EQ(testing::RunCommand(merge, &log), 0) << log;
+  EXPECT_NE(log.find("merge: eval, 2 shards, 3 items complete"), std::string::npos) << log;
+  for (const char* file : {"metrics.csv", "bands.csv"}) {
+    EXPECT_EQ(ReadFileToString(single / file), ReadFileToString(sharded / file)) << file;
+  }
+  for (const char* file : {"summary.json", "report.html"}) {
+    EXPECT_EQ(WithoutTimings(ReadFileToString(single / file)),
+              WithoutTimings(ReadFileToString(sharded / file)))
+        << file;
+  }
+  for (const char* folder : {"generated", "pairs"}) {
+    for (const auto& entry : fs::directory_iterator(single / folder)) {
+      const fs::path other = sharded / folder / entry.path().filename();
+      ASSERT_TRUE(fs::exists(other)) << other;
+      EXPECT_EQ(ReadFileToString(entry.path()), ReadFileToString(other)) << other;
+    }
+  }
+  EXPECT_FALSE(fs::exists(sharded / ".shards"));
+}
+
 TEST(Eval, OptionsAndMismatchedDatasetsAreRefused) {
   EvalOptions o;
   EXPECT_THROW(o.Validate(), Error);
