@@ -552,17 +552,16 @@ std::string OptionsDigest(const EvalOptions& o, const std::vector<std::string>& 
 
 // Line based: header lines, one "pair" line per evaluated pair, "end".
 void WriteEvalShardRecord(const EvalOptions& o, const std::vector<std::string>& ids,
-                          size_t block_begin, const std::vector<std::shared_ptr<Item>>& done,
-                          int skipped, double wall, double network_seconds) {
+                          const std::vector<std::shared_ptr<Item>>& done, int skipped, double wall,
+                          double network_seconds) {
   const auto [begin, end] = o.shard.Range(ids.size());
   std::string out =
-      Concat(kEvalShardFormat, "\nshard ", o.shard.index, " ", o.shard.count, "\nrange ",
-             block_begin, " ", end, " ", ids.size(), "\ndigest ", OptionsDigest(o, ids),
-             "\nskipped ", skipped, "\nseconds ", Exact(wall), " ", Exact(network_seconds),
-             "\nmodel ", o.model.string(), "\ndataset ", o.dataset.string(), "\nsplit ", o.split,
-             "\nnumbers ", o.max_pairs, " ", o.bands, " ", o.paint_threshold, " ", o.paint_contrast,
-             " ", o.report_images, " ", o.pipeline_tokens, "\npairs ", done.size(), "\n");
-  (void)begin;
+      Concat(kEvalShardFormat, "\nshard ", o.shard.index, " ", o.shard.count, "\nrange ", begin,
+             " ", end, " ", ids.size(), "\ndigest ", OptionsDigest(o, ids), "\nskipped ", skipped,
+             "\nseconds ", Exact(wall), " ", Exact(network_seconds), "\nmodel ", o.model.string(),
+             "\ndataset ", o.dataset.string(), "\nsplit ", o.split, "\nnumbers ", o.max_pairs, " ",
+             o.bands, " ", o.paint_threshold, " ", o.paint_contrast, " ", o.report_images, " ",
+             o.pipeline_tokens, "\npairs ", done.size(), "\n");
   for (const auto& item : done) {
     out += Concat(item->id, " values ", item->values.size());
     for (const auto& [key, v] : item->values) out += Concat(" ", key, " ", Exact(v));
@@ -869,7 +868,7 @@ EvalSummary RunEval(const EvalOptions& options) {
   progress.Finish();
   const double wall = Seconds(start, Clock::now());
   if (options.shard.enabled()) {
-    WriteEvalShardRecord(options, ids, block_begin, done, skipped, wall, network_seconds);
+    WriteEvalShardRecord(options, ids, done, skipped, wall, network_seconds);
     EvalSummary summary;
     summary.pairs = static_cast<int>(done.size());
     summary.has_gt = has_gt;
