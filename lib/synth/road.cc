@@ -24,7 +24,7 @@ RoadCentreline::RoadCentreline(double s_begin, double x0, double y0, double head
   double s = s_begin, x = x0, y = y0, h = heading0;
   for (const auto& [length, curvature] : length_curvature) {
     BIPM_CHECK(length > 0 && std::isfinite(length), "road: segment length must be > 0");
-    RoadSegment seg{s, length, x, y, h, curvature};
+    RoadSegment seg{s, length, x, y, h, curvature, std::cos(h), std::sin(h)};
     segments_.push_back(seg);
     s += length;
     h += curvature * length;
@@ -71,16 +71,20 @@ double RoadCentreline::Heading(double s) const {
 }
 
 Eigen::Vector2d RoadCentreline::ProjectOnto(const RoadSegment& seg, double x, double y,
-                                            double* distance_outside) const {
+                                            double* distance_outside,
+                                            Eigen::Matrix2d* jacobian) const {
   const double k = seg.curvature;
   double sigma, d;
+  double tx, ty;  // unit tangent at the foot point; the right normal is (-ty, tx)
   if (std::abs(k) < 1e-12) {
     const double dx = x - seg.x0, dy = y - seg.y0;
-    const double c = std::cos(seg.heading0), s = std::sin(seg.heading0);
+    const double c = seg.cos0, s = seg.sin0;
     sigma = dx * c + dy * s;
     d = -dx * s + dy * c;
+    tx = c;
+    ty = s;
   } else {
-    const double cx = seg.x0 - std::sin(seg.heading0) / k, cy = seg.y0 + std::cos(seg.heading0) / k;
+    const double cx = seg.x0 - seg.sin0 / k, cy = seg.y0 + seg.cos0 / k;
     const double px = x - cx, py = y - cy;
     const double r = std::hypot(px, py);
     const double sign = k > 0 ? 1.0 : -1.0;
@@ -90,12 +94,19 @@ Eigen::Vector2d RoadCentreline::ProjectOnto(const RoadSegment& seg, double x, do
     const double h = std::atan2(-nx, ny);
     const double mid = seg.heading0 + 0.5 * k * seg.length;
     sigma = 0.5 * seg.length + WrapAngle(h - mid) / k;
+    tx = ny;
+    ty = -nx;
   }
   const bool first = &seg == &segments_.front(), last = &seg == &segments_.back();
   double outside = 0.0;
   if (sigma < 0 && !first) outside = -sigma;
   if (sigma > seg.length && !last) outside = sigma - seg.length;
   if (distance_outside) *distance_outside = outside;
+  if (jacobian) {
+    // Offsets along the road shrink by (1 - k d) at d to the right of the centreline.
+    const double along = 1.0 / std::max(1.0 - k * d, 1e-6);
+    *jacobian << tx * along, ty * along, -ty, tx;
+  }
   return {seg.s0 + sigma, d};
 }
 
@@ -143,17 +154,26 @@ void RoadCentreline::BuildLookup() {
 }
 
 Eigen::Vector2d RoadCentreline::ToCurvilinear(double x, double y) const {
+  return ToCurvilinear(x, y, nullptr);
+}
+
+Eigen::Vector2d RoadCentreline::ToCurvilinear(double x, double y, Eigen::Matrix2d* jacobian) const {
   const int r =
       std::clamp(static_cast<int>(std::floor((x - grid_x0_) / grid_cell_)), 0, grid_h_ - 1);
   const int c =
       std::clamp(static_cast<int>(std::floor((y - grid_y0_) / grid_cell_)), 0, grid_w_ - 1);
   const auto& cell = grid_[static_cast<size_t>(r) * grid_w_ + c];
   double outside0;
-  Eigen::Vector2d best = ProjectOnto(segments_[cell[0]], x, y, &outside0);
+  Eigen::Vector2d best = ProjectOnto(segments_[cell[0]], x, y, &outside0, jacobian);
   if (cell[1] >= 0) {
     double outside1;
-    const Eigen::Vector2d other = ProjectOnto(segments_[cell[1]], x, y, &outside1);
-    if (std::hypot(other.y(), outside1) < std::hypot(best.y(), outside0)) best = other;
+    Eigen::Matrix2d other_jacobian;
+    const Eigen::Vector2d other =
+        ProjectOnto(segments_[cell[1]], x, y, &outside1, jacobian ? &other_jacobian : nullptr);
+    if (other.y() * other.y() + outside1 * outside1 < best.y() * best.y() + outside0 * outside0) {
+      best = other;
+      if (jacobian) *jacobian = other_jacobian;
+    }
   }
   return best;
 }

@@ -15,6 +15,7 @@ struct RoadSegment {
   double x0 = 0, y0 = 0;      // start point (world x north, y east)
   double heading0 = 0;        // radians from north, clockwise
   double curvature = 0;       // 1/m, positive turns right (clockwise)
+  double cos0 = 1, sin0 = 0;  // of heading0 (every rendered ray needs them)
 };
 
 class RoadCentreline {
@@ -30,6 +31,11 @@ class RoadCentreline {
   double Heading(double s) const;
   // World (x, y) -> (s, d); exact (analytic projection onto the nearest segment).
   Eigen::Vector2d ToCurvilinear(double x, double y) const;
+  // Same, with the Jacobian d(s, d) / d(x, y) at (x, y): rows (t / (1 - k d))
+  // and n, t and n the unit tangent and right normal at the foot point. The
+  // renderer projects one point per pixel and moves its sub-samples with it
+  // (second-order error: |delta|^2 * k / 2, 1 mm for 0.4 m on a 60 m curve).
+  Eigen::Vector2d ToCurvilinear(double x, double y, Eigen::Matrix2d* jacobian) const;
 
   // Elevation profile: z (down, metres) of the road surface at arc length s;
   // a smooth ramp of grade `grade` between s_a and s_b (0 outside: flat).
@@ -45,8 +51,8 @@ class RoadCentreline {
 
  private:
   const RoadSegment& SegmentAt(double s) const;
-  Eigen::Vector2d ProjectOnto(const RoadSegment& seg, double x, double y,
-                              double* distance_outside) const;
+  Eigen::Vector2d ProjectOnto(const RoadSegment& seg, double x, double y, double* distance_outside,
+                              Eigen::Matrix2d* jacobian = nullptr) const;
   void BuildLookup();
 
   std::vector<RoadSegment> segments_;

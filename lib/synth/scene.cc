@@ -297,9 +297,90 @@ const SynthScene::RayTable& SynthScene::Rays() const {
         }
       }
     });
+    if (!world_->road().has_slope()) BuildLevelTable(table.get());
     rays_ = std::move(table);
   });
   return *rays_;
+}
+
+void SynthScene::BuildLevelTable(RayTable* table) const {
+  const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
+  const int per_pixel = S * S;
+  const Eigen::Matrix3d road_from_camera = road_plane().RoadFromVehicle().linear();
+  const double height = options_.mount.height;
+  const bool night = options_.lighting.night;
+  const float ambient = night ? static_cast<float>(options_.lighting.night_ambient) : 1.0f;
+  const float headlight = static_cast<float>(options_.lighting.headlight_intensity);
+  const float fog = static_cast<float>(options_.lighting.fog_distance);
+  const float pixel_angle = static_cast<float>(1.0 / (camera_->K()(0, 0) * S));
+  const Eigen::Vector3f haze = SkyColour(0.0f, false);
+  const Eigen::Vector3f up_in_camera =
+      (road_from_camera.transpose() * Eigen::Vector3d(0, 0, -1)).cast<float>();
+  table->level.assign(static_cast<size_t>(w) * h, {});
+  std::vector<uint32_t> counts(static_cast<size_t>(w) * h, 0);
+  std::vector<RayTable::LevelRay> rays(static_cast<size_t>(w) * h * per_pixel);
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 4), [&](const tbb::blocked_range<int>& range) {
+    for (int v = range.begin(); v < range.end(); ++v) {
+      for (int u = 0; u < w; ++u) {
+        const size_t pixel = static_cast<size_t>(v) * w + u;
+        RayTable::LevelPixel& lp = table->level[pixel];
+        Eigen::Vector2d hits[64];
+        float weights[64];
+        int n = 0;
+        Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+        float footprint = 0;
+        for (int k = 0; k < per_pixel; ++k) {
+          const Eigen::Vector3f& ray = table->rays[pixel * per_pixel + k];
+          const Eigen::Vector3d d = road_from_camera * ray.cast<double>();
+          const float dz = static_cast<float>(d.z());
+          if (table->bonnet[pixel * per_pixel + k]) {
+            const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
+            lp.fixed_bgr += night
+                                ? Eigen::Vector3f(paint * ambient)
+                                : Eigen::Vector3f(paint + 0.30f * SkyColour(-std::abs(dz), false) *
+                                                              (0.5f + 0.5f * ray.x()));
+            continue;
+          }
+          const double t = d.z() > 1e-7 ? height / d.z() : 1e30;
+          if (t >= 3000.0) {
+            lp.fixed_bgr += SkyColour(dz, night);
+            continue;
+          }
+          const float tf = static_cast<float>(t);
+          const float fog_weight = (!night && fog > 0) ? 1.0f - std::exp(-tf / fog) : 0.0f;
+          const float light =
+              night ? ambient + Headlights(tf * ray, up_in_camera, headlight) : 1.0f;
+          lp.fixed_bgr += haze * fog_weight;
+          hits[n] = t * d.head<2>();
+          weights[n] = light * (1 - fog_weight);
+          mean += hits[n];
+          footprint += tf * pixel_angle / std::sqrt(std::max(std::abs(dz), 0.02f));
+          ++n;
+        }
+        lp.ground_count = static_cast<uint8_t>(n);
+        counts[pixel] = static_cast<uint32_t>(n);
+        if (n == 0) continue;
+        mean /= n;
+        lp.mean_offset = mean.cast<float>();
+        lp.footprint = footprint / n * static_cast<float>(S);
+        for (int k = 0; k < n; ++k) {
+          rays[pixel * per_pixel + k] = {(hits[k] - mean).cast<float>(), weights[k]};
+        }
+      }
+    }
+  });
+  // Compact the ground rays in pixel order.
+  size_t total = 0;
+  for (size_t pixel = 0; pixel < counts.size(); ++pixel) {
+    table->level[pixel].first = static_cast<uint32_t>(total);
+    total += counts[pixel];
+  }
+  table->level_rays.resize(total);
+  for (size_t pixel = 0; pixel < counts.size(); ++pixel) {
+    for (uint32_t k = 0; k < counts[pixel]; ++k) {
+      table->level_rays[table->level[pixel].first + k] = rays[pixel * per_pixel + k];
+    }
+  }
 }
 
 cv::Mat SynthScene::BonnetMask() const {
@@ -440,12 +521,21 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
   out->mosaic.create(h, w, CV_8UC1);
   out->object_mask.create(h, w, CV_8UC1);
   if (with_bgr) out->bgr.create(h, w, CV_8UC3);
-  const uint64_t noise_stream = 1000 + frame;
+  // Flat road: world_from_vehicle is a rotation about the vertical and a shift
+  // of the level table's road frame, so the table's precomputed hits apply.
+  const Eigen::Matrix3d level_rotation =
+      world_from_vehicle.linear() * road_plane().RoadFromVehicle().linear().transpose();
+  const bool level = !table.level.empty() && std::abs(level_rotation(2, 2) - 1.0) < 1e-9 &&
+                     std::abs(origin_d.z() + options_.mount.height) < 1e-9;
+  const Eigen::Matrix2d level_xy = level_rotation.topLeftCorner<2, 2>();
+  const Eigen::Vector2d origin_xy = origin_d.head<2>();
+  // One well-mixed key per frame; the noise of a pixel is a pure function of (key, pixel).
+  const uint64_t noise_key = Hash3(options_.seed, 1000 + frame, 0);
 
   tbb::parallel_for(tbb::blocked_range<int>(0, h, 2), [&](const tbb::blocked_range<int>& range) {
     std::vector<const FrameObject*> row_objects;
     struct GroundHit {
-      SurfaceMaterial material;
+      Eigen::Vector2f xy;
       float light, fog;
     };
     std::vector<GroundHit> ground(per_pixel);
@@ -461,10 +551,43 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
         Eigen::Vector3f sum = Eigen::Vector3f::Zero();
         bool object_hit = false;
         int ground_count = 0;
-        Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
+        Eigen::Vector2f ground_xy = Eigen::Vector2f::Zero();
         float ground_footprint = 0;
         const size_t base = (static_cast<size_t>(v) * w + u) * per_pixel;
-        for (int k = 0; k < per_pixel; ++k) {
+        bool generic = !level;
+        for (const FrameObject* fo : row_objects) generic |= u >= fo->u0 && u <= fo->u1;
+        if (!generic) {
+          const RayTable::LevelPixel& lp = table.level[static_cast<size_t>(v) * w + u];
+          sum = lp.fixed_bgr;
+          if (lp.ground_count > 0) {
+            const Eigen::Vector2d xy = origin_xy + level_xy * lp.mean_offset.cast<double>();
+            Eigen::Matrix2d jacobian;
+            const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+            const Eigen::Matrix2f M = (jacobian * level_xy).cast<float>();
+            const Eigen::Vector2f texture = world_->Texture(xy.x(), xy.y(), lp.footprint);
+            Eigen::Vector2d sd[64];
+            Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
+            float weight = 0;
+            for (int k = 0; k < lp.ground_count; ++k) {
+              const RayTable::LevelRay& lr = table.level_rays[lp.first + k];
+              sd[k] = sd_centre + (M * lr.offset).cast<double>();
+              lo = lo.cwiseMin(sd[k]);
+              hi = hi.cwiseMax(sd[k]);
+              weight += lr.weight;
+            }
+            SurfaceMaterial material;
+            if (world_->UniformMaterial(lo.x(), hi.x(), lo.y(), hi.y(), &material)) {
+              sum += SynthWorld::Compose(material, texture).albedo_bgr * weight;
+            } else {
+              for (int k = 0; k < lp.ground_count; ++k) {
+                material = world_->Material(sd[k].x(), sd[k].y());
+                sum += SynthWorld::Compose(material, texture).albedo_bgr *
+                       table.level_rays[lp.first + k].weight;
+              }
+            }
+          }
+        }
+        for (int k = 0; generic && k < per_pixel; ++k) {
           const Eigen::Vector3f& ray = table.rays[base + k];
           const Eigen::Vector3f d = R * ray;
           Eigen::Vector3f colour;
@@ -519,16 +642,15 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
             colour = albedo * light;
           } else if (t_hit < 3000.0f) {
             const Eigen::Vector3f p = origin + t_hit * d;
-            const Eigen::Vector2d sd = road.ToCurvilinear(p.x(), p.y());
             GroundHit& g = ground[ground_count++];
-            g.material = world_->Material(sd.x(), sd.y());
+            g.xy = p.head<2>();
             g.light = 1.0f;
             if (night) {
               const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
               g.light = ambient + Headlights(p_vehicle, Rvw * Eigen::Vector3f(0, 0, -1), headlight);
             }
             g.fog = fog_weight;
-            ground_xy += Eigen::Vector2d(p.x(), p.y());
+            ground_xy += g.xy;
             ground_footprint += t_hit * pixel_angle / std::sqrt(std::max(std::abs(d.z()), 0.02f));
             continue;
           } else {
@@ -538,14 +660,22 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
           sum += colour * (1 - fog_weight) + haze * fog_weight;
         }
         if (ground_count > 0) {
-          // Texture once per pixel, filtered over the pixel's footprint on the road.
-          const Eigen::Vector2d xy = ground_xy / ground_count;
+          // One exact road projection and texture lookup per pixel (filtered over
+          // its footprint); the sub-samples' (s, d) follow from the projection's
+          // Jacobian, and their geometry (marking edges) is evaluated exactly there.
+          const Eigen::Vector2f xy = ground_xy / static_cast<float>(ground_count);
+          Eigen::Matrix2d jacobian;
+          const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+          const Eigen::Matrix2f J = jacobian.cast<float>();
           const Eigen::Vector2f texture = world_->Texture(
               xy.x(), xy.y(), ground_footprint / ground_count * static_cast<float>(S));
           for (int k = 0; k < ground_count; ++k) {
             const GroundHit& g = ground[k];
+            const Eigen::Vector2f offset = J * (g.xy - xy);
+            const SurfaceMaterial material =
+                world_->Material(sd_centre.x() + offset.x(), sd_centre.y() + offset.y());
             const Eigen::Vector3f colour =
-                SynthWorld::Compose(g.material, texture).albedo_bgr * g.light;
+                SynthWorld::Compose(material, texture).albedo_bgr * g.light;
             sum += colour * (1 - g.fog) + haze * g.fog;
           }
         }
@@ -562,12 +692,11 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
           float value = sum[c] * gain;
           if (read2 > 0 || shot2 > 0) {
             const float sigma = std::sqrt(read2 + shot2 * std::max(value, 0.0f));
-            value += sigma *
-                     static_cast<float>(HashGaussian(options_.seed, noise_stream, 3 * pixel + c));
+            value += sigma * HashNoise(noise_key, 3 * pixel + c);
           }
-          const uint8_t level = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));
-          if (c == mosaic_channel) mosaic_row[u] = level;
-          if (with_bgr) bgr_row[3 * u + c] = level;
+          const int level = static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f));
+          if (c == mosaic_channel) mosaic_row[u] = static_cast<uint8_t>(level);
+          if (with_bgr) bgr_row[3 * u + c] = static_cast<uint8_t>(level);
         }
       }
     }

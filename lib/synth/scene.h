@@ -81,8 +81,26 @@ class SynthScene {
   struct RayTable {
     std::vector<Eigen::Vector3f> rays;  // unit rays in the camera frame, S*S per pixel
     std::vector<uint8_t> bonnet;        // 1 where the ray hits the bonnet
+    // On a flat road every frame sees the same road-frame geometry: a ray's
+    // ground hit, range, haze, headlight and sky colour only move with the
+    // vehicle's 2-D pose. The level table holds them per pixel (road-frame
+    // axes: x forward, y right), so a frame only rotates and translates.
+    struct LevelPixel {
+      Eigen::Vector3f fixed_bgr{0, 0, 0};  // sky, bonnet and haze: the same in every frame
+      Eigen::Vector2f mean_offset{0, 0};   // mean ground hit of its rays, metres from the camera
+      float footprint = 0;                 // texture filter size (metres)
+      uint32_t first = 0;                  // its ground rays in level_rays
+      uint8_t ground_count = 0;
+    };
+    struct LevelRay {
+      Eigen::Vector2f offset;  // ground hit relative to the pixel's mean_offset
+      float weight;            // light * (1 - haze)
+    };
+    std::vector<LevelPixel> level;
+    std::vector<LevelRay> level_rays;
   };
   const RayTable& Rays() const;
+  void BuildLevelTable(RayTable* table) const;
   void BuildObjects();
   void BuildLighting();
 

@@ -25,7 +25,7 @@ double Since(std::chrono::steady_clock::time_point start) {
 
 void WritePng(const fs::path& path, const cv::Mat& image) {
   std::vector<uint8_t> bytes;
-  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 3}), "cannot encode ",
+  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1}), "cannot encode ",
              path.string());
   WriteFileAtomic(path, bytes.data(), bytes.size());
 }
@@ -147,7 +147,7 @@ SynthReport BenchmarkSynth(const SynthOptions& options, int frames) {
     scene.RenderFrame(static_cast<size_t>(k) * (scene.frame_count() - 1) / std::max(frames - 1, 1),
                       &frame);
     std::vector<uint8_t> bytes;
-    cv::imencode(".png", frame.mosaic, bytes, {cv::IMWRITE_PNG_COMPRESSION, 3});
+    cv::imencode(".png", frame.mosaic, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1});
   });
   SynthReport report;
   report.frames = frames;

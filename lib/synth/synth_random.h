@@ -36,4 +36,18 @@ inline double HashGaussian(uint64_t seed, uint64_t stream, uint64_t index) {
   return std::sqrt(-2.0 * std::log(u1)) * std::cos(2.0 * M_PI * u2);
 }
 
+// Approximately standard normal from one hash: the sum of four 16-bit uniforms
+// (Irwin-Hall, bounded at +-3.46), for per-pixel sensor noise where a
+// Box-Muller per pixel costs more than the rest of the pixel. `key` is
+// Hash3(seed, stream, 0) or any other well-mixed per-stream constant.
+inline float HashNoise(uint64_t key, uint64_t index) {
+  const uint64_t h = SplitMix64(key ^ index);
+  const uint32_t sum = static_cast<uint32_t>(h & 0xffff) +
+                       static_cast<uint32_t>((h >> 16) & 0xffff) +
+                       static_cast<uint32_t>((h >> 32) & 0xffff) + static_cast<uint32_t>(h >> 48);
+  // Mean 2 * 65535, variance 4 * (65536^2 - 1) / 12.
+  constexpr float kScale = 1.7320508f / 65536.0f;
+  return (static_cast<float>(sum) - 131070.0f) * kScale;
+}
+
 }  // namespace bipm

@@ -276,16 +276,27 @@ void SynthWorld::SetMarkings(std::vector<RoadMarking> markings) {
 
 void SynthWorld::IndexMarkings() {
   bucket_s0_ = std::floor(road_->s_begin()) - 1.0;
-  const int buckets = static_cast<int>(std::ceil(road_->s_end() - bucket_s0_)) + 2;
-  std::vector<std::vector<uint32_t>> lists(buckets);
+  buckets_s_ = static_cast<int>(std::ceil(road_->s_end() - bucket_s0_)) + 2;
+  std::vector<std::vector<uint32_t>> lists(static_cast<size_t>(buckets_s_) * kBucketsD);
+  auto d_bucket = [](double d) {
+    return std::clamp(static_cast<int>(std::floor((d - kBucketD0) / kBucketDStep)), 0,
+                      kBucketsD - 1);
+  };
   for (size_t i = 0; i < markings_.size(); ++i) {
     const RoadMarking& m = markings_[i];
     BIPM_CHECK(m.shape != RoadMarking::Shape::kGlyph ||
                    (m.glyph >= 0 && m.glyph < static_cast<int>(glyphs_.size())),
                "road marking '", m.name, "' has no glyph");
-    const int b0 = std::clamp(static_cast<int>(std::floor(m.s_min - bucket_s0_)), 0, buckets - 1);
-    const int b1 = std::clamp(static_cast<int>(std::floor(m.s_max - bucket_s0_)), 0, buckets - 1);
-    for (int b = b0; b <= b1; ++b) lists[b].push_back(static_cast<uint32_t>(i));
+    const int b0 =
+        std::clamp(static_cast<int>(std::floor(m.s_min - bucket_s0_)), 0, buckets_s_ - 1);
+    const int b1 =
+        std::clamp(static_cast<int>(std::floor(m.s_max - bucket_s0_)), 0, buckets_s_ - 1);
+    const int c0 = d_bucket(m.d_min), c1 = d_bucket(m.d_max);
+    for (int b = b0; b <= b1; ++b) {
+      for (int c = c0; c <= c1; ++c) {
+        lists[static_cast<size_t>(b) * kBucketsD + c].push_back(static_cast<uint32_t>(i));
+      }
+    }
   }
   bucket_begin_.assign(1, 0);
   bucket_items_.clear();
@@ -357,6 +368,37 @@ GroundSample SynthWorld::Compose(const SurfaceMaterial& m, const Eigen::Vector2f
   return out;
 }
 
+bool SynthWorld::UniformMaterial(double s_min, double s_max, double d_min, double d_max,
+                                 SurfaceMaterial* out) const {
+  const int bucket_s = static_cast<int>(std::floor(s_min - bucket_s0_));
+  if (bucket_s < 0 || bucket_s >= buckets_s_ ||
+      bucket_s != static_cast<int>(std::floor(s_max - bucket_s0_))) {
+    return false;
+  }
+  const int bucket_d = std::clamp(static_cast<int>(std::floor((d_min - kBucketD0) / kBucketDStep)),
+                                  0, kBucketsD - 1);
+  if (bucket_d != std::clamp(static_cast<int>(std::floor((d_max - kBucketD0) / kBucketDStep)), 0,
+                             kBucketsD - 1)) {
+    return false;
+  }
+  const size_t bucket = static_cast<size_t>(bucket_s) * kBucketsD + bucket_d;
+  if (bucket_begin_[bucket] != bucket_begin_[bucket + 1]) return false;
+  // Bands of the cross-section as in Material(): 0 verge, 1 paving, 2 kerb,
+  // 3 asphalt, 4 kerb, 5 paving, 6 verge (paving varies slab by slab).
+  const double W = lane_width_;
+  const double left = -2 * W - 1.5, right = W + 0.3;
+  auto band = [&](double d) {
+    if (d >= left && d <= right) return 3;
+    if (d >= left - 0.25 && d <= right + 0.25) return d < left ? 2 : 4;
+    if (d >= left - 3.25 && d <= right + 3.25) return d < left ? 1 : 5;
+    return d < left ? 0 : 6;
+  };
+  const int b = band(d_min);
+  if (b == 1 || b == 5 || b != band(d_max)) return false;
+  *out = Material(0.5 * (s_min + s_max), 0.5 * (d_min + d_max));
+  return true;
+}
+
 SurfaceMaterial SynthWorld::Material(double s, double d) const {
   SurfaceMaterial out;
   const double W = lane_width_;
@@ -389,8 +431,11 @@ SurfaceMaterial SynthWorld::Material(double s, double d) const {
     out.coarse_weight = 0.5f;
   }
   const float fs = static_cast<float>(s), fd = static_cast<float>(d);
-  const int bucket = static_cast<int>(std::floor(s - bucket_s0_));
-  if (bucket >= 0 && bucket + 1 < static_cast<int>(bucket_begin_.size())) {
+  const int bucket_s = static_cast<int>(std::floor(s - bucket_s0_));
+  if (bucket_s >= 0 && bucket_s < buckets_s_) {
+    const int bucket_d =
+        std::clamp(static_cast<int>(std::floor((d - kBucketD0) / kBucketDStep)), 0, kBucketsD - 1);
+    const size_t bucket = static_cast<size_t>(bucket_s) * kBucketsD + bucket_d;
     for (uint32_t k = bucket_begin_[bucket]; k < bucket_begin_[bucket + 1]; ++k) {
       const RoadMarking& m = markings_[bucket_items_[k]];
       if (!Inside(m, fs, fd)) continue;

@@ -77,6 +77,12 @@ class SynthWorld {
   // The two parts of Shade(): geometry (per sample, exact edges) and texture
   // (mip-filtered over `footprint`, so renderers evaluate it once per pixel).
   SurfaceMaterial Material(double s, double d) const;
+  // True (and *out = the material) when the whole (s, d) box is one material:
+  // inside one marking bucket without markings and one plain band of the
+  // cross-section (asphalt, a kerb or the verge). Lets the renderer evaluate
+  // a pixel's sub-samples once where nothing changes inside it.
+  bool UniformMaterial(double s_min, double s_max, double d_min, double d_max,
+                       SurfaceMaterial* out) const;
   Eigen::Vector2f Texture(double x, double y, float footprint) const;  // (fine, coarse)
   static GroundSample Compose(const SurfaceMaterial& material, const Eigen::Vector2f& texture);
   // Road surface z (down) at world (x, y).
@@ -101,8 +107,12 @@ class SynthWorld {
   uint64_t seed_;
   std::vector<RoadMarking> markings_;
   std::vector<cv::Mat> glyphs_;
-  // Markings overlapping each 1 m bucket of s.
+  // Markings overlapping each bucket of 1 m along s by 0.5 m across d (the
+  // outermost d buckets extend to infinity), in drawing order.
+  static constexpr double kBucketD0 = -16.0, kBucketDStep = 0.5;
+  static constexpr int kBucketsD = 64;
   double bucket_s0_ = 0;
+  int buckets_s_ = 0;
   std::vector<uint32_t> bucket_begin_;
   std::vector<uint32_t> bucket_items_;
   NoiseTile noise_;

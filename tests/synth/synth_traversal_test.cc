@@ -10,6 +10,7 @@
 #include "camera/sdk_model.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "core/parallel.h"
 #include "robotcar/extrinsics.h"
 #include "robotcar/image.h"
 #include "robotcar/ins.h"
@@ -209,6 +210,31 @@ TEST_F(SynthTraversal, SynthYamlRecreatesTheSceneAndEditsAreCaught) {
   edited.drive.speed_start += 1.0;
   WriteFileAtomic(copy.path() / "synth.yaml", SynthOptionsToYaml(edited));
   EXPECT_THROW(LoadSynthGroundTruth(copy.path()), InputError);
+}
+
+// Frames render in parallel (over frames and rows); every written byte must
+// still be the same whatever the thread count.
+TEST(SynthDeterminism, WholeTraversalIsByteIdenticalWithOneAndTwoThreads) {
+  SynthOptions o = SynthPreset("test");
+  o.drive.frames = 8;
+  o.objects.count = 6;
+  o.lighting.exposure_jitter = 0.1;
+  testing::TempDir dir;
+  SetThreadCount(1);
+  RunSynth(o, dir.path() / "one");
+  SetThreadCount(2);
+  RunSynth(o, dir.path() / "two");
+  SetThreadCount(0);
+  size_t files = 0;
+  for (const auto& entry : fs::recursive_directory_iterator(dir.path() / "one")) {
+    if (!entry.is_regular_file()) continue;
+    const fs::path relative = fs::relative(entry.path(), dir.path() / "one");
+    ASSERT_TRUE(fs::exists(dir.path() / "two" / relative)) << relative;
+    EXPECT_TRUE(ReadFileToString(entry.path()) == ReadFileToString(dir.path() / "two" / relative))
+        << relative << " differs";
+    ++files;
+  }
+  EXPECT_GT(files, 2u * 8 + 10);
 }
 
 TEST(SynthCli, SynthAndSynthGtCommands) {
