@@ -47,19 +47,38 @@ void RenderBevLayers(const SynthGroundTruth& gt, size_t frame, const RoadPlane& 
   tbb::parallel_for(tbb::blocked_range<int>(0, rows, 4), [&](const tbb::blocked_range<int>& range) {
     for (int r = range.begin(); r < range.end(); ++r) {
       for (int c = 0; c < cols; ++c) {
-        // Texture filtered over the cell once; geometry (edges) per sample.
+        // Texture filtered over the cell once; geometry (edges) per sample, at
+        // (s, d) from the cell centre's exact projection and its Jacobian (as
+        // the renderer does; second-order error, well under a millimetre).
         const Eigen::Vector2d centre = grid.CellCenter(r, c);
         const Eigen::Vector2d wc = SurfacePoint(world, world_from_road, centre.x(), centre.y());
         const Eigen::Vector2f texture = world.Texture(wc.x(), wc.y(), footprint);
-        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-        int painted = 0;
+        Eigen::Matrix2d jacobian;
+        const Eigen::Vector2d sd_centre = world.road().ToCurvilinear(wc.x(), wc.y(), &jacobian);
+        Eigen::Vector2d sd[256];
+        Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
         for (int j = 0; j < S; ++j) {
           for (int i = 0; i < S; ++i) {
             const Eigen::Vector2d xy =
                 grid.CellCenter(r + (j + 0.5) / S - 0.5, c + (i + 0.5) / S - 0.5);
             const Eigen::Vector2d w = SurfacePoint(world, world_from_road, xy.x(), xy.y());
-            const Eigen::Vector2d sd = world.road().ToCurvilinear(w.x(), w.y());
-            const GroundSample g = SynthWorld::Compose(world.Material(sd.x(), sd.y()), texture);
+            Eigen::Vector2d& p = sd[j * S + i];
+            p = sd_centre + jacobian * (w - wc);
+            lo = lo.cwiseMin(p);
+            hi = hi.cwiseMax(p);
+          }
+        }
+        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+        int painted = 0;
+        SurfaceMaterial uniform;
+        if (world.UniformMaterial(lo.x(), hi.x(), lo.y(), hi.y(), &uniform)) {
+          const GroundSample g = SynthWorld::Compose(uniform, texture);
+          sum = g.albedo_bgr * static_cast<float>(S * S);
+          painted = g.paint ? S * S : 0;
+        } else {
+          for (int k = 0; k < S * S; ++k) {
+            const GroundSample g =
+                SynthWorld::Compose(world.Material(sd[k].x(), sd[k].y()), texture);
             sum += g.albedo_bgr;
             painted += g.paint;
           }

@@ -485,6 +485,7 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
     objects.push_back(fo);
   }
 
+  const float max_grade = static_cast<float>(1.5 * std::abs(options_.road.slope_grade));
   auto ground_t = [&](const Eigen::Vector3f& d) -> float {
     if (!slope) return d.z() > 1e-7f ? -origin.z() / d.z() : kInf;
     // Non-planar road: march through the elevation slab, then bisect.
@@ -500,8 +501,19 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
       const Eigen::Vector3f p = origin + t * d;
       return p.z() >= static_cast<float>(world_->SurfaceZ(p.x(), p.y()));
     };
-    float prev = t_in;
-    if (below(prev)) return prev;
+    if (below(t_in)) return t_in;
+    // Safe steps first: the gap above the surface closes at most at `rate`
+    // per unit of t (the ray's descent plus the steepest grade, with margin
+    // for the lateral stretch on curves), so no step passes the first hit.
+    const float rate = d.z() + max_grade * std::hypot(d.x(), d.y());
+    if (rate <= 0) return kInf;
+    for (int it = 0; it < 32 && t_in < t_out; ++it) {
+      const Eigen::Vector3f p = origin + t_in * d;
+      const float step = (static_cast<float>(world_->SurfaceZ(p.x(), p.y())) - p.z()) / rate;
+      if (step < 0.05f) break;
+      t_in += step;
+    }
+    if (t_in >= t_out) return kInf;
     for (float t = t_in; t < t_out;) {
       const float next = std::min(t_out, t + std::max(0.25f, 0.02f * t));
       if (below(next)) {
