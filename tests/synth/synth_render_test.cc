@@ -431,6 +431,32 @@ TEST(SynthRender, ObjectsOccludeTheRoadAndAreMasked) {
   EXPECT_EQ(frame.object_mask.at<uint8_t>(o.camera.height - 5, 5), 0);
 }
 
+// Pixels near an object take the general per-ray path, the others the flat
+// road's precomputed level table: away from the object's own pixels the two
+// must give the same image (same noise, same geometry).
+TEST(SynthRender, LevelTableAndPerRayPathsAgree) {
+  SynthOptions with = SynthPreset("test");
+  with.objects.count = 1;  // the car ahead: its box's image rectangle is rendered per ray
+  SynthOptions without = with;
+  without.objects.count = 0;
+  const SynthScene a(with), b(without);
+  for (const size_t frame : {size_t{0}, size_t{30}}) {
+    RenderedFrame fa, fb;
+    a.RenderFrame(frame, &fa, true);
+    b.RenderFrame(frame, &fb, true);
+    ASSERT_GT(cv::countNonZero(fa.object_mask), 20) << frame;
+    EXPECT_EQ(cv::countNonZero(fb.object_mask), 0);
+    cv::Mat diff;
+    cv::absdiff(fa.bgr, fb.bgr, diff);
+    diff.setTo(cv::Scalar::all(0), fa.object_mask);
+    diff = diff.reshape(1);
+    // Rounding of the two paths' float arithmetic may move an 8-bit level by
+    // one, or flip a sub-sample lying within micrometres of a marking edge.
+    EXPECT_LT(cv::countNonZero(diff > 1), 1e-4 * diff.total()) << frame;
+    EXPECT_LT(cv::mean(diff)[0], 0.01) << frame;
+  }
+}
+
 TEST(SynthRender, NightIsDarkWithLitRoadAheadAndBonnetIsVisible) {
   SynthOptions o = SynthPreset("test");
   SynthOptions night = o;
