@@ -177,11 +177,38 @@ void SynthScene::BuildObjects() {
   const Eigen::Vector3f car_colours[] = {{0.15f, 0.15f, 0.70f}, {0.65f, 0.30f, 0.12f},
                                          {0.62f, 0.62f, 0.60f}, {0.85f, 0.85f, 0.85f},
                                          {0.08f, 0.08f, 0.09f}, {0.20f, 0.35f, 0.15f}};
-  int same = 0, oncoming = 0, cyclists = 0;
+  // First time the ego's camera reaches arc length s (the drive never reverses).
+  auto time_at = [&](double s) {
+    double lo = 0, hi = options_.DurationSeconds() + 60.0;
+    if (DriveS(lo) >= s) return lo;
+    for (int it = 0; it < 60; ++it) {
+      const double mid = 0.5 * (lo + hi);
+      (DriveS(mid) >= s ? hi : lo) = mid;
+    }
+    return hi;
+  };
+  const double line = s_stop_ + 7.0;  // the stop line (SynthWorld::AddMarkings)
+  // Crossing traffic crosses the ego's lane `lead` metres ahead of the ego, so
+  // it covers a road cell for a fraction of a second of the views that cell
+  // gets (minority of the future views of every label), unlike traffic ahead.
+  auto crossing = [&](SynthObject* o, double s, double t_cross, double vd) {
+    o->s0 = s;
+    o->vs = 0;
+    o->vd = vd;
+    o->d0 = d_from_ - vd * t_cross;
+  };
+  int same = 0, oncoming = 0, cyclists = 0, crossings = 0;
   for (int i = 0; i < options_.objects.count; ++i) {
     auto u = [&](int k) { return HashUniform(seed, 500 + i, k); };
     SynthObject o;
-    const int role = i < 4 ? i : 4 + (i - 4) % 3;
+    // 0 car ahead, 1 oncoming, 2 cyclist crossing at the zebra, 3 pedestrian
+    // on the crossing while the ego waits, 4 pedestrian crossing on the
+    // approach, 5 oncoming, 6 car crossing at a junction, 7 oncoming; then
+    // 8.. cyclist in the cycle lane, crossing pedestrian, car ahead, crossing
+    // car, oncoming, in turn.
+    static const int kRoles[] = {0, 1, 2, 3, 4, 1, 6, 1};
+    static const int kLaterRoles[] = {7, 4, 0, 6, 1};
+    const int role = i < 8 ? kRoles[i] : kLaterRoles[(i - 8) % 5];
     if (role == 3) {
       // A pedestrian on the crossing while the ego waits at the stop line.
       o.kind = SynthObject::Kind::kPedestrian;
@@ -192,12 +219,17 @@ void SynthScene::BuildObjects() {
       o.vd = -1.3;
       o.d0 = W + 2.0 - o.vd * t_stop_;
       o.colour_bgr = {0.25f, 0.18f, 0.15f};
-    } else if (role == 1 || role == 5) {
+    } else if (role == 1) {
       o.kind = u(0) < 0.3 ? SynthObject::Kind::kVan : SynthObject::Kind::kCar;
       o.d0 = world_->oncoming_lane_d();
       o.vs = -(9.0 + 4.0 * u(1));
-      o.s0 = 60.0 + 40.0 * oncoming++ + 10.0 * u(2);
-    } else if (role == 2 || role == 6) {
+      // Meets the ego while it moves (never at the stop, where a standing
+      // view would be the only near one of the cells the car passes).
+      static const double kMeet[] = {0.18, 0.62, 0.85, 0.28, 0.75};
+      const double t_meet = (kMeet[oncoming++ % 5] + 0.04 * u(2)) * options_.DurationSeconds();
+      o.s0 = DriveS(t_meet) - o.vs * t_meet;
+    } else if (role == 7) {
+      // In the cycle lane, slower than the ego: overtaken.
       o.kind = SynthObject::Kind::kCyclist;
       o.d0 = world_->cycle_lane_d();
       o.vs = 4.0 + u(1);
@@ -206,6 +238,34 @@ void SynthScene::BuildObjects() {
       o.width = 0.6;
       o.height = 1.7;
       o.colour_bgr = {0.10f, 0.75f, 0.85f};
+    } else if (role == 2) {
+      // Across the zebra from the kerb, while the ego is 14 m before it.
+      o.kind = SynthObject::Kind::kCyclist;
+      o.length = 1.8;
+      o.width = 0.6;
+      o.height = 1.7;
+      o.colour_bgr = {0.10f, 0.75f, 0.85f};
+      const double s = line + 3.5 + 0.5 * u(2);
+      crossing(&o, s, time_at(s - 14.0), 4.5 + u(1));
+    } else if (role == 4 || role == 6) {
+      // Crossing the road between the start and the stop: pedestrians from
+      // alternate sides, cars at a junction (faster, so they clear a cell quickly).
+      const int k = crossings++;
+      const double fraction = std::fmod(0.45 + 0.3 * k, 0.9) + 0.05;  // of the approach
+      const double lead = role == 4 ? 16.0 : 12.0;
+      const double s = DriveS(fraction * t_stop_) + lead + u(2);
+      const double side = k % 2 == 0 ? -1.0 : 1.0;  // -1: from the right
+      if (role == 4) {
+        o.kind = SynthObject::Kind::kPedestrian;
+        o.length = 0.5;
+        o.width = 0.5;
+        o.height = 1.75;
+        o.colour_bgr = {0.20f, 0.22f, 0.45f};
+        crossing(&o, s, time_at(s - lead), side * (1.4 + 0.3 * u(1)));
+      } else {
+        o.kind = SynthObject::Kind::kCar;
+        crossing(&o, s, time_at(s - lead), -side * (10.0 + 2.0 * u(1)));
+      }
     } else {
       // Same direction, ahead and faster than the ego: never caught up.
       const bool inner = same % 2 == 0;
@@ -297,9 +357,90 @@ const SynthScene::RayTable& SynthScene::Rays() const {
         }
       }
     });
+    if (!world_->road().has_slope()) BuildLevelTable(table.get());
     rays_ = std::move(table);
   });
   return *rays_;
+}
+
+void SynthScene::BuildLevelTable(RayTable* table) const {
+  const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
+  const int per_pixel = S * S;
+  const Eigen::Matrix3d road_from_camera = road_plane().RoadFromVehicle().linear();
+  const double height = options_.mount.height;
+  const bool night = options_.lighting.night;
+  const float ambient = night ? static_cast<float>(options_.lighting.night_ambient) : 1.0f;
+  const float headlight = static_cast<float>(options_.lighting.headlight_intensity);
+  const float fog = static_cast<float>(options_.lighting.fog_distance);
+  const float pixel_angle = static_cast<float>(1.0 / (camera_->K()(0, 0) * S));
+  const Eigen::Vector3f haze = SkyColour(0.0f, false);
+  const Eigen::Vector3f up_in_camera =
+      (road_from_camera.transpose() * Eigen::Vector3d(0, 0, -1)).cast<float>();
+  table->level.assign(static_cast<size_t>(w) * h, {});
+  std::vector<uint32_t> counts(static_cast<size_t>(w) * h, 0);
+  std::vector<RayTable::LevelRay> rays(static_cast<size_t>(w) * h * per_pixel);
+  tbb::parallel_for(tbb::blocked_range<int>(0, h, 4), [&](const tbb::blocked_range<int>& range) {
+    for (int v = range.begin(); v < range.end(); ++v) {
+      for (int u = 0; u < w; ++u) {
+        const size_t pixel = static_cast<size_t>(v) * w + u;
+        RayTable::LevelPixel& lp = table->level[pixel];
+        Eigen::Vector2d hits[64];
+        float weights[64];
+        int n = 0;
+        Eigen::Vector2d mean = Eigen::Vector2d::Zero();
+        float footprint = 0;
+        for (int k = 0; k < per_pixel; ++k) {
+          const Eigen::Vector3f& ray = table->rays[pixel * per_pixel + k];
+          const Eigen::Vector3d d = road_from_camera * ray.cast<double>();
+          const float dz = static_cast<float>(d.z());
+          if (table->bonnet[pixel * per_pixel + k]) {
+            const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
+            lp.fixed_bgr += night
+                                ? Eigen::Vector3f(paint * ambient)
+                                : Eigen::Vector3f(paint + 0.30f * SkyColour(-std::abs(dz), false) *
+                                                              (0.5f + 0.5f * ray.x()));
+            continue;
+          }
+          const double t = d.z() > 1e-7 ? height / d.z() : 1e30;
+          if (t >= 3000.0) {
+            lp.fixed_bgr += SkyColour(dz, night);
+            continue;
+          }
+          const float tf = static_cast<float>(t);
+          const float fog_weight = (!night && fog > 0) ? 1.0f - std::exp(-tf / fog) : 0.0f;
+          const float light =
+              night ? ambient + Headlights(tf * ray, up_in_camera, headlight) : 1.0f;
+          lp.fixed_bgr += haze * fog_weight;
+          hits[n] = t * d.head<2>();
+          weights[n] = light * (1 - fog_weight);
+          mean += hits[n];
+          footprint += tf * pixel_angle / std::sqrt(std::max(std::abs(dz), 0.02f));
+          ++n;
+        }
+        lp.ground_count = static_cast<uint8_t>(n);
+        counts[pixel] = static_cast<uint32_t>(n);
+        if (n == 0) continue;
+        mean /= n;
+        lp.mean_offset = mean.cast<float>();
+        lp.footprint = footprint / n * static_cast<float>(S);
+        for (int k = 0; k < n; ++k) {
+          rays[pixel * per_pixel + k] = {(hits[k] - mean).cast<float>(), weights[k]};
+        }
+      }
+    }
+  });
+  // Compact the ground rays in pixel order.
+  size_t total = 0;
+  for (size_t pixel = 0; pixel < counts.size(); ++pixel) {
+    table->level[pixel].first = static_cast<uint32_t>(total);
+    total += counts[pixel];
+  }
+  table->level_rays.resize(total);
+  for (size_t pixel = 0; pixel < counts.size(); ++pixel) {
+    for (uint32_t k = 0; k < counts[pixel]; ++k) {
+      table->level_rays[table->level[pixel].first + k] = rays[pixel * per_pixel + k];
+    }
+  }
 }
 
 cv::Mat SynthScene::BonnetMask() const {
@@ -404,6 +545,7 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
     objects.push_back(fo);
   }
 
+  const float max_grade = static_cast<float>(1.5 * std::abs(options_.road.slope_grade));
   auto ground_t = [&](const Eigen::Vector3f& d) -> float {
     if (!slope) return d.z() > 1e-7f ? -origin.z() / d.z() : kInf;
     // Non-planar road: march through the elevation slab, then bisect.
@@ -419,8 +561,19 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
       const Eigen::Vector3f p = origin + t * d;
       return p.z() >= static_cast<float>(world_->SurfaceZ(p.x(), p.y()));
     };
-    float prev = t_in;
-    if (below(prev)) return prev;
+    if (below(t_in)) return t_in;
+    // Safe steps first: the gap above the surface closes at most at `rate`
+    // per unit of t (the ray's descent plus the steepest grade, with margin
+    // for the lateral stretch on curves), so no step passes the first hit.
+    const float rate = d.z() + max_grade * std::hypot(d.x(), d.y());
+    if (rate <= 0) return kInf;
+    for (int it = 0; it < 32 && t_in < t_out; ++it) {
+      const Eigen::Vector3f p = origin + t_in * d;
+      const float step = (static_cast<float>(world_->SurfaceZ(p.x(), p.y())) - p.z()) / rate;
+      if (step < 0.05f) break;
+      t_in += step;
+    }
+    if (t_in >= t_out) return kInf;
     for (float t = t_in; t < t_out;) {
       const float next = std::min(t_out, t + std::max(0.25f, 0.02f * t));
       if (below(next)) {
@@ -440,12 +593,21 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
   out->mosaic.create(h, w, CV_8UC1);
   out->object_mask.create(h, w, CV_8UC1);
   if (with_bgr) out->bgr.create(h, w, CV_8UC3);
-  const uint64_t noise_stream = 1000 + frame;
+  // Flat road: world_from_vehicle is a rotation about the vertical and a shift
+  // of the level table's road frame, so the table's precomputed hits apply.
+  const Eigen::Matrix3d level_rotation =
+      world_from_vehicle.linear() * road_plane().RoadFromVehicle().linear().transpose();
+  const bool level = !table.level.empty() && std::abs(level_rotation(2, 2) - 1.0) < 1e-9 &&
+                     std::abs(origin_d.z() + options_.mount.height) < 1e-9;
+  const Eigen::Matrix2d level_xy = level_rotation.topLeftCorner<2, 2>();
+  const Eigen::Vector2d origin_xy = origin_d.head<2>();
+  // One well-mixed key per frame; the noise of a pixel is a pure function of (key, pixel).
+  const uint64_t noise_key = Hash3(options_.seed, 1000 + frame, 0);
 
   tbb::parallel_for(tbb::blocked_range<int>(0, h, 2), [&](const tbb::blocked_range<int>& range) {
     std::vector<const FrameObject*> row_objects;
     struct GroundHit {
-      SurfaceMaterial material;
+      Eigen::Vector2f xy;
       float light, fog;
     };
     std::vector<GroundHit> ground(per_pixel);
@@ -461,10 +623,43 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
         Eigen::Vector3f sum = Eigen::Vector3f::Zero();
         bool object_hit = false;
         int ground_count = 0;
-        Eigen::Vector2d ground_xy = Eigen::Vector2d::Zero();
+        Eigen::Vector2f ground_xy = Eigen::Vector2f::Zero();
         float ground_footprint = 0;
         const size_t base = (static_cast<size_t>(v) * w + u) * per_pixel;
-        for (int k = 0; k < per_pixel; ++k) {
+        bool generic = !level;
+        for (const FrameObject* fo : row_objects) generic |= u >= fo->u0 && u <= fo->u1;
+        if (!generic) {
+          const RayTable::LevelPixel& lp = table.level[static_cast<size_t>(v) * w + u];
+          sum = lp.fixed_bgr;
+          if (lp.ground_count > 0) {
+            const Eigen::Vector2d xy = origin_xy + level_xy * lp.mean_offset.cast<double>();
+            Eigen::Matrix2d jacobian;
+            const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+            const Eigen::Matrix2f M = (jacobian * level_xy).cast<float>();
+            const Eigen::Vector2f texture = world_->Texture(xy.x(), xy.y(), lp.footprint);
+            Eigen::Vector2d sd[64];
+            Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
+            float weight = 0;
+            for (int k = 0; k < lp.ground_count; ++k) {
+              const RayTable::LevelRay& lr = table.level_rays[lp.first + k];
+              sd[k] = sd_centre + (M * lr.offset).cast<double>();
+              lo = lo.cwiseMin(sd[k]);
+              hi = hi.cwiseMax(sd[k]);
+              weight += lr.weight;
+            }
+            SurfaceMaterial material;
+            if (world_->UniformMaterial(lo.x(), hi.x(), lo.y(), hi.y(), &material)) {
+              sum += SynthWorld::Compose(material, texture).albedo_bgr * weight;
+            } else {
+              for (int k = 0; k < lp.ground_count; ++k) {
+                material = world_->Material(sd[k].x(), sd[k].y());
+                sum += SynthWorld::Compose(material, texture).albedo_bgr *
+                       table.level_rays[lp.first + k].weight;
+              }
+            }
+          }
+        }
+        for (int k = 0; generic && k < per_pixel; ++k) {
           const Eigen::Vector3f& ray = table.rays[base + k];
           const Eigen::Vector3f d = R * ray;
           Eigen::Vector3f colour;
@@ -519,16 +714,15 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
             colour = albedo * light;
           } else if (t_hit < 3000.0f) {
             const Eigen::Vector3f p = origin + t_hit * d;
-            const Eigen::Vector2d sd = road.ToCurvilinear(p.x(), p.y());
             GroundHit& g = ground[ground_count++];
-            g.material = world_->Material(sd.x(), sd.y());
+            g.xy = p.head<2>();
             g.light = 1.0f;
             if (night) {
               const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
               g.light = ambient + Headlights(p_vehicle, Rvw * Eigen::Vector3f(0, 0, -1), headlight);
             }
             g.fog = fog_weight;
-            ground_xy += Eigen::Vector2d(p.x(), p.y());
+            ground_xy += g.xy;
             ground_footprint += t_hit * pixel_angle / std::sqrt(std::max(std::abs(d.z()), 0.02f));
             continue;
           } else {
@@ -538,14 +732,22 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
           sum += colour * (1 - fog_weight) + haze * fog_weight;
         }
         if (ground_count > 0) {
-          // Texture once per pixel, filtered over the pixel's footprint on the road.
-          const Eigen::Vector2d xy = ground_xy / ground_count;
+          // One exact road projection and texture lookup per pixel (filtered over
+          // its footprint); the sub-samples' (s, d) follow from the projection's
+          // Jacobian, and their geometry (marking edges) is evaluated exactly there.
+          const Eigen::Vector2f xy = ground_xy / static_cast<float>(ground_count);
+          Eigen::Matrix2d jacobian;
+          const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+          const Eigen::Matrix2f J = jacobian.cast<float>();
           const Eigen::Vector2f texture = world_->Texture(
               xy.x(), xy.y(), ground_footprint / ground_count * static_cast<float>(S));
           for (int k = 0; k < ground_count; ++k) {
             const GroundHit& g = ground[k];
+            const Eigen::Vector2f offset = J * (g.xy - xy);
+            const SurfaceMaterial material =
+                world_->Material(sd_centre.x() + offset.x(), sd_centre.y() + offset.y());
             const Eigen::Vector3f colour =
-                SynthWorld::Compose(g.material, texture).albedo_bgr * g.light;
+                SynthWorld::Compose(material, texture).albedo_bgr * g.light;
             sum += colour * (1 - g.fog) + haze * g.fog;
           }
         }
@@ -562,12 +764,11 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
           float value = sum[c] * gain;
           if (read2 > 0 || shot2 > 0) {
             const float sigma = std::sqrt(read2 + shot2 * std::max(value, 0.0f));
-            value += sigma *
-                     static_cast<float>(HashGaussian(options_.seed, noise_stream, 3 * pixel + c));
+            value += sigma * HashNoise(noise_key, 3 * pixel + c);
           }
-          const uint8_t level = static_cast<uint8_t>(std::clamp(std::lround(value), 0L, 255L));
-          if (c == mosaic_channel) mosaic_row[u] = level;
-          if (with_bgr) bgr_row[3 * u + c] = level;
+          const int level = static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f));
+          if (c == mosaic_channel) mosaic_row[u] = static_cast<uint8_t>(level);
+          if (with_bgr) bgr_row[3 * u + c] = static_cast<uint8_t>(level);
         }
       }
     }
