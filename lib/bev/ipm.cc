@@ -179,27 +179,13 @@ void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows
 ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
                                 bool check_only) {
   ShardMergeResult result;
-  std::vector<std::optional<IpmShardRecord>> records(n);
-  std::map<std::string, int> votes;
-  for (int k = 0; k < n; ++k) {
-    const auto it = paths.find(k);
-    if (it == paths.end()) {
-      result.problems.push_back(Concat("shard ", k, "/", n,
-                                       ": no shard record (not run, still "
-                                       "running, or failed)"));
-      continue;
-    }
-    try {
-      records[k] = ParseIpmShardRecord(ReadFileToString(it->second), it->second.string());
-      ++votes[records[k]->digest];
-    } catch (const Error& e) {
-      result.problems.push_back(Concat("shard ", k, "/", n, ": ", e.what()));
-    }
-  }
-  std::string digest;
-  int most = 0;
-  for (const auto& [d, count] : votes)
-    if (count > most) digest = d, most = count;
+  std::vector<std::optional<IpmShardRecord>> records;
+  const std::string digest = ReadShardRecords(
+      n, paths,
+      [](const std::string& text, const std::string& path, int) {
+        return ParseIpmShardRecord(text, path);
+      },
+      &records, &result.problems);
   std::vector<std::string> rows;
   for (int k = 0; k < n; ++k) {
     if (!records[k]) {

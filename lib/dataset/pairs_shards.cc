@@ -234,35 +234,21 @@ MergeSummary MergePairsShards(const MergeOptions& options, int n,
   summary.kind = "pairs";
   summary.shards = n;
   std::set<int> resubmit;
-  std::vector<std::optional<PairsShardRecord>> records(n);
-  std::map<std::string, int> digests;  // digest -> shards that have it
-  for (int k = 0; k < n; ++k) {
-    const auto it = paths.find(k);
-    if (it == paths.end()) {
-      summary.problems.push_back(Concat("shard ", k, "/", n,
-                                        ": no shard record (not run, still "
-                                        "running, or failed)"));
-      resubmit.insert(k);
-      continue;
-    }
-    try {
-      records[k] = ParseShardRecord(ReadFileToString(it->second), it->second.string());
-      if (records[k]->shard.index != k || records[k]->shard.count != n) {
-        throw InputError(it->second.string(), 2, "record names another shard");
-      }
-      ++digests[records[k]->digest];
-    } catch (const Error& e) {
-      summary.problems.push_back(Concat("shard ", k, "/", n, ": ", e.what()));
-      resubmit.insert(k);
-      records[k].reset();
-    }
-  }
+  std::vector<std::optional<PairsShardRecord>> records;
   // The digest most shards agree on is the work list; a shard with another
   // one ran with other inputs or options (or before they changed).
-  std::string digest;
-  int votes = 0;
-  for (const auto& [d, count] : digests)
-    if (count > votes) digest = d, votes = count;
+  const std::string digest = ReadShardRecords(
+      n, paths,
+      [n](const std::string& text, const std::string& path, int k) {
+        PairsShardRecord record = ParseShardRecord(text, path);
+        if (record.shard.index != k || record.shard.count != n) {
+          throw InputError(path, 2, "record names another shard");
+        }
+        return record;
+      },
+      &records, &summary.problems);
+  for (int k = 0; k < n; ++k)
+    if (!records[k]) resubmit.insert(k);
   uint64_t total = 0;
   for (int k = 0; k < n; ++k) {
     if (!records[k]) continue;

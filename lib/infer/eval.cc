@@ -883,27 +883,13 @@ EvalSummary RunEval(const EvalOptions& options) {
 ShardMergeResult MergeEvalShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
                                  bool check_only) {
   ShardMergeResult result;
-  std::vector<std::optional<EvalShardRecord>> records(n);
-  std::map<std::string, int> votes;
-  for (int k = 0; k < n; ++k) {
-    const auto it = paths.find(k);
-    if (it == paths.end()) {
-      result.problems.push_back(Concat("shard ", k, "/", n,
-                                       ": no shard record (not run, still "
-                                       "running, or failed)"));
-      continue;
-    }
-    try {
-      records[k] = ParseEvalShardRecord(ReadFileToString(it->second), it->second.string());
-      ++votes[records[k]->digest];
-    } catch (const Error& e) {
-      result.problems.push_back(Concat("shard ", k, "/", n, ": ", e.what()));
-    }
-  }
-  std::string digest;
-  int most = 0;
-  for (const auto& [d, count] : votes)
-    if (count > most) digest = d, most = count;
+  std::vector<std::optional<EvalShardRecord>> records;
+  const std::string digest = ReadShardRecords(
+      n, paths,
+      [](const std::string& text, const std::string& path, int) {
+        return ParseEvalShardRecord(text, path);
+      },
+      &records, &result.problems);
   std::vector<std::shared_ptr<Item>> done;
   int skipped = 0;
   double wall = 0, network = 0;
