@@ -7,6 +7,11 @@
 #
 #   scripts/fuzz.sh [SECONDS_PER_TARGET] [TARGET...]     e.g. scripts/fuzz.sh 600 vo ins
 #
+# Environment: BIPM_FUZZ_BUILD (build folder, default build-fuzz; an already
+# configured one with BIPM_FUZZ=ON is reused as it is, e.g. scripts/test.sh's
+# shared ASan+UBSan build), BIPM_FUZZ_PARALLEL (targets run at the same time,
+# default 1), BIPM_JOBS (build jobs, default 2).
+#
 # Seed corpora are made at run time (never committed) from the SDK reference
 # files (../shared/robotcar-sdk-reference, when present) and from a
 # `bipm synth --preset test` traversal (needs a built bipm: $BIPM_EXE or
@@ -22,8 +27,11 @@ JOBS=${BIPM_JOBS:-2}
 ALL_TARGETS=(timestamps vo ins gps extrinsics sdk_model lut calibration tags pair_record image)
 if [[ $# -gt 0 ]]; then TARGETS=("$@"); else TARGETS=("${ALL_TARGETS[@]}"); fi
 
-cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_CXX_COMPILER=clang++ \
-  -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBIPM_FUZZ=ON -DBIPM_BUILD_TESTS=OFF >/dev/null
+PARALLEL=${BIPM_FUZZ_PARALLEL:-1}
+if ! grep -qs '^BIPM_FUZZ:BOOL=ON' "$BUILD/CMakeCache.txt"; then
+  cmake -S "$ROOT" -B "$BUILD" -G Ninja -DCMAKE_CXX_COMPILER=clang++ \
+    -DCMAKE_BUILD_TYPE=RelWithDebInfo -DBIPM_FUZZ=ON -DBIPM_BUILD_TESTS=OFF >/dev/null
+fi
 ninja -C "$BUILD" -j"$JOBS" $(printf 'fuzz_%s ' "${TARGETS[@]}")
 
 CORPUS=$BUILD/fuzz-corpus
@@ -94,15 +102,22 @@ printf '1418381798000000 1\n1418381798062500 1\n' | seed timestamps small.timest
 printf '0 0 0 0 0 0\n' | seed extrinsics zeros.txt
 
 # --- runs --------------------------------------------------------------------
+# PARALLEL targets at a time; every target runs for the same time, so in batches.
+# Each fuzzer's scratch folder is /dev/shm/bipm_fuzz_<pid> (fuzz_util.h): only
+# our own are removed, other fuzz runs may be going on.
 status=0
-printf '%-14s %12s %10s %s\n' target executions exec/s result
-for t in "${TARGETS[@]}"; do
-  log=$LOGS/$t.log
-  set +e
-  "$BUILD/tests/fuzz/fuzz_$t" "$CORPUS/$t" -max_total_time="$SECONDS_PER_TARGET" -timeout=10 \
-    -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$ARTIFACTS/$t-" >"$log" 2>&1
-  rc=$?
-  set -e
+declare -A PIDS
+start_target() {
+  "$BUILD/tests/fuzz/fuzz_$1" "$CORPUS/$1" -max_total_time="$SECONDS_PER_TARGET" -timeout=10 \
+    -rss_limit_mb=2048 -print_final_stats=1 -artifact_prefix="$ARTIFACTS/$1-" \
+    >"$LOGS/$1.log" 2>&1 &
+  PIDS[$1]=$!
+}
+finish_target() {
+  local t=$1 log=$LOGS/$1.log rc=0
+  wait "${PIDS[$t]}" || rc=$?
+  rm -rf "/dev/shm/bipm_fuzz_${PIDS[$t]}" 2>/dev/null || true
+  local execs rate
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -n 1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -n 1)
   if [[ $rc -ne 0 ]] || grep -qE 'ERROR: (AddressSanitizer|libFuzzer)|runtime error:' "$log"; then
@@ -112,6 +127,11 @@ for t in "${TARGETS[@]}"; do
   else
     printf '%-14s %12s %10s %s\n' "$t" "${execs:-?}" "${rate:-?}" ok
   fi
+}
+printf '%-14s %12s %10s %s\n' target executions exec/s result
+for ((i = 0; i < ${#TARGETS[@]}; i += PARALLEL)); do
+  batch=("${TARGETS[@]:i:PARALLEL}")
+  for t in "${batch[@]}"; do start_target "$t"; done
+  for t in "${batch[@]}"; do finish_target "$t"; done
 done
-rm -rf /dev/shm/bipm_fuzz_* 2>/dev/null || true
 exit $status

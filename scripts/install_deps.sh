@@ -7,7 +7,10 @@ PACKAGES=(
   build-essential cmake ninja-build pkg-config git
   libopencv-dev libeigen3-dev libceres-dev libgeographiclib-dev libtbb-dev
   libgtest-dev libgmock-dev libcli11-dev libyaml-cpp-dev
-  python3 python3-numpy python3-yaml python3-torch python3-onnx
+  python3 python3-numpy python3-yaml python3-torch python3-onnx python3-pil
+  # scripts/test.sh's sanitizer and fuzz stages: clang, its sanitizer and
+  # libFuzzer runtimes, llvm-symbolizer for readable reports
+  clang libclang-rt-14-dev llvm
 )
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -5,6 +5,7 @@ set(BIPM_DATASET_SOURCES
   manifest_check.cc
   splits.cc
   pairs_manifest.cc
+  dataset_lock.cc
   dataset_writer.cc
   pairs.cc
   pairs_ground_truth.cc

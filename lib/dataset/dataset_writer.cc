@@ -18,6 +18,7 @@ bool IsTemporaryName(const std::string& name) {
 
 DatasetWriter::DatasetWriter(fs::path root) : root_(std::move(root)) {
   CreateDirectories(root_ / kItemsDir);
+  lock_ = std::make_unique<DatasetLock>(root_, "bipm pairs");
 }
 
 int DatasetWriter::RemoveTemporaries() const {

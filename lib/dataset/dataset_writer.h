@@ -4,14 +4,18 @@
 // (.items/<id>.json) is written after all its images, so an item either has a
 // record and all its files, or it is regenerated on the next run. Temporary
 // files left by a killed run are removed when the writer opens the dataset.
+// A writer holds the dataset's lock (dataset_lock.h) for its lifetime, so a
+// second writing process stops with an error instead of sharing the folder.
 #pragma once
 
 #include <filesystem>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "dataset/dataset_lock.h"
 #include "dataset/pairs_manifest.h"
 
 namespace bipm {
@@ -20,6 +24,8 @@ namespace fs = std::filesystem;
 
 class DatasetWriter {
  public:
+  // Creates the dataset folder and takes its lock; throws Error naming the
+  // holder when another process has the dataset open.
   explicit DatasetWriter(fs::path root);
   const fs::path& root() const { return root_; }
 
@@ -48,6 +54,7 @@ class DatasetWriter {
 
  private:
   fs::path root_;
+  std::unique_ptr<DatasetLock> lock_;
 };
 
 // PNG bytes of an image with the dataset's fixed settings.

@@ -133,6 +133,7 @@ std::string PairsSummary::ToString() const {
 namespace {
 
 constexpr const char* kReasonNoPose = "no VO pose at the label frame";
+constexpr const char* kReasonVoBreak = "label frame inside a VO chain break";
 constexpr const char* kReasonOriginUnreadable = "label frame unreadable";
 constexpr const char* kReasonCoverage = "coverage below --min-coverage";
 
@@ -396,6 +397,8 @@ void PairsRun::Plan() {
         item.plan_skip = kReasonNoPose;
       } else {
         item.candidates = SelectCandidates(context, static_cast<int>(i), calib_, options_);
+        // Not even the origin: its pose is interpolated across unknown motion.
+        if (item.candidates.empty()) item.plan_skip = kReasonVoBreak;
       }
       PairRecord& r = item.record;
       r.id = item.id;

@@ -1,6 +1,12 @@
 # Fault injection over whole `bipm` commands on a generated traversal, and the
 # input-size limits of the readers. See docs/reliability.md.
 bipm_add_test(NAME reliability SOURCES reliability_test.cc
-  DEPS bipm::bev bipm::robotcar bipm::camera bipm::core opencv_imgcodecs bipm_testing
+  DEPS bipm::dataset bipm::bev bipm::robotcar bipm::camera bipm::core opencv_imgcodecs bipm_testing
   LABELS reliability TIMEOUT 300)
 add_dependencies(test_reliability bipm)
+# The eval faults use the PyTorch fixtures of tests/infer (skipped without them).
+if(TEST infer_torch_fixtures)
+  set_tests_properties(reliability PROPERTIES FIXTURES_REQUIRED infer_torch)
+  set_property(TEST reliability APPEND PROPERTY ENVIRONMENT
+    "BIPM_INFER_FIXTURES=${PROJECT_BINARY_DIR}/tests/infer/torch_fixtures")
+endif()

@@ -25,6 +25,8 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/hash.h"
+#include "dataset/dataset_lock.h"
+#include "dataset/pairs_manifest.h"
 #include "robotcar/image.h"
 #include "testing/test_util.h"
 
@@ -374,6 +376,8 @@ TEST_P(Interrupt, PairsKilledMidRunThenResumedEqualsAnUninterruptedRun) {
   EXPECT_TRUE(WIFSIGNALED(status) || WEXITSTATUS(status) != 0);
   const int done = CountFiles(out / ".items");
   EXPECT_LT(done, kFrames) << "the run was not interrupted";
+  // The dead run's lock is left behind; it is stale and the resume takes it over.
+  EXPECT_TRUE(fs::exists(out / DatasetLock::kFileName));
   // Every output on disk is whole (a killed process can leave its own
   // temporary files behind; they are hidden names that resume ignores).
   for (const auto& entry : fs::recursive_directory_iterator(out)) {
@@ -385,6 +389,8 @@ TEST_P(Interrupt, PairsKilledMidRunThenResumedEqualsAnUninterruptedRun) {
 
   const CommandResult resumed = Bipm(PairsArgs(traversal_, out));
   EXPECT_EQ(resumed.rc, 0) << resumed.output;
+  EXPECT_NE(resumed.output.find("taking over the stale dataset lock"), std::string::npos)
+      << resumed.output;
   ExpectNoHalfWrittenOutput(out);
   const CommandResult clean = Bipm(PairsArgs(traversal_, Out("clean")));
   EXPECT_EQ(clean.rc, 0) << clean.output;
@@ -433,6 +439,301 @@ TEST(FuzzRegressions, CalibrationStringsWithControlCharactersRoundTrip) {
   EXPECT_EQ(again.camera_dir, calib.camera_dir);
   EXPECT_EQ(again.model.sdk_name, calib.model.sdk_name);
   EXPECT_EQ(CalibrationToYaml(again), yaml);
+}
+
+// --- calibrate ------------------------------------------------------------------------
+
+std::string CalibrateArgs(const fs::path& traversal, const fs::path& out, int frames = 6) {
+  return Concat("calibrate ", Quote(traversal), " --calib ", Quote(kCalib), " --out ", Quote(out),
+                " --frames ", frames, " --threads 2");
+}
+
+// The files `bipm calibrate --out X` writes: X, X's report and overlay.
+std::vector<fs::path> CalibrateOutputs(const fs::path& out) {
+  const fs::path stem = out.parent_path() / out.stem();
+  return {out, fs::path(stem.string() + ".report.yaml"), fs::path(stem.string() + ".overlay.png")};
+}
+
+// The first four frames are unreadable (truncated and zero-byte PNGs in
+// turn): every pair that needs one of those frames is dropped with the frame
+// and file named, the others still give the plane.
+TEST_F(Faults, CalibrateSkipsBadFramesWithTheirNames) {
+  for (int i = 0; i < 4; ++i) {
+    WriteText(frames_[i], i % 2 ? "" : ReadFileToString(frames_[i]).substr(0, 200));
+  }
+  const fs::path out = Out("calib") / "refined.yaml";
+  fs::create_directories(out.parent_path());
+  const CommandResult run = Bipm(CalibrateArgs(traversal_, out, 12));
+  ASSERT_EQ(run.rc, 0) << run.output;
+  int named = 0;
+  for (int i = 0; i < 4; ++i) {
+    const size_t at = run.output.find("frame " + Frame(i) + " skipped: " + frames_[i].string());
+    named += at != std::string::npos;
+  }
+  EXPECT_GE(named, 2) << run.output;
+  EXPECT_NE(run.output.find("truncated or corrupt PNG"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("only 0 bytes"), std::string::npos) << run.output;
+  const Calibration refined = LoadCalibration(out);
+  EXPECT_NEAR(refined.road_plane.height, 1.62, 0.05);
+  for (const auto& file : CalibrateOutputs(out)) EXPECT_TRUE(fs::exists(file)) << file;
+  ExpectNoHalfWrittenOutput(out.parent_path());
+}
+
+TEST_F(Faults, CalibrateWithNoReadableFrameStopsAndWritesNothing) {
+  for (const auto& frame : frames_) WriteText(frame, "not a PNG\n");
+  const fs::path out = Out("calib") / "refined.yaml";
+  fs::create_directories(out.parent_path());
+  const CommandResult run = Bipm(CalibrateArgs(traversal_, out));
+  EXPECT_EQ(run.rc, 1) << run.output;
+  EXPECT_NE(run.output.find("skipped"), std::string::npos) << run.output;
+  for (const auto& file : CalibrateOutputs(out)) EXPECT_FALSE(fs::exists(file)) << file;
+  ExpectNoHalfWrittenOutput(out.parent_path());
+}
+
+TEST_F(Faults, CalibrateIntoAnUnwritablePlaceStopsWithItsName) {
+  WriteText(Out("a_file"), "x");
+  const fs::path out = Out("a_file") / "refined.yaml";
+  const CommandResult run = Bipm(CalibrateArgs(traversal_, out));
+  EXPECT_EQ(run.rc, 1) << run.output;
+  EXPECT_NE(run.output.find(Out("a_file").string()), std::string::npos) << run.output;
+}
+
+// Each of the three writes fails in turn (overlay, report, calibration): the
+// command stops with the file named and a calibration already at --out (from
+// an earlier run) is left byte for byte as it was.
+TEST_F(Faults, CalibrateWriteFailureLeavesNoBadCalibration) {
+  const fs::path out = Out("calib") / "refined.yaml";
+  fs::create_directories(out.parent_path());
+  const std::string earlier = ReadFileToString(kCalib);
+  for (int allowed = 0; allowed < 3; ++allowed) {
+    WriteText(out, earlier);
+    const CommandResult run =
+        Bipm(CalibrateArgs(traversal_, out), Concat("BIPM_FAIL_WRITES_AFTER=", allowed));
+    EXPECT_EQ(run.rc, 1) << run.output;
+    EXPECT_NE(run.output.find("write failed"), std::string::npos) << run.output;
+    EXPECT_EQ(ReadFileToString(out), earlier) << "allowed writes " << allowed;
+    ExpectNoHalfWrittenOutput(out.parent_path());
+  }
+  // Without the fault the same command writes a calibration that loads.
+  const CommandResult run = Bipm(CalibrateArgs(traversal_, out));
+  ASSERT_EQ(run.rc, 0) << run.output;
+  EXPECT_NE(ReadFileToString(out), earlier);
+  EXPECT_NO_THROW(LoadCalibration(out));
+}
+
+// --- eval -----------------------------------------------------------------------------
+
+// A copy of the PyTorch fixtures' dataset and its trained generator
+// (tests/infer, ctest fixture infer_torch); skipped without python3 torch.
+class EvalFaults : public Faults {
+ protected:
+  void SetUp() override {
+    Faults::SetUp();
+    const char* dir = std::getenv("BIPM_INFER_FIXTURES");
+    if (dir == nullptr || !fs::exists(fs::path(dir) / "OK")) {
+      GTEST_SKIP() << "PyTorch fixtures absent (python3 torch/onnx missing, or run via ctest so "
+                      "infer_torch_fixtures runs first)";
+    }
+    model_ = fs::path(dir) / "trained.onnx";
+    dataset_ = Out("dataset");
+    fs::copy(fs::path(dir) / "dataset", dataset_, fs::copy_options::recursive);
+  }
+  std::string EvalArgs(const fs::path& out) const {
+    return Concat("eval --model ", Quote(model_), " --dataset ", Quote(dataset_),
+                  " --split test --out ", Quote(out));
+  }
+  std::vector<fs::path> TestPairs(const std::string& folder) const {
+    std::vector<fs::path> files;
+    for (const auto& entry : fs::directory_iterator(dataset_ / ("test_" + folder)))
+      files.push_back(entry.path());
+    std::sort(files.begin(), files.end());
+    return files;
+  }
+  fs::path model_, dataset_;
+};
+
+TEST_F(EvalFaults, TruncatedAndZeroBytePairImagesAreSkippedAndCounted) {
+  const std::vector<fs::path> labels = TestPairs("B");
+  const std::vector<fs::path> fronts = TestPairs("A");
+  ASSERT_GE(labels.size(), 3u);
+  WriteText(labels[0], ReadFileToString(labels[0]).substr(0, 100));
+  WriteText(fronts[1], "");
+  const CommandResult run = Bipm(EvalArgs(Out("eval")));
+  EXPECT_EQ(run.rc, 0) << run.output;
+  EXPECT_NE(run.output.find(Concat("evaluated ", labels.size() - 2, " pairs")), std::string::npos)
+      << run.output;
+  for (const fs::path& bad : {labels[0], fronts[1]}) {
+    EXPECT_NE(run.output.find("skipping pair " + bad.stem().string()), std::string::npos)
+        << run.output;
+    EXPECT_NE(run.output.find(bad.string()), std::string::npos) << run.output;
+    EXPECT_FALSE(fs::exists(Out("eval") / "pairs" / bad.filename()));
+  }
+  EXPECT_NE(ReadFileToString(Out("eval") / "summary.json").find("\"skipped\": 2"),
+            std::string::npos);
+  EXPECT_EQ(CountPngs(Out("eval") / "pairs"), static_cast<int>(labels.size()) - 2);
+  ExpectNoHalfWrittenOutput(Out("eval"));
+}
+
+TEST_F(EvalFaults, UnwritableOutputStopsWithItsName) {
+  WriteText(Out("a_file"), "x");
+  const CommandResult run = Bipm(EvalArgs(Out("a_file") / "eval"));
+  EXPECT_EQ(run.rc, 1) << run.output;
+  EXPECT_NE(run.output.find(Out("a_file").string()), std::string::npos) << run.output;
+}
+
+TEST_F(EvalFaults, WriteFailureStopsCleanlyAndARerunCompletes) {
+  // 2 writes per pair, then metrics.csv, bands.csv, summary.json, report.html.
+  const int pairs = static_cast<int>(TestPairs("B").size());
+  for (int allowed : {1, 2 * pairs + 1, 2 * pairs + 3}) {
+    const fs::path out = Out(Concat("eval_", allowed));
+    const CommandResult run = Bipm(EvalArgs(out), Concat("BIPM_FAIL_WRITES_AFTER=", allowed));
+    EXPECT_EQ(run.rc, 1) << run.output;
+    EXPECT_NE(run.output.find("write failed"), std::string::npos) << run.output;
+    EXPECT_FALSE(fs::exists(out / "report.html")) << "allowed writes " << allowed;
+    ExpectNoHalfWrittenOutput(out);
+    const CommandResult again = Bipm(EvalArgs(out));
+    EXPECT_EQ(again.rc, 0) << again.output;
+    EXPECT_TRUE(fs::exists(out / "report.html"));
+    EXPECT_EQ(CountPngs(out / "pairs"), pairs);
+    ExpectNoHalfWrittenOutput(out);
+  }
+}
+
+// --- two writers on one dataset -------------------------------------------------------
+
+// While one `bipm pairs` is writing a dataset (stopped with SIGSTOP, so the
+// timing cannot let it finish first), a second one on the same --out stops
+// with exit status 1 naming the first one's pid, and touches nothing: the
+// first one then completes to the same bytes as a run that was alone.
+TEST_F(Faults, SecondPairsOnTheSameDatasetIsRefusedWhileTheFirstRuns) {
+  const fs::path out = Out("pairs");
+  const pid_t first = Spawn(PairsArgs(traversal_, out), Out("first.log"));
+  ASSERT_GT(first, 0);
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  int status = 0;
+  bool exited = false;
+  while (CountFiles(out / ".items") < 2 && std::chrono::steady_clock::now() < deadline) {
+    if (waitpid(first, &status, WNOHANG) == first) {
+      exited = true;
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  ASSERT_FALSE(exited) << "pairs finished before the second one could start";
+  kill(first, SIGSTOP);
+  const int items_before = CountFiles(out / ".items");
+  const CommandResult second = Bipm(PairsArgs(traversal_, out));
+  EXPECT_EQ(second.rc, 1) << second.output;
+  EXPECT_NE(second.output.find("dataset is in use by another process"), std::string::npos)
+      << second.output;
+  EXPECT_NE(second.output.find(Concat("pid ", first, " on ")), std::string::npos) << second.output;
+  EXPECT_NE(second.output.find((out / DatasetLock::kFileName).string()), std::string::npos);
+  EXPECT_EQ(CountFiles(out / ".items"), items_before);
+  kill(first, SIGCONT);
+  ASSERT_EQ(waitpid(first, &status, 0), first);
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << ReadFileToString(Out("first.log"));
+  EXPECT_FALSE(fs::exists(out / DatasetLock::kFileName)) << "lock not released";
+  ExpectNoHalfWrittenOutput(out);
+  const CommandResult clean = Bipm(PairsArgs(traversal_, Out("clean")));
+  EXPECT_EQ(clean.rc, 0) << clean.output;
+  EXPECT_EQ(HashTree(out), HashTree(Out("clean")));
+}
+
+// A lock file whose process is gone (a crash, SIGKILL, a reboot) is stale:
+// the next run takes it over, says so, and completes.
+TEST_F(Faults, StaleLockOfADeadProcessIsTakenOver) {
+  const fs::path out = Out("pairs");
+  fs::create_directories(out);
+  WriteText(out / DatasetLock::kFileName,
+            "pid 2147483 on elsewhere since 2020-01-01T00:00:00Z (bipm pairs)\n");
+  const CommandResult run = Bipm(PairsArgs(traversal_, out));
+  EXPECT_EQ(run.rc, 0) << run.output;
+  EXPECT_NE(run.output.find("taking over the stale dataset lock"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find("pid 2147483"), std::string::npos) << run.output;
+  EXPECT_FALSE(fs::exists(out / DatasetLock::kFileName));
+  ExpectNoHalfWrittenOutput(out);
+}
+
+TEST(DatasetLockTest, SecondHolderIsRefusedUntilTheFirstReleases) {
+  TempDir tmp;
+  const fs::path lock = tmp.path() / DatasetLock::kFileName;
+  {
+    DatasetLock first(tmp.path(), "first");
+    EXPECT_NE(ReadFileToString(lock).find(Concat("pid ", getpid(), " on ")), std::string::npos);
+    try {
+      DatasetLock second(tmp.path(), "second");
+      FAIL() << "two holders";
+    } catch (const Error& e) {
+      const std::string message = e.what();
+      EXPECT_NE(message.find(Concat("pid ", getpid())), std::string::npos) << message;
+      EXPECT_NE(message.find("(first)"), std::string::npos) << message;
+      EXPECT_NE(message.find(lock.string()), std::string::npos) << message;
+    }
+  }
+  EXPECT_FALSE(fs::exists(lock));
+  DatasetLock again(tmp.path(), "again");
+  EXPECT_TRUE(fs::exists(lock));
+}
+
+// --- VO gap longer than the label window -------------------------------------------
+
+// VO rows of frames 9..14 are missing, so the motion from frame 8 to 15
+// (0.44 s) is unknown, and the label window (--max-seconds 0.25, 4 frames) is
+// shorter than the gap. Labels before the gap are stitched from frames before
+// it only (cut short where their window reaches into it), labels inside it are
+// skipped as "label frame inside a VO chain break", labels from frame 15 on
+// are whole again, and the run completes. --min-coverage 0 keeps every label
+// that has a frame at all.
+TEST_F(Faults, VoGapLongerThanTheLabelWindowCutsLabelsAtTheGap) {
+  constexpr int kLastBefore = 8, kFirstAfter = 15, kWindow = 4;
+  auto lines = Lines(traversal_ / "vo/vo.csv");
+  ASSERT_EQ(lines.size(),
+            static_cast<size_t>(kFrames));  // header + one row per frame after the first
+  lines.erase(lines.begin() + kLastBefore + 1, lines.begin() + kFirstAfter);
+  WriteLines(traversal_ / "vo/vo.csv", lines);
+  const fs::path out = Out("pairs");
+  const CommandResult run =
+      Bipm(PairsArgs(traversal_, out) + " --max-seconds 0.25 --min-coverage 0");
+  ASSERT_EQ(run.rc, 0) << run.output;
+  EXPECT_NE(run.output.find("VO chain break"), std::string::npos) << run.output;
+  EXPECT_NE(run.output.find(Concat("skipped ", kFirstAfter - kLastBefore - 1,
+                                   ": label frame inside a VO chain break")),
+            std::string::npos)
+      << run.output;
+  ExpectNoHalfWrittenOutput(out);
+
+  for (int i = 0; i < kFrames; ++i) {
+    const PairRecord record = ParseRecordJson(
+        ReadFileToString(out / ".items" / ("traversal_" + Frame(i) + ".json")), Frame(i));
+    if (i > kLastBefore && i < kFirstAfter) {
+      EXPECT_EQ(record.status, "skipped") << i;
+      EXPECT_EQ(record.reason, "label frame inside a VO chain break") << i;
+      continue;
+    }
+    ASSERT_EQ(record.status, "ok") << i << " " << record.reason;
+    // The frames a label used, from its provenance map (offset j - i per cell).
+    const fs::path provenance = out / (record.split + "_provenance") / (record.id + ".png");
+    const cv::Mat offsets = cv::imread(provenance.string(), cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(offsets.type(), CV_16UC1) << provenance;
+    int newest = -1;
+    for (int r = 0; r < offsets.rows; ++r) {
+      for (int c = 0; c < offsets.cols; ++c) {
+        const int offset = offsets.at<uint16_t>(r, c);
+        if (offset != 65535) newest = std::max(newest, i + offset);
+      }
+    }
+    ASSERT_GE(newest, i) << i;
+    if (i <= kLastBefore) {
+      EXPECT_LE(newest, kLastBefore) << "label " << i << " used a frame inside the gap";
+      EXPECT_LE(record.frames_considered, kLastBefore - i + 1) << i;
+    } else {
+      EXPECT_LE(newest, std::min(kFrames - 1, i + kWindow)) << i;
+    }
+  }
+  // A label whose window reaches into the gap still has frames before it.
+  const PairRecord cut = ParseRecordJson(
+      ReadFileToString(out / ".items" / ("traversal_" + Frame(kLastBefore - 2) + ".json")), "cut");
+  EXPECT_GE(cut.frames_used, 1);
 }
 
 }  // namespace
