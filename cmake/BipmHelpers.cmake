@@ -26,6 +26,10 @@ function(bipm_add_test)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 600)
   endif()
+  # Sanitizer builds run several times slower (scripts/test.sh, docs/reliability.md).
+  if(BIPM_SANITIZE OR BIPM_TSAN OR BIPM_FUZZ)
+    math(EXPR ARG_TIMEOUT "${ARG_TIMEOUT} * 4")
+  endif()
   set_tests_properties(${ARG_NAME} PROPERTIES TIMEOUT ${ARG_TIMEOUT}
     ENVIRONMENT "BIPM_EXE=$<TARGET_FILE:bipm>;BIPM_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared")
   if(ARG_LABELS)
