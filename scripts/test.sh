@@ -36,9 +36,10 @@ FUZZ_SECONDS="${BIPM_FUZZ_SECONDS:-20}"
 # and IPM (bev, bev_ipm), rendering (synth), the photometric calibration
 # (calib), traversal inspection (robotcar), the pairs pipeline with its frame
 # cache (dataset, pairs, pairs_units) and every command end to end
-# (reliability). Left out: infer (OpenCV's dnn runs the network on its own
-# uninstrumented threads; the TBB part of eval is also run by reliability),
-# camera, core, geometry, bev_stitch, cli (single-threaded code).
+# (reliability). Left out: infer (its TBB code, eval's pipeline, runs here
+# through reliability's EvalFaults; the rest is inference inside uninstrumented
+# OpenCV dnn and would only add time), camera, core, geometry, bev_stitch and
+# cli (single-threaded code).
 TSAN_TESTS=(bev bev_ipm synth calib robotcar dataset pairs pairs_units reliability)
 
 # Sanitizer reports go to files, so that a report in a `bipm` child process is
@@ -88,11 +89,15 @@ run_sanitized_ctest() {
   rm -rf "$logs"
   mkdir -p "$logs"
   local rc=0
-  ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:log_path=$logs/asan" \
-    LSAN_OPTIONS="suppressions=$ROOT/scripts/sanitizers/lsan.supp:print_suppressions=0" \
-    UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:log_path=$logs/ubsan" \
-    TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:log_path=$logs/tsan:suppressions=$ROOT/scripts/sanitizers/tsan.supp" \
-    ctest --test-dir "$dir" --output-on-failure -j "$JOBS" "$@" || rc=$?
+  local env=()
+  if [[ $dir == "$TSAN_DIR" ]]; then
+    env=(TSAN_OPTIONS="halt_on_error=1:second_deadlock_stack=1:log_path=$logs/tsan:suppressions=$ROOT/scripts/sanitizers/tsan.supp")
+  else
+    env=(ASAN_OPTIONS="halt_on_error=1:detect_leaks=1:log_path=$logs/asan"
+      LSAN_OPTIONS="suppressions=$ROOT/scripts/sanitizers/lsan.supp:print_suppressions=0"
+      UBSAN_OPTIONS="halt_on_error=1:print_stacktrace=1:log_path=$logs/ubsan")
+  fi
+  env "${env[@]}" ctest --test-dir "$dir" --output-on-failure -j "$JOBS" "$@" || rc=$?
   if compgen -G "$logs/*" >/dev/null; then
     echo "test.sh: sanitizer reports in $logs:" >&2
     for f in "$logs"/*; do
