@@ -122,7 +122,8 @@ stage_tsan() {
   timed "tsan:build" cmake --build "$TSAN_DIR" -j "$JOBS" --target bipm \
     $(printf 'test_%s ' "${TSAN_TESTS[@]}")
   local regex
-  regex="^($(IFS='|'; echo "${TSAN_TESTS[*]}"))$"
+  # infer_torch_fixtures: the model and dataset of reliability's EvalFaults.
+  regex="^($(IFS='|'; echo "${TSAN_TESTS[*]}")|infer_torch_fixtures)$"
   timed "tsan:ctest" run_sanitized_ctest "$TSAN_DIR" -R "$regex"
 }
 

@@ -4,9 +4,9 @@ bipm_add_test(NAME reliability SOURCES reliability_test.cc
   DEPS bipm::dataset bipm::bev bipm::robotcar bipm::camera bipm::core opencv_imgcodecs bipm_testing
   LABELS reliability TIMEOUT 300)
 add_dependencies(test_reliability bipm)
-# The eval faults use the PyTorch fixtures of tests/infer (skipped without them).
-if(TEST infer_torch_fixtures)
-  set_tests_properties(reliability PROPERTIES FIXTURES_REQUIRED infer_torch)
-  set_property(TEST reliability APPEND PROPERTY ENVIRONMENT
-    "BIPM_INFER_FIXTURES=${PROJECT_BINARY_DIR}/tests/infer/torch_fixtures")
-endif()
+# The eval faults use the PyTorch fixtures of tests/infer (GTEST_SKIP without
+# them). DEPENDS only orders the two when both run: unlike FIXTURES_REQUIRED it
+# cannot turn the whole suite into "not run" where torch is missing.
+set_tests_properties(reliability PROPERTIES DEPENDS infer_torch_fixtures)
+set_property(TEST reliability APPEND PROPERTY ENVIRONMENT
+  "BIPM_INFER_FIXTURES=${PROJECT_BINARY_DIR}/tests/infer/torch_fixtures")
