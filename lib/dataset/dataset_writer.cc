@@ -16,8 +16,17 @@ bool IsTemporaryName(const std::string& name) {
 }
 }  // namespace
 
-DatasetWriter::DatasetWriter(fs::path root) : root_(std::move(root)) {
+DatasetWriter::DatasetWriter(fs::path root, const ShardSpec& shard) : root_(std::move(root)) {
   CreateDirectories(root_ / kItemsDir);
+  if (!shard.enabled()) {
+    lock_ = std::make_unique<DatasetLock>(root_, "bipm pairs");
+    return;
+  }
+  const std::string what = "bipm pairs --shard " + shard.ToString();
+  lock_ = std::make_unique<DatasetLock>(root_, what, /*shared=*/true);
+  shard_lock_ = std::make_unique<DatasetLock>(
+      root_, what, /*shared=*/false,
+      Concat(DatasetLock::kFileName, ".shard-", shard.index, "-of-", shard.count));
 }
 
 int DatasetWriter::RemoveTemporaries() const {

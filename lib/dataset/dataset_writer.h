@@ -4,14 +4,19 @@
 // (.items/<id>.json) is written after all its images, so an item either has a
 // record and all its files, or it is regenerated on the next run. Temporary
 // files left by a killed run are removed when the writer opens the dataset.
+// A writer holds the dataset's lock (dataset_lock.h) for its lifetime, so a
+// second writing process stops with an error instead of sharing the folder.
 #pragma once
 
 #include <filesystem>
+#include <memory>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 #include <vector>
 
+#include "core/shard.h"
+#include "dataset/dataset_lock.h"
 #include "dataset/pairs_manifest.h"
 
 namespace bipm {
@@ -20,7 +25,11 @@ namespace fs = std::filesystem;
 
 class DatasetWriter {
  public:
-  explicit DatasetWriter(fs::path root);
+  // Creates the dataset folder and takes its lock; throws Error naming the
+  // holder when another process has the dataset open. A shard's writer
+  // (shard enabled) shares the dataset lock with the other shards and holds
+  // its own shard's lock (dataset_lock.h).
+  explicit DatasetWriter(fs::path root, const ShardSpec& shard = ShardSpec());
   const fs::path& root() const { return root_; }
 
   // Deletes WriteFileAtomic temporaries (".<name>.tmp.<pid>.<n>") under the
@@ -48,6 +57,8 @@ class DatasetWriter {
 
  private:
   fs::path root_;
+  std::unique_ptr<DatasetLock> lock_;
+  std::unique_ptr<DatasetLock> shard_lock_;
 };
 
 // PNG bytes of an image with the dataset's fixed settings.

@@ -140,6 +140,7 @@ std::string PairsSummary::ToString() const {
 namespace {
 
 constexpr const char* kReasonNoPose = "no VO pose at the label frame";
+constexpr const char* kReasonVoBreak = "label frame inside a VO chain break";
 constexpr const char* kReasonOriginUnreadable = "label frame unreadable";
 constexpr const char* kReasonCoverage = "coverage below --min-coverage";
 
@@ -421,6 +422,8 @@ void PairsRun::Plan() {
         item.plan_skip = kReasonNoPose;
       } else {
         item.candidates = SelectCandidates(context, static_cast<int>(i), calib_, options_);
+        // Not even the origin: its pose is interpolated across unknown motion.
+        if (item.candidates.empty()) item.plan_skip = kReasonVoBreak;
       }
       PairRecord& r = item.record;
       r.id = item.id;
@@ -739,7 +742,7 @@ PairsSummary PairsRun::Run() {
   std::unique_ptr<DatasetWriter> writer;
   if (!options_.dry_run || fs::exists(options_.out)) {
     if (!options_.dry_run) {
-      writer = std::make_unique<DatasetWriter>(options_.out);
+      writer = std::make_unique<DatasetWriter>(options_.out, options_.shard);
       // Another shard may be writing beside this one: its temporaries are
       // live. `bipm merge` removes those of killed shards.
       if (!options_.shard.enabled()) {
@@ -747,7 +750,7 @@ PairsSummary PairsRun::Run() {
         if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
       }
     } else if (fs::exists(options_.out / ".items")) {
-      writer = std::make_unique<DatasetWriter>(options_.out);
+      writer = std::make_unique<DatasetWriter>(options_.out, options_.shard);
     }
   }
   Decide(writer.get());
