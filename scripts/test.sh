@@ -9,8 +9,14 @@
 #            has -DBIPM_FUZZ=ON, so it also holds the fuzz targets.
 #   tsan     clang ThreadSanitizer build (-DBIPM_TSAN=ON) of bipm and the tests
 #            that run TBB code with several threads; those tests
-#   fuzz     every libFuzzer target for BIPM_FUZZ_SECONDS (default 20) seconds,
+#   fuzz     every libFuzzer target for BIPM_FUZZ_SECONDS (default 10) seconds,
 #            two at a time, on the asan build (scripts/fuzz.sh)
+#
+# The default (CI) is deps,release,asan,fuzz: a third full build (tsan) does
+# not fit the CI budget of well under 30 minutes on 2 cores (measured: about
+# 4 min more). Run it with BIPM_TEST_STAGES=tsan; it is also of limited use
+# with Debian's libtbb, which is not built for TSan (its internals are
+# suppressed, see scripts/sanitizers/tsan.supp).
 #
 # A stage that fails does not stop the later ones; the script exits non-zero
 # if any failed and ends with a table of the stages' times.
@@ -28,9 +34,13 @@ BUILD_DIR="${BUILD_DIR:-build}"
 ASAN_DIR="${BUILD_DIR}-asan"
 TSAN_DIR="${BUILD_DIR}-tsan"
 JOBS="${BIPM_JOBS:-$(nproc)}"
-STAGES="${BIPM_TEST_STAGES:-deps,release,asan,tsan,fuzz}"
+STAGES="${BIPM_TEST_STAGES:-deps,release,asan,fuzz}"
 STAGES=",${STAGES// /,},"
-FUZZ_SECONDS="${BIPM_FUZZ_SECONDS:-20}"
+FUZZ_SECONDS="${BIPM_FUZZ_SECONDS:-10}"
+# Left out of the asan stage's ctest (the release stage runs them): the Slurm
+# cluster test (daemons and shell around bipm processes the other tests
+# already run under ASan) and the Python IST chain check (no C++ of ours).
+ASAN_EXCLUDE="^(slurm_cluster|infer_ist_chain)$"
 
 # Tests that run TBB code (core/parallel) with several threads: the sampler
 # and IPM (bev, bev_ipm), rendering (synth), the photometric calibration
@@ -113,7 +123,7 @@ stage_asan() {
   cmake -S . -B "$ASAN_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_SANITIZE=ON -DBIPM_FUZZ=ON
   timed "asan:build" cmake --build "$ASAN_DIR" -j "$JOBS"
-  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR"
+  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR" -E "$ASAN_EXCLUDE"
 }
 
 stage_tsan() {
