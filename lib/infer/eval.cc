@@ -707,7 +707,9 @@ EvalSummary RunEval(const EvalOptions& options) {
     ids.resize(options.max_pairs);
   }
   BIPM_CHECK(!ids.empty(), split_a.string(), ": no PNG images");
-  const auto [block_begin, block_end] = options.shard.Range(ids.size());
+  // Not a structured binding: lambdas below use them (clang 14, C++17).
+  const std::pair<size_t, size_t> block = options.shard.Range(ids.size());
+  const size_t block_begin = block.first, block_end = block.second;
   const fs::path gt_dir = options.dataset / (options.split + "_gt");
   const fs::path gtmark_dir = options.dataset / (options.split + "_gtmark");
   const bool has_gt = fs::is_directory(gt_dir);
