@@ -5,8 +5,9 @@
 #   release  RelWithDebInfo build (gcc) of everything; the whole ctest suite
 #   asan     clang AddressSanitizer + UndefinedBehaviorSanitizer build
 #            (-DBIPM_SANITIZE=ON, halt on the first report, UBSan without
-#            recovery) of everything; the whole ctest suite. The same build
-#            has -DBIPM_FUZZ=ON, so it also holds the fuzz targets.
+#            recovery) of everything; ctest of ASAN_TESTS below (all with
+#            BIPM_ASAN_TESTS=all). The same build has -DBIPM_FUZZ=ON, so it
+#            also holds the fuzz targets.
 #   tsan     clang ThreadSanitizer build (-DBIPM_TSAN=ON) of bipm and the tests
 #            that run TBB code with several threads; those tests
 #   fuzz     every libFuzzer target for BIPM_FUZZ_SECONDS (default 10) seconds,
@@ -37,10 +38,15 @@ JOBS="${BIPM_JOBS:-$(nproc)}"
 STAGES="${BIPM_TEST_STAGES:-deps,release,asan,fuzz}"
 STAGES=",${STAGES// /,},"
 FUZZ_SECONDS="${BIPM_FUZZ_SECONDS:-10}"
-# Left out of the asan stage's ctest (the release stage runs them): the Slurm
-# cluster test (daemons and shell around bipm processes the other tests
-# already run under ASan) and the Python IST chain check (no C++ of ours).
-ASAN_EXCLUDE="^(slurm_cluster|infer_ist_chain)$"
+# The asan stage's ctest: every command end to end with planted faults
+# (reliability) and the unit tests of every layer. Left out, for the CI
+# budget (the release stage runs them): synth, calib, pairs and shard_merge
+# (3-6x slower under ASan+UBSan with the fuzzers' coverage instrumentation:
+# 179, 205, 157 and 91 s measured; their code runs under ASan through
+# reliability's commands), slurm_cluster (daemons around bipm processes) and
+# infer_ist_chain (Python only). BIPM_ASAN_TESTS=all runs the whole suite.
+ASAN_TESTS=(core geometry camera robotcar bev bev_ipm bev_stitch dataset pairs_units cli
+  infer_torch_fixtures infer reliability)
 
 # Tests that run TBB code (core/parallel) with several threads: the sampler
 # and IPM (bev, bev_ipm), rendering (synth), the photometric calibration
@@ -123,7 +129,9 @@ stage_asan() {
   cmake -S . -B "$ASAN_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_SANITIZE=ON -DBIPM_FUZZ=ON
   timed "asan:build" cmake --build "$ASAN_DIR" -j "$JOBS"
-  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR" -E "$ASAN_EXCLUDE"
+  local select=(-R "^($(IFS='|'; echo "${ASAN_TESTS[*]}"))$")
+  [[ ${BIPM_ASAN_TESTS:-} == all ]] && select=()
+  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR" "${select[@]}"
 }
 
 stage_tsan() {

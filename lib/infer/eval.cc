@@ -723,6 +723,10 @@ EvalSummary RunEval(const EvalOptions& options) {
   };
 
   std::vector<std::shared_ptr<Item>> done;
+  // Items are owned here and passed through the pipeline as raw pointers: a
+  // pipeline cancelled by an exception (a failed write, say) does not destroy
+  // the tokens in flight, so shared_ptr tokens would leak their items.
+  std::vector<std::shared_ptr<Item>> owned;
   double network_seconds = 0;
   int skipped = 0;
   size_t next = block_begin;
@@ -730,143 +734,131 @@ EvalSummary RunEval(const EvalOptions& options) {
   const Clock::time_point start = Clock::now();
   tbb::parallel_pipeline(
       static_cast<size_t>(options.pipeline_tokens),
-      tbb::make_filter<void, std::shared_ptr<Item>>(
-          tbb::filter_mode::serial_in_order,
-          [&](tbb::flow_control& fc) -> std::shared_ptr<Item> {
-            if (next >= block_end) {
-              fc.stop();
-              return nullptr;
-            }
-            auto item = std::make_shared<Item>();
-            item->index = static_cast<int>(next);
-            item->id = ids[next++];
-            try {
-              const std::string& id = item->id;
-              item->front =
-                  ReadImage(sub("A", id), cv::IMREAD_COLOR, spec.front_height, spec.front_width);
-              item->ipm = ReadImage(sub("ipm", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
-              item->label = ReadImage(sub("B", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
-              item->mask = ReadImage(sub("mask", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
+      tbb::make_filter<
+          void, Item*>(tbb::filter_mode::serial_in_order, [&](tbb::flow_control& fc) -> Item* {
+        if (next >= block_end) {
+          fc.stop();
+          return nullptr;
+        }
+        owned.push_back(std::make_shared<Item>());
+        Item* item = owned.back().get();
+        item->index = static_cast<int>(next);
+        item->id = ids[next++];
+        try {
+          const std::string& id = item->id;
+          item->front =
+              ReadImage(sub("A", id), cv::IMREAD_COLOR, spec.front_height, spec.front_width);
+          item->ipm = ReadImage(sub("ipm", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+          item->label = ReadImage(sub("B", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+          item->mask =
+              ReadImage(sub("mask", id), cv::IMREAD_GRAYSCALE, spec.bev_rows, spec.bev_cols) >= 128;
+          if (has_gt) {
+            item->gt = ReadImage(sub("gt", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+          }
+          if (has_gtmark) {
+            item->gtmark = ReadImage(sub("gtmark", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
                                      spec.bev_cols) >= 128;
-              if (has_gt) {
-                item->gt = ReadImage(sub("gt", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
-              }
-              if (has_gtmark) {
-                item->gtmark = ReadImage(sub("gtmark", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
-                                         spec.bev_cols) >= 128;
-              }
-            } catch (const Error& e) {
-              item->skip = true;
-              item->error = e.what();
+          }
+        } catch (const Error& e) {
+          item->skip = true;
+          item->error = e.what();
+        }
+        return item;
+      }) & tbb::make_filter<Item*, Item*>(tbb::filter_mode::serial_in_order, [&](Item* item) {
+        if (item->skip) return item;
+        const Clock::time_point t0 = Clock::now();
+        item->generated = generator.Run(item->front);
+        network_seconds += Seconds(t0, Clock::now());
+        return item;
+      }) & tbb::make_filter<Item*, Item*>(tbb::filter_mode::parallel, [&](Item* item) {
+        if (item->skip) return item;
+        const cv::Mat* images[kNumKinds] = {&item->ipm, &item->generated, &item->label};
+        auto& v = item->values;
+        for (int k = 0; k < 2; ++k) {  // ipm and generated against the label
+          const std::string key = Concat(kKinds[k], "_vs_label.");
+          v[key + "l1"] = MeanL1(*images[k], item->label, item->mask);
+          v[key + "psnr"] = Psnr(*images[k], item->label, item->mask);
+          v[key + "ssim"] = Ssim(*images[k], item->label, item->mask);
+        }
+        if (has_gt) {
+          for (int k = 0; k < kNumKinds; ++k) {
+            const std::string key = Concat(kKinds[k], "_vs_gt.");
+            v[key + "l1"] = MeanL1(*images[k], item->gt, item->mask);
+            v[key + "psnr"] = Psnr(*images[k], item->gt, item->mask);
+            v[key + "ssim"] = Ssim(*images[k], item->gt, item->mask);
+          }
+        }
+        // Common region for sharpness, homogeneity and markings: the
+        // label's coverage where the IPM sees the road, shrunk by the
+        // Sobel/box support so the border is not an edge.
+        cv::Mat ipm_valid;
+        cv::cvtColor(item->ipm, ipm_valid, cv::COLOR_BGR2GRAY);
+        cv::Mat region = item->mask & (ipm_valid > 0);
+        cv::erode(region, region, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1,
+                  cv::BORDER_CONSTANT, 0);
+        item->marks.assign(kNumKinds, std::vector<Counts>(nb));
+        for (int k = 0; k < kNumKinds; ++k) {
+          item->band_values[Concat(kKinds[k], ".sharpness")] =
+              SharpnessByBand(*images[k], region, bands);
+          const cv::Mat paint =
+              DetectPaint(*images[k], options.paint_threshold, options.paint_contrast);
+          v[Concat(kKinds[k], ".illumination_cv")] = IlluminationCv(*images[k], region, paint);
+          if (has_gtmark) {
+            for (int b = 0; b < nb; ++b) {
+              const cv::Range rows(bands[b].row_begin, bands[b].row_end);
+              const cv::Mat r = region.rowRange(rows), p = paint.rowRange(rows),
+                            g = item->gtmark.rowRange(rows);
+              Counts& c = item->marks[k][b];
+              c.tp = cv::countNonZero(r & p & g);
+              c.fp = cv::countNonZero(r & p & (g == 0));
+              c.fn = cv::countNonZero(r & (p == 0) & g);
             }
-            return item;
-          }) &
-          tbb::make_filter<std::shared_ptr<Item>, std::shared_ptr<Item>>(
-              tbb::filter_mode::serial_in_order,
-              [&](std::shared_ptr<Item> item) {
-                if (item->skip) return item;
-                const Clock::time_point t0 = Clock::now();
-                item->generated = generator.Run(item->front);
-                network_seconds += Seconds(t0, Clock::now());
-                return item;
-              }) &
-          tbb::make_filter<std::shared_ptr<Item>, std::shared_ptr<Item>>(
-              tbb::filter_mode::parallel,
-              [&](std::shared_ptr<Item> item) {
-                if (item->skip) return item;
-                const cv::Mat* images[kNumKinds] = {&item->ipm, &item->generated, &item->label};
-                auto& v = item->values;
-                for (int k = 0; k < 2; ++k) {  // ipm and generated against the label
-                  const std::string key = Concat(kKinds[k], "_vs_label.");
-                  v[key + "l1"] = MeanL1(*images[k], item->label, item->mask);
-                  v[key + "psnr"] = Psnr(*images[k], item->label, item->mask);
-                  v[key + "ssim"] = Ssim(*images[k], item->label, item->mask);
-                }
-                if (has_gt) {
-                  for (int k = 0; k < kNumKinds; ++k) {
-                    const std::string key = Concat(kKinds[k], "_vs_gt.");
-                    v[key + "l1"] = MeanL1(*images[k], item->gt, item->mask);
-                    v[key + "psnr"] = Psnr(*images[k], item->gt, item->mask);
-                    v[key + "ssim"] = Ssim(*images[k], item->gt, item->mask);
-                  }
-                }
-                // Common region for sharpness, homogeneity and markings: the
-                // label's coverage where the IPM sees the road, shrunk by the
-                // Sobel/box support so the border is not an edge.
-                cv::Mat ipm_valid;
-                cv::cvtColor(item->ipm, ipm_valid, cv::COLOR_BGR2GRAY);
-                cv::Mat region = item->mask & (ipm_valid > 0);
-                cv::erode(region, region, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1,
-                          cv::BORDER_CONSTANT, 0);
-                item->marks.assign(kNumKinds, std::vector<Counts>(nb));
-                for (int k = 0; k < kNumKinds; ++k) {
-                  item->band_values[Concat(kKinds[k], ".sharpness")] =
-                      SharpnessByBand(*images[k], region, bands);
-                  const cv::Mat paint =
-                      DetectPaint(*images[k], options.paint_threshold, options.paint_contrast);
-                  v[Concat(kKinds[k], ".illumination_cv")] =
-                      IlluminationCv(*images[k], region, paint);
-                  if (has_gtmark) {
-                    for (int b = 0; b < nb; ++b) {
-                      const cv::Range rows(bands[b].row_begin, bands[b].row_end);
-                      const cv::Mat r = region.rowRange(rows), p = paint.rowRange(rows),
-                                    g = item->gtmark.rowRange(rows);
-                      Counts& c = item->marks[k][b];
-                      c.tp = cv::countNonZero(r & p & g);
-                      c.fp = cv::countNonZero(r & p & (g == 0));
-                      c.fn = cv::countNonZero(r & (p == 0) & g);
-                    }
-                  }
-                }
-                // Paired image: front (scaled to the BEV height) | IPM | generated | label [| GT].
-                cv::Mat front_scaled;
-                const int fw =
-                    std::max(1, static_cast<int>(std::lround(
-                                    item->front.cols * double(spec.bev_rows) / item->front.rows)));
-                cv::resize(item->front, front_scaled, cv::Size(fw, spec.bev_rows), 0, 0,
-                           cv::INTER_AREA);
-                std::vector<cv::Mat> parts = {front_scaled, item->ipm, item->generated,
-                                              item->label};
-                if (has_gt) parts.push_back(item->gt);
-                std::vector<cv::Mat> spaced;
-                const cv::Mat gap(spec.bev_rows, 2, CV_8UC3, cv::Scalar(255, 255, 255));
-                for (size_t i = 0; i < parts.size(); ++i) {
-                  if (i) spaced.push_back(gap);
-                  spaced.push_back(parts[i]);
-                }
-                cv::Mat paired;
-                cv::hconcat(spaced, paired);
-                cv::imencode(".png", paired, item->paired_png);
-                return item;
-              }) &
-          tbb::make_filter<std::shared_ptr<Item>, void>(
-              tbb::filter_mode::serial_in_order, [&](std::shared_ptr<Item> item) {
-                progress.Advance();
-                if (item->skip) {
-                  LogWarning("eval: skipping pair ", item->id, ": ", item->error);
-                  ++skipped;
-                  return;
-                }
-                std::vector<uint8_t> generated_png;
-                cv::imencode(".png", item->generated, generated_png);
-                WriteFileAtomic(options.out / "generated" / (item->id + ".png"),
-                                generated_png.data(), generated_png.size());
-                WriteFileAtomic(options.out / "pairs" / (item->id + ".png"),
-                                item->paired_png.data(), item->paired_png.size());
-                // Keep only what the report needs.
-                item->front.release();
-                item->ipm.release();
-                item->label.release();
-                item->mask.release();
-                item->gt.release();
-                item->gtmark.release();
-                item->generated.release();
-                if (static_cast<int>(done.size()) >= options.report_images ||
-                    options.shard.enabled()) {
-                  item->paired_png.clear();
-                }
-                done.push_back(item);
-              }));
+          }
+        }
+        // Paired image: front (scaled to the BEV height) | IPM | generated | label [| GT].
+        cv::Mat front_scaled;
+        const int fw =
+            std::max(1, static_cast<int>(std::lround(item->front.cols * double(spec.bev_rows) /
+                                                     item->front.rows)));
+        cv::resize(item->front, front_scaled, cv::Size(fw, spec.bev_rows), 0, 0, cv::INTER_AREA);
+        std::vector<cv::Mat> parts = {front_scaled, item->ipm, item->generated, item->label};
+        if (has_gt) parts.push_back(item->gt);
+        std::vector<cv::Mat> spaced;
+        const cv::Mat gap(spec.bev_rows, 2, CV_8UC3, cv::Scalar(255, 255, 255));
+        for (size_t i = 0; i < parts.size(); ++i) {
+          if (i) spaced.push_back(gap);
+          spaced.push_back(parts[i]);
+        }
+        cv::Mat paired;
+        cv::hconcat(spaced, paired);
+        cv::imencode(".png", paired, item->paired_png);
+        return item;
+      }) & tbb::make_filter<Item*, void>(tbb::filter_mode::serial_in_order, [&](Item* item) {
+        progress.Advance();
+        if (item->skip) {
+          LogWarning("eval: skipping pair ", item->id, ": ", item->error);
+          ++skipped;
+          return;
+        }
+        std::vector<uint8_t> generated_png;
+        cv::imencode(".png", item->generated, generated_png);
+        WriteFileAtomic(options.out / "generated" / (item->id + ".png"), generated_png.data(),
+                        generated_png.size());
+        WriteFileAtomic(options.out / "pairs" / (item->id + ".png"), item->paired_png.data(),
+                        item->paired_png.size());
+        // Keep only what the report needs.
+        item->front.release();
+        item->ipm.release();
+        item->label.release();
+        item->mask.release();
+        item->gt.release();
+        item->gtmark.release();
+        item->generated.release();
+        if (static_cast<int>(done.size()) >= options.report_images || options.shard.enabled()) {
+          item->paired_png.clear();
+        }
+        done.push_back(owned[static_cast<size_t>(item->index) - block_begin]);
+      }));
   progress.Finish();
   const double wall = Seconds(start, Clock::now());
   if (options.shard.enabled()) {
