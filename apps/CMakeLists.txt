@@ -2,6 +2,7 @@ file(GLOB BIPM_COMMAND_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bip
 add_executable(bipm ${BIPM_COMMAND_SOURCES})
 target_include_directories(bipm PRIVATE ${PROJECT_SOURCE_DIR}/lib ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_options(bipm PRIVATE ${BIPM_WARNINGS})
+bipm_use_pch(bipm)
 # Every library the subcommands call; each command file stays thin.
 target_link_libraries(bipm PRIVATE CLI11::CLI11 bipm::core)
 foreach(layer geometry camera robotcar bev synth calib dataset infer)

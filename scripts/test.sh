@@ -2,30 +2,31 @@
 # The README's test command (CI runs it through .ci/run). Stages, in order:
 #
 #   deps     Debian packages (scripts/install_deps.sh)
-#   release  RelWithDebInfo build (gcc) of everything; the whole ctest suite
+#   release  gcc build of everything (-O2 with line tables); the whole ctest suite
 #   asan     clang AddressSanitizer + UndefinedBehaviorSanitizer build
 #            (-DBIPM_SANITIZE=ON, halt on the first report, UBSan without
-#            recovery) of everything; ctest of ASAN_TESTS below (all with
-#            BIPM_ASAN_TESTS=all). The same build has -DBIPM_FUZZ=ON, so it
-#            also holds the fuzz targets.
+#            recovery, LeakSanitizer on) of everything; the whole suite but
+#            slurm_cluster and infer_ist_chain (see ASAN_SKIP)
 #   tsan     clang ThreadSanitizer build (-DBIPM_TSAN=ON) of bipm and the tests
 #            that run TBB code with several threads; those tests
-#   fuzz     every libFuzzer target for BIPM_FUZZ_SECONDS (default 10) seconds,
-#            two at a time, on the asan build (scripts/fuzz.sh)
+#   fuzz     the libFuzzer targets, built apart in $BUILD_DIR-fuzz (their
+#            coverage instrumentation would slow the asan stage's tests 3-6x),
+#            each run for BIPM_FUZZ_SECONDS (default 10) seconds, two at a time
+#            (scripts/fuzz.sh)
 #
-# The default (CI) is deps,release,asan,fuzz: a third full build (tsan) does
-# not fit the CI budget of well under 30 minutes on 2 cores (measured: about
-# 4 min more). Run it with BIPM_TEST_STAGES=tsan; it is also of limited use
-# with Debian's libtbb, which is not built for TSan (its internals are
-# suppressed, see scripts/sanitizers/tsan.supp).
+# The three test builds are unity builds (16 files per compiler run) that
+# reuse precompiled headers (cmake/BipmHelpers.cmake): 2:21 instead of 6:53
+# for the release build on 2 cores. The fuzz build is neither, so that a file
+# relying on an include it only gets from the PCH or a unity neighbour fails
+# there.
 #
 # A stage that fails does not stop the later ones; the script exits non-zero
 # if any failed and ends with a table of the stages' times.
 #
 # Environment (for local use; CI sets none of them, so runs everything):
 #   BIPM_TEST_STAGES   stages to run, e.g. "release" or "asan,tsan" (default: all)
-#   BUILD_DIR          release build folder (default build); the sanitizer
-#                      builds are $BUILD_DIR-asan and $BUILD_DIR-tsan
+#   BUILD_DIR          release build folder (default build); the others are
+#                      $BUILD_DIR-asan, $BUILD_DIR-tsan and $BUILD_DIR-fuzz
 #   BIPM_JOBS          build and ctest parallelism (default nproc)
 # Extra arguments are passed to the release stage's ctest.
 set -euo pipefail
@@ -34,19 +35,14 @@ ROOT=$(pwd)
 BUILD_DIR="${BUILD_DIR:-build}"
 ASAN_DIR="${BUILD_DIR}-asan"
 TSAN_DIR="${BUILD_DIR}-tsan"
+FUZZ_DIR="${BUILD_DIR}-fuzz"
 JOBS="${BIPM_JOBS:-$(nproc)}"
-STAGES="${BIPM_TEST_STAGES:-deps,release,asan,fuzz}"
+STAGES="${BIPM_TEST_STAGES:-deps,release,asan,tsan,fuzz}"
 STAGES=",${STAGES// /,},"
 FUZZ_SECONDS="${BIPM_FUZZ_SECONDS:-10}"
-# The asan stage's ctest: every command end to end with planted faults
-# (reliability) and the unit tests of every layer. Left out, for the CI
-# budget (the release stage runs them): synth, calib, pairs and shard_merge
-# (3-6x slower under ASan+UBSan with the fuzzers' coverage instrumentation:
-# 179, 205, 157 and 91 s measured; their code runs under ASan through
-# reliability's commands), slurm_cluster (daemons around bipm processes) and
-# infer_ist_chain (Python only). BIPM_ASAN_TESTS=all runs the whole suite.
-ASAN_TESTS=(core geometry camera robotcar bev bev_ipm bev_stitch dataset pairs_units cli
-  infer_torch_fixtures infer reliability)
+# Left out of the asan stage: slurm_cluster (daemons around bipm processes;
+# the release stage runs it) and infer_ist_chain (Python only).
+ASAN_SKIP="^(slurm_cluster|infer_ist_chain)$"
 
 # Tests that run TBB code (core/parallel) with several threads: the sampler
 # and IPM (bev, bev_ipm), rendering (synth), the photometric calibration
@@ -61,6 +57,8 @@ TSAN_TESTS=(bev bev_ipm synth calib robotcar dataset pairs pairs_units reliabili
 # Sanitizer reports go to files, so that a report in a `bipm` child process is
 # caught even where the test expects that process to fail.
 SAN_FLAGS="-O1 -gline-tables-only -DNDEBUG"
+# Unity builds for the test trees (see the top of this file).
+UNITY=(-DCMAKE_UNITY_BUILD=ON -DCMAKE_UNITY_BUILD_BATCH_SIZE=16)
 export ASAN_SYMBOLIZER_PATH="${ASAN_SYMBOLIZER_PATH:-$(command -v llvm-symbolizer || true)}"
 
 # timed LABEL COMMAND...: runs COMMAND and records its time for the table.
@@ -91,7 +89,9 @@ stage_deps() {
 }
 
 stage_release() {
-  cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo
+  # Line tables (-g1) are enough for backtraces and cost a third less than -g.
+  cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "${UNITY[@]}" \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG"
   timed "release:build" cmake --build "$BUILD_DIR" -j "$JOBS"
   timed "release:ctest" ctest --test-dir "$BUILD_DIR" --output-on-failure -j "$JOBS" "$@"
 }
@@ -127,16 +127,14 @@ run_sanitized_ctest() {
 
 stage_asan() {
   cmake -S . -B "$ASAN_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_SANITIZE=ON -DBIPM_FUZZ=ON
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_SANITIZE=ON "${UNITY[@]}"
   timed "asan:build" cmake --build "$ASAN_DIR" -j "$JOBS"
-  local select=(-R "^($(IFS='|'; echo "${ASAN_TESTS[*]}"))$")
-  [[ ${BIPM_ASAN_TESTS:-} == all ]] && select=()
-  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR" "${select[@]}"
+  timed "asan:ctest" run_sanitized_ctest "$ASAN_DIR" -E "$ASAN_SKIP"
 }
 
 stage_tsan() {
   cmake -S . -B "$TSAN_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_TSAN=ON
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_TSAN=ON "${UNITY[@]}"
   timed "tsan:build" cmake --build "$TSAN_DIR" -j "$JOBS" --target bipm \
     $(printf 'test_%s ' "${TSAN_TESTS[@]}")
   local regex
@@ -146,15 +144,12 @@ stage_tsan() {
 }
 
 stage_fuzz() {
-  # The asan stage built the targets; build them here when it did not run.
-  if ! grep -qs '^BIPM_FUZZ:BOOL=ON' "$ASAN_DIR/CMakeCache.txt"; then
-    cmake -S . -B "$ASAN_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ \
-      -DCMAKE_BUILD_TYPE=RelWithDebInfo -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" \
-      -DBIPM_SANITIZE=ON -DBIPM_FUZZ=ON
-  fi
+  cmake -S . -B "$FUZZ_DIR" -G Ninja -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="$SAN_FLAGS" -DBIPM_FUZZ=ON -DBIPM_BUILD_TESTS=OFF -DBIPM_PCH=OFF
+  timed "fuzz:build" cmake --build "$FUZZ_DIR" -j "$JOBS" --target bipm_fuzz_all
   local exe=""
   [[ -x $BUILD_DIR/apps/bipm ]] && exe=$ROOT/$BUILD_DIR/apps/bipm
-  BIPM_FUZZ_BUILD="$ROOT/$ASAN_DIR" BIPM_FUZZ_PARALLEL=2 BIPM_JOBS="$JOBS" BIPM_EXE="$exe" \
+  BIPM_FUZZ_BUILD="$ROOT/$FUZZ_DIR" BIPM_FUZZ_PARALLEL=2 BIPM_JOBS="$JOBS" BIPM_EXE="$exe" \
     timed "fuzz:run" bash scripts/fuzz.sh "$FUZZ_SECONDS"
 }
 

@@ -23,8 +23,7 @@
 namespace bipm {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-constexpr double kDeg = kPi / 180.0;
+constexpr double kDeg = M_PI / 180.0;
 // A pair's later frame is looked for at most this far ahead.
 constexpr int64_t kMaxPairGapMicros = 10'000'000;
 

@@ -18,7 +18,6 @@ namespace bipm {
 namespace {
 
 using Interpolator = ceres::BiCubicInterpolator<ceres::Grid2D<float, 1>>;
-constexpr double kPi = 3.14159265358979323846;
 
 // Fixed geometry of one pair at one pyramid level (all doubles; the plane
 // and the yaw offset are the only unknowns).
@@ -457,7 +456,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
   std::vector<std::array<double, 2>> exposure(pairs.size(), {0.0, 0.0});
   std::unique_ptr<LevelProblem> finest;
   // Search region around the initial values.
-  const double max_angle_change = options.max_angle_change_deg * kPi / 180.0;
+  const double max_angle_change = options.max_angle_change_deg * M_PI / 180.0;
   const double lower[4] = {std::max(0.1, initial.plane.height - options.max_height_change),
                            initial.plane.pitch - max_angle_change,
                            initial.plane.roll - max_angle_change,
@@ -607,8 +606,8 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     LogInfo("calibrate: level ", l, " (", level.width, "x", level.height, "): ", lp->num_residuals,
             " pixels in ", lp->num_pairs, " pairs, cost ", ceres_summary.initial_cost, " -> ",
             ceres_summary.final_cost, ", height ", estimate.plane.height, " m, pitch ",
-            estimate.plane.pitch * 180 / kPi, " deg, roll ", estimate.plane.roll * 180 / kPi,
-            " deg, yaw offset ", estimate.yaw_offset * 180 / kPi, " deg");
+            estimate.plane.pitch * 180 / M_PI, " deg, roll ", estimate.plane.roll * 180 / M_PI,
+            " deg, yaw offset ", estimate.yaw_offset * 180 / M_PI, " deg");
     if (is_finest) {
       result.final_cost = ceres_summary.final_cost;
       result.final_rms = RawRms(lp->problem.get());
@@ -669,13 +668,13 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     covariance.GetCovarianceBlock(yaw_block, yaw_block, &yaw_cov);
     result.stddev[3] = std::sqrt(std::max(0.0, yaw_cov * variance));
   }
-  const double max_angle = options.max_angle_stddev_deg * kPi / 180.0;
+  const double max_angle = options.max_angle_stddev_deg * M_PI / 180.0;
   if (!(result.stddev[0] <= options.max_height_stddev) || !(result.stddev[1] <= max_angle) ||
       !(result.stddev[2] <= max_angle) || !(result.stddev[3] <= max_angle)) {
     result.failure = Concat(
         "the data cannot determine the plane well enough (std dev height ", result.stddev[0],
-        " m, pitch ", result.stddev[1] * 180 / kPi, " deg, roll ", result.stddev[2] * 180 / kPi,
-        " deg, yaw ", result.stddev[3] * 180 / kPi, " deg; limits ", options.max_height_stddev,
+        " m, pitch ", result.stddev[1] * 180 / M_PI, " deg, roll ", result.stddev[2] * 180 / M_PI,
+        " deg, yaw ", result.stddev[3] * 180 / M_PI, " deg; limits ", options.max_height_stddev,
         " m, ", options.max_angle_stddev_deg, " deg)");
     return Finished(std::move(result), start);
   }

@@ -25,6 +25,10 @@ void CreateDirectories(const fs::path& dir);
 std::vector<std::string> SplitString(const std::string& line, char delimiter);
 // Strips leading and trailing whitespace (including a Windows '\r').
 std::string Trim(const std::string& text);
+// Joins parts with a separator between them.
+std::string JoinStrings(const std::vector<std::string>& parts, const std::string& separator);
+// Quotes a CSV field (RFC 4180) when it holds a comma, quote or newline.
+std::string CsvField(const std::string& text);
 // Strict number parsing: the whole field must be a finite number.
 bool ParseDouble(const std::string& field, double* value);
 bool ParseInt64(const std::string& field, int64_t* value);

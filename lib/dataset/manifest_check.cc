@@ -22,19 +22,6 @@ std::string Percent(double fraction) {
   return out.str();
 }
 
-std::string Join(const std::vector<std::string>& parts, const std::string& separator) {
-  std::string out;
-  for (size_t i = 0; i < parts.size(); ++i) out += (i ? separator : "") + parts[i];
-  return out;
-}
-
-std::string CsvField(const std::string& text) {
-  if (text.find_first_of(",\"\n") == std::string::npos) return text;
-  std::string quoted = "\"";
-  for (char c : text) quoted += c == '"' ? std::string("\"\"") : std::string(1, c);
-  return quoted + "\"";
-}
-
 // (begin, end] spans of unknown motion, one per VO chain break.
 std::vector<std::pair<int64_t, int64_t>> BreakSpans(const VoData& vo) {
   std::vector<std::pair<int64_t, int64_t>> spans;
@@ -133,7 +120,7 @@ std::string TraversalCheck::VerdictLine() const {
         << (has_ins ? Percent(ins_coverage) : std::string("absent")) << ", ~" << moving_labels
         << " labels (" << label_frames << " frames in the work list)";
   } else {
-    out << Join(reasons, "; ");
+    out << JoinStrings(reasons, "; ");
   }
   return out.str();
 }
@@ -298,7 +285,7 @@ std::string FormatManifestCheck(const ManifestCheckReport& report, int max_probl
   for (const auto& check : report.traversals) {
     out << check.VerdictLine() << "\n";
     if (check.verdict == TraversalVerdict::kMissing) continue;
-    out << "  sensors: " << (check.sensors.empty() ? "none" : Join(check.sensors, ", ")) << "\n";
+    out << "  sensors: " << (check.sensors.empty() ? "none" : JoinStrings(check.sensors, ", ")) << "\n";
     if (check.has_vo) {
       out << "  vo: " << check.vo_rows << " poses, " << check.vo_chain_breaks << " chain breaks";
       if (check.frames > 0)
@@ -341,7 +328,7 @@ std::string FormatManifestCheckCsv(const ManifestCheckReport& report) {
         << check.images_missing << "," << check.images_unlisted << "," << check.images_bad << ","
         << (check.has_vo ? 1 : 0) << "," << std::fixed << std::setprecision(4) << check.vo_coverage
         << "," << (check.has_ins ? 1 : 0) << "," << check.ins_coverage << "," << check.label_frames
-        << "," << check.moving_labels << "," << CsvField(Join(check.reasons, "; ")) << "\n";
+        << "," << check.moving_labels << "," << CsvField(JoinStrings(check.reasons, "; ")) << "\n";
     out.unsetf(std::ios::fixed);
   }
   return out.str();

@@ -29,25 +29,6 @@ bool IsPlainName(const std::string& name) {
   return std::all_of(name.begin(), name.end(), IsNameChar);
 }
 
-std::string JoinStrings(const std::vector<std::string>& parts, const std::string& separator) {
-  std::string out;
-  for (size_t i = 0; i < parts.size(); ++i) {
-    if (i > 0) out += separator;
-    out += parts[i];
-  }
-  return out;
-}
-
-std::string CsvField(const std::string& text) {
-  if (text.find_first_of(",\"\n") == std::string::npos) return text;
-  std::string quoted = "\"";
-  for (char c : text) {
-    if (c == '"') quoted += '"';
-    quoted += c;
-  }
-  return quoted + "\"";
-}
-
 void ValidatePatterns(const std::vector<std::string>& patterns, const char* what) {
   for (const auto& pattern : patterns) {
     BIPM_CHECK(!pattern.empty(), "manifest select: empty ", what, " tag");

@@ -5,6 +5,7 @@
 #include <cstdio>
 
 #include "core/error.h"
+#include "core/files.h"
 
 namespace bipm {
 namespace {
@@ -16,17 +17,6 @@ std::string Number(double value, int digits) {
 }
 
 std::string Quote(const std::string& text) { return "\"" + JsonEscape(text) + "\""; }
-
-// CSV field: quoted when it holds a separator or a quote.
-std::string CsvField(const std::string& text) {
-  if (text.find_first_of(",\"\n") == std::string::npos) return text;
-  std::string out = "\"";
-  for (char c : text) {
-    if (c == '"') out += '"';
-    out += c;
-  }
-  return out + "\"";
-}
 
 }  // namespace
 

@@ -22,7 +22,7 @@
 namespace bipm {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+using testing::kDeg;
 
 // The initial calibration: the true plane perturbed as issue 6 asks.
 Calibration InitialCalibration(const fs::path& traversal, const SynthOptions& synth) {

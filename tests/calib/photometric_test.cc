@@ -9,11 +9,12 @@
 
 #include "camera/camera_model.h"
 #include "core/error.h"
+#include "testing/test_util.h"
 
 namespace bipm {
 namespace {
 
-constexpr double kDeg = 3.14159265358979323846 / 180.0;
+using testing::kDeg;
 
 double Hash01(int64_t x, int64_t y, uint64_t seed) {
   uint64_t h = seed ^ (static_cast<uint64_t>(x) * 0x9E3779B97F4A7C15ULL) ^

@@ -15,12 +15,9 @@
 namespace bipm {
 namespace {
 
-namespace fs = std::filesystem;
+using testing::WriteText;
 
-void WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
+namespace fs = std::filesystem;
 
 template <typename Fn>
 ::testing::AssertionResult ThrowsInputError(Fn fn, const std::vector<std::string>& needles) {

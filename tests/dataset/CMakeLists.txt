@@ -7,7 +7,9 @@ bipm_add_test(NAME dataset SOURCES ${BIPM_DATASET_TEST_SOURCES} DEPS bipm::datas
 add_dependencies(test_dataset bipm)
 # `bipm pairs` (pairs helper): unit tests, and end to end on synthetic traversals.
 bipm_add_test(NAME pairs_units SOURCES pairs_units_test.cc DEPS bipm::dataset bipm_testing)
-bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::synth bipm_testing)
+bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::synth bipm_testing
+  # The pipeline and frame cache with 1 and 2 workers, robust policy.
+  TSAN_FILTER "PairsSynthTest.ThreadsOneAndTwoGiveIdenticalBytes")
 add_dependencies(test_pairs bipm)
 # --shard K/N + `bipm merge` (issue 9), without Slurm.
 bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::dataset bipm::synth bipm_testing)

@@ -14,6 +14,8 @@
 namespace bipm {
 namespace {
 
+using testing::WriteText;
+
 using testing::TempDir;
 
 constexpr int64_t kStart = 1418381415000000;
@@ -21,12 +23,6 @@ constexpr int64_t kPeriod = 62500;  // 16 Hz
 constexpr int kFrames = 40;
 constexpr int kStillFrames = 10;  // the vehicle waits at first, then drives
 constexpr double kStep = 0.2;     // metres per frame once moving
-
-void WriteText(const fs::path& path, const std::string& text) {
-  fs::create_directories(path.parent_path());
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
 
 int64_t FrameTime(int k) { return kStart + k * kPeriod; }
 // Forward position of frame k along the (straight) drive.

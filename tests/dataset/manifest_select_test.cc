@@ -13,12 +13,9 @@
 namespace bipm {
 namespace {
 
-using testing::TempDir;
+using testing::WriteText;
 
-void WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-}
+using testing::TempDir;
 
 // An independent reading of the SDK tags files: every "- name" line is one
 // tag. No YAML library involved, so it cross-checks the yaml-cpp reader.

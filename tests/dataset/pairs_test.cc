@@ -12,6 +12,7 @@
 #include <chrono>
 #include <cmath>
 #include <map>
+#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <thread>
@@ -56,29 +57,42 @@ SynthOptions CleanOptions(int frames) {
 
 class PairsSynthTest : public ::testing::Test {
  protected:
-  static void SetUpTestSuite() {
-    dir_ = new testing::TempDir("bipm_pairs");
-    RunSynth(CleanOptions(36), Clean());
-    SynthOptions dynamic = CleanOptions(kDynamicFrames);
-    dynamic.objects.count = 8;
-    // Into the inner lane first, so the grid reaches the oncoming lane.
-    dynamic.drive.lane_change_start_fraction = 0.0;
-    dynamic.drive.lane_change_seconds = 1.5;
-    RunSynth(dynamic, Dynamic());
-    SynthOptions exposure = CleanOptions(36);
-    exposure.lighting.exposure_jitter = 0.25;
-    exposure.lighting.sudden_change_gain = 0.5;
-    exposure.lighting.sudden_change_fraction = 0.3;
-    exposure.lighting.adaptation_frames = 40;
-    RunSynth(exposure, Exposure());
-  }
+  // The traversals are rendered on first use, so that a filtered run (the
+  // tsan stage runs one test of this suite) renders only what it reads.
+  static void SetUpTestSuite() { dir_ = new testing::TempDir("bipm_pairs"); }
   static void TearDownTestSuite() {
     delete dir_;
     dir_ = nullptr;
   }
-  static fs::path Clean() { return dir_->path() / "clean"; }
-  static fs::path Dynamic() { return dir_->path() / "dynamic"; }
-  static fs::path Exposure() { return dir_->path() / "exposure"; }
+  static fs::path Clean() {
+    return Rendered("clean", [] { return CleanOptions(36); });
+  }
+  static fs::path Dynamic() {
+    return Rendered("dynamic", [] {
+      SynthOptions dynamic = CleanOptions(kDynamicFrames);
+      dynamic.objects.count = 8;
+      // Into the inner lane first, so the grid reaches the oncoming lane.
+      dynamic.drive.lane_change_start_fraction = 0.0;
+      dynamic.drive.lane_change_seconds = 1.5;
+      return dynamic;
+    });
+  }
+  static fs::path Exposure() {
+    return Rendered("exposure", [] {
+      SynthOptions exposure = CleanOptions(36);
+      exposure.lighting.exposure_jitter = 0.25;
+      exposure.lighting.sudden_change_gain = 0.5;
+      exposure.lighting.sudden_change_fraction = 0.3;
+      exposure.lighting.adaptation_frames = 40;
+      return exposure;
+    });
+  }
+  template <typename MakeOptions>
+  static fs::path Rendered(const std::string& name, MakeOptions make_options) {
+    const fs::path path = dir_->path() / name;
+    if (rendered_.insert(name).second) RunSynth(make_options(), path);
+    return path;
+  }
   static fs::path Out(const std::string& name) { return dir_->path() / name; }
 
   static PairsOptions Options(const fs::path& traversal, const fs::path& out) {
@@ -93,8 +107,10 @@ class PairsSynthTest : public ::testing::Test {
     return options;
   }
   static testing::TempDir* dir_;
+  static std::set<std::string> rendered_;
 };
 testing::TempDir* PairsSynthTest::dir_ = nullptr;
+std::set<std::string> PairsSynthTest::rendered_;
 
 std::vector<PairRecord> ReadManifest(const fs::path& dataset) {
   std::vector<PairRecord> records;

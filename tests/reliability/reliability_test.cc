@@ -35,6 +35,8 @@
 namespace bipm {
 namespace {
 
+using testing::WriteText;
+
 using testing::BipmExecutable;
 using testing::RunCommand;
 using testing::TempDir;
@@ -94,12 +96,6 @@ class Faults : public ::testing::Test {
   fs::path traversal_;
   std::vector<fs::path> frames_;  // sorted by timestamp
 };
-
-void WriteText(const fs::path& path, const std::string& text) {
-  std::ofstream out(path, std::ios::binary | std::ios::trunc);
-  out << text;
-  ASSERT_TRUE(out.good()) << path;
-}
 
 std::vector<std::string> Lines(const fs::path& path) {
   std::vector<std::string> lines;

@@ -14,26 +14,11 @@
 namespace bipm {
 namespace {
 
+using testing::DumpProblems;
+using testing::HasProblem;
+
 namespace fs = std::filesystem;
 using testing::WriteText;
-
-std::string Dump(const std::vector<Problem>& problems) {
-  std::string out;
-  for (const auto& p : problems) out += p.ToString() + "\n";
-  return out;
-}
-
-// The problem about `file` (and `line` when > 0) whose message has `needle`.
-bool Names(const std::vector<Problem>& problems, const fs::path& file, int64_t line,
-           const std::string& needle) {
-  for (const auto& p : problems) {
-    if (p.file == file.string() && (line == 0 || p.line == line) &&
-        p.message.find(needle) != std::string::npos) {
-      return true;
-    }
-  }
-  return false;
-}
 
 void WriteModels(const fs::path& dir, int width, int height) {
   fs::create_directories(dir);
@@ -58,7 +43,7 @@ TEST(Traversal, OpensATinyTraversal) {
   testing::TinyTraversalSpec spec;
   testing::WriteTinyTraversal(dir.path(), spec);
   const Traversal traversal = OpenTraversal(dir.path());
-  EXPECT_TRUE(traversal.problems.empty()) << Dump(traversal.problems);
+  EXPECT_TRUE(traversal.problems.empty()) << DumpProblems(traversal.problems);
   ASSERT_EQ(traversal.cameras.size(), 1u);
   const CameraStream& camera = traversal.RequireCamera("stereo/centre");
   EXPECT_EQ(camera.timestamps, testing::TinyFrameTimes(spec));
@@ -91,10 +76,10 @@ TEST(Traversal, CameraWithoutTimestampsIsListedFromItsDirectory) {
   ASSERT_EQ(traversal.cameras.size(), 1u);
   EXPECT_EQ(traversal.cameras[0].timestamps, testing::TinyFrameTimes(spec));
   EXPECT_TRUE(
-      Names(traversal.problems, dir.path() / "stereo.timestamps", 0, "listed from the directory"))
-      << Dump(traversal.problems);
-  EXPECT_TRUE(Names(traversal.problems, dir.path() / "mono_rear", 0, "no <timestamp>.png"))
-      << Dump(traversal.problems);
+      HasProblem(traversal.problems, dir.path() / "stereo.timestamps", 0, "listed from the directory"))
+      << DumpProblems(traversal.problems);
+  EXPECT_TRUE(HasProblem(traversal.problems, dir.path() / "mono_rear", 0, "no <timestamp>.png"))
+      << DumpProblems(traversal.problems);
 }
 
 TEST(Inspect, CleanTraversalSummary) {
@@ -109,7 +94,7 @@ TEST(Inspect, CleanTraversalSummary) {
   options.check_images = true;
   const TraversalReport report = InspectTraversal(options);
   EXPECT_TRUE(report.ok());
-  EXPECT_TRUE(report.problems.empty()) << Dump(report.problems);
+  EXPECT_TRUE(report.problems.empty()) << DumpProblems(report.problems);
   ASSERT_EQ(report.cameras.size(), 1u);
   const CameraReport& camera = report.cameras[0];
   EXPECT_EQ(camera.frames, 16u);
@@ -192,22 +177,22 @@ TEST(Inspect, NamesEveryPlantedFault) {
   const TraversalReport report = InspectTraversal(options);
   const auto& p = report.problems;
   EXPECT_TRUE(report.ok());  // every fault is per-frame, per-row or per-file
-  EXPECT_TRUE(Names(p, root / "stereo.timestamps", 5, "two integers")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "stereo.timestamps", 8, "duplicate")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "stereo.timestamps", 0, "gap of 0.312 s")) << Dump(p);
-  EXPECT_TRUE(Names(p, image(2), 0, "missing")) << Dump(p);
-  EXPECT_TRUE(Names(p, image(4), 0, "truncated")) << Dump(p);
-  EXPECT_TRUE(Names(p, image(6), 0, "not a PNG")) << Dump(p);
-  EXPECT_TRUE(Names(p, image(7), 0, "32x40")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "vo" / "vo.csv", 6, "chain break")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "vo" / "vo.csv", 9, "'x'")) << Dump(p);
-  EXPECT_TRUE(Names(p, dir.path() / "extrinsics" / "ins.txt", 0, "missing")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "gps" / "ins.csv", 0, "not loaded")) << Dump(p);
-  EXPECT_TRUE(Names(p, root / "gps" / "gps.csv", 0, "no valid GPS rows")) << Dump(p);
-  EXPECT_TRUE(Names(p, dir.path() / "models" / "stereo_narrow_left_distortion_lut.bin", 0,
+  EXPECT_TRUE(HasProblem(p, root / "stereo.timestamps", 5, "two integers")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "stereo.timestamps", 8, "duplicate")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "stereo.timestamps", 0, "gap of 0.312 s")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, image(2), 0, "missing")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, image(4), 0, "truncated")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, image(6), 0, "not a PNG")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, image(7), 0, "32x40")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "vo" / "vo.csv", 6, "chain break")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "vo" / "vo.csv", 9, "'x'")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "ins.txt", 0, "missing")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "gps" / "ins.csv", 0, "not loaded")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, root / "gps" / "gps.csv", 0, "no valid GPS rows")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, dir.path() / "models" / "stereo_narrow_left_distortion_lut.bin", 0,
                     "64x48 images need"))
-      << Dump(p);
-  EXPECT_TRUE(Names(p, dir.path() / "extrinsics" / "stereo.txt", 0, "missing")) << Dump(p);
+      << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "stereo.txt", 0, "missing")) << DumpProblems(p);
   ASSERT_EQ(report.cameras.size(), 1u);
   const CameraReport& camera = report.cameras[0];
   EXPECT_EQ(camera.frames, 20u);
@@ -219,7 +204,7 @@ TEST(Inspect, NamesEveryPlantedFault) {
   EXPECT_FALSE(camera.model_ok);
   // The break planted at line 6, and the one the skipped NaN row leaves at line 10.
   EXPECT_EQ(report.vo.chain_breaks, 2u);
-  EXPECT_TRUE(Names(p, root / "vo" / "vo.csv", 10, "chain break")) << Dump(p);
+  EXPECT_TRUE(HasProblem(p, root / "vo" / "vo.csv", 10, "chain break")) << DumpProblems(p);
   EXPECT_FALSE(report.ins.loaded);
   EXPECT_TRUE(report.gps.present);
   EXPECT_FALSE(report.gps.loaded);
@@ -234,8 +219,8 @@ TEST(Inspect, NamesEveryPlantedFault) {
   // The INS row fault is named once the extrinsics exist.
   WriteText(dir.path() / "extrinsics" / "ins.txt", "-1.7132 0.1181 1.1948 -0.0125 0.0400 0.0050\n");
   const TraversalReport second = InspectTraversal(options);
-  EXPECT_TRUE(Names(second.problems, root / "gps" / "ins.csv", 3, "expected 15"))
-      << Dump(second.problems);
+  EXPECT_TRUE(HasProblem(second.problems, root / "gps" / "ins.csv", 3, "expected 15"))
+      << DumpProblems(second.problems);
   EXPECT_TRUE(second.ins.loaded);
 }
 

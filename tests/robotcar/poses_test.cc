@@ -14,24 +14,12 @@
 namespace bipm {
 namespace {
 
+using testing::DumpProblems;
+using testing::HasProblem;
+
 namespace fs = std::filesystem;
 using testing::ThrowsInputError;
 using testing::WriteText;
-
-bool HasProblem(const std::vector<Problem>& problems, const std::string& file, int64_t line,
-                const std::string& needle) {
-  for (const auto& p : problems) {
-    if (p.file == file && p.line == line && p.message.find(needle) != std::string::npos)
-      return true;
-  }
-  return false;
-}
-
-std::string Dump(const std::vector<Problem>& problems) {
-  std::string out;
-  for (const auto& p : problems) out += p.ToString() + "\n";
-  return out;
-}
 
 // Row text with comma-separated field `index` replaced.
 std::string ReplaceField(const std::string& row, size_t index, const std::string& value) {
@@ -65,7 +53,7 @@ TEST(Vo, ChainsLikeTheSdk) {
   }
   WriteText(file, text.str());
   const VoData vo = ReadVo(file);
-  EXPECT_TRUE(vo.problems.empty()) << Dump(vo.problems);
+  EXPECT_TRUE(vo.problems.empty()) << DumpProblems(vo.problems);
   ASSERT_EQ(vo.rows.size(), 3u);
   EXPECT_EQ(vo.rows[1].line, 3);
   ASSERT_EQ(vo.trajectory.timestamps(), t);
@@ -101,15 +89,15 @@ TEST(Vo, BadRowsAndBreaksAreProblemsWithLines) {
                       "6000,5000,1,0,0,0,0,0\n");  // 12 ok
   const VoData vo = ReadVo(file);
   const std::string f = file.string();
-  EXPECT_TRUE(HasProblem(vo.problems, f, 3, "expected 8")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 4, "'z'")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 5, "'roll'")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 7, "repeats")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 8, "not monotonic")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 9, "not newer")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 10, "not integers")) << Dump(vo.problems);
-  EXPECT_TRUE(HasProblem(vo.problems, f, 11, "chain break")) << Dump(vo.problems);
-  EXPECT_EQ(vo.problems.size(), 8u) << Dump(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 3, "expected 8")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 4, "'z'")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 5, "'roll'")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 7, "repeats")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 8, "not monotonic")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 9, "not newer")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 10, "not integers")) << DumpProblems(vo.problems);
+  EXPECT_TRUE(HasProblem(vo.problems, f, 11, "chain break")) << DumpProblems(vo.problems);
+  EXPECT_EQ(vo.problems.size(), 8u) << DumpProblems(vo.problems);
   ASSERT_EQ(vo.rows.size(), 4u);
   ASSERT_EQ(vo.break_rows, std::vector<size_t>{2});
   EXPECT_EQ(vo.rows[2].line, 11);
@@ -200,7 +188,7 @@ TEST(Ins, PosesAreSdkPosesWithExtrinsicsApplied) {
   WriteText(file, text);
   const Pose vehicle_from_ins = PoseFromXyzRpy(-1.7132, 0.1181, 1.1948, -0.0125, 0.0400, 0.0050);
   const InsData ins = ReadIns(file, vehicle_from_ins);
-  EXPECT_TRUE(ins.problems.empty()) << Dump(ins.problems);
+  EXPECT_TRUE(ins.problems.empty()) << DumpProblems(ins.problems);
   ASSERT_EQ(ins.rows.size(), 3u);
   EXPECT_EQ(ins.zone.zone, 30);
   EXPECT_EQ(ins.rows[2].line, 4);
@@ -251,14 +239,14 @@ TEST(Ins, BadRowsAreProblemsWithLines) {
   WriteText(file, text);
   const InsData ins = ReadIns(file, Pose::Identity());
   const std::string f = file.string();
-  EXPECT_TRUE(HasProblem(ins.problems, f, 3, "expected 15")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 4, "'yaw'")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 5, "utm_zone")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 6, "repeats")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 7, "not monotonic")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 8, "out of range")) << Dump(ins.problems);
-  EXPECT_TRUE(HasProblem(ins.problems, f, 9, "disagree")) << Dump(ins.problems);
-  EXPECT_EQ(ins.problems.size(), 7u) << Dump(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 3, "expected 15")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 4, "'yaw'")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 5, "utm_zone")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 6, "repeats")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 7, "not monotonic")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 8, "out of range")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, f, 9, "disagree")) << DumpProblems(ins.problems);
+  EXPECT_EQ(ins.problems.size(), 7u) << DumpProblems(ins.problems);
   ASSERT_EQ(ins.rows.size(), 3u);
   EXPECT_EQ(ins.rows_not_good, 1u);
   EXPECT_EQ(ins.rows.back().status, "INS_ALIGNING");
@@ -277,8 +265,8 @@ TEST(Ins, ZoneCrossingIsReprojectedIntoTheFirstZone) {
   WriteText(file, text);
   const InsData ins = ReadIns(file, Pose::Identity());
   ASSERT_EQ(ins.rows.size(), 4u);
-  EXPECT_TRUE(HasProblem(ins.problems, file.string(), 4, "re-projected")) << Dump(ins.problems);
-  EXPECT_EQ(ins.problems.size(), 1u) << Dump(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, file.string(), 4, "re-projected")) << DumpProblems(ins.problems);
+  EXPECT_EQ(ins.problems.size(), 1u) << DumpProblems(ins.problems);
   // Positions stay continuous: each step is the true ground distance.
   const LocalFrame frame(51.5, longitudes[0], 50);
   for (size_t i = 1; i < 4; ++i) {
@@ -330,12 +318,12 @@ TEST(Gps, ReadsFixesIntoALocalFrame) {
   EXPECT_NEAR(gps.ned[2].y(), 19.18, 0.05);
   EXPECT_NEAR(gps.ned[2].z(), -5.0, 1e-3);
   const std::string f = file.string();
-  EXPECT_TRUE(HasProblem(gps.problems, f, 5, "negative sigma")) << Dump(gps.problems);
-  EXPECT_TRUE(HasProblem(gps.problems, f, 6, "num_satellites")) << Dump(gps.problems);
-  EXPECT_TRUE(HasProblem(gps.problems, f, 7, "expected 12")) << Dump(gps.problems);
-  EXPECT_TRUE(HasProblem(gps.problems, f, 8, "'altitude'")) << Dump(gps.problems);
-  EXPECT_TRUE(HasProblem(gps.problems, f, 9, "not monotonic")) << Dump(gps.problems);
-  EXPECT_EQ(gps.problems.size(), 5u) << Dump(gps.problems);
+  EXPECT_TRUE(HasProblem(gps.problems, f, 5, "negative sigma")) << DumpProblems(gps.problems);
+  EXPECT_TRUE(HasProblem(gps.problems, f, 6, "num_satellites")) << DumpProblems(gps.problems);
+  EXPECT_TRUE(HasProblem(gps.problems, f, 7, "expected 12")) << DumpProblems(gps.problems);
+  EXPECT_TRUE(HasProblem(gps.problems, f, 8, "'altitude'")) << DumpProblems(gps.problems);
+  EXPECT_TRUE(HasProblem(gps.problems, f, 9, "not monotonic")) << DumpProblems(gps.problems);
+  EXPECT_EQ(gps.problems.size(), 5u) << DumpProblems(gps.problems);
 }
 
 TEST(Gps, StructuralFaultsThrow) {

@@ -15,24 +15,12 @@
 namespace bipm {
 namespace {
 
+using testing::DumpProblems;
+using testing::HasProblem;
+
 namespace fs = std::filesystem;
 using testing::ThrowsInputError;
 using testing::WriteText;
-
-bool HasProblem(const std::vector<Problem>& problems, const std::string& file, int64_t line,
-                const std::string& needle) {
-  for (const auto& p : problems) {
-    if (p.file == file && p.line == line && p.message.find(needle) != std::string::npos)
-      return true;
-  }
-  return false;
-}
-
-std::string Dump(const std::vector<Problem>& problems) {
-  std::string out;
-  for (const auto& p : problems) out += p.ToString() + "\n";
-  return out;
-}
 
 // ---------------------------------------------------------------- timestamps
 
@@ -46,7 +34,7 @@ TEST(Timestamps, ReadsEntriesAndChunks) {
   EXPECT_EQ(entries[0].timestamp, 1418381798076682);
   EXPECT_EQ(entries[1].timestamp, 1418381798139173);
   EXPECT_EQ(entries[2].chunk, 2);
-  EXPECT_TRUE(problems.empty()) << Dump(problems);
+  EXPECT_TRUE(problems.empty()) << DumpProblems(problems);
 }
 
 TEST(Timestamps, BadLinesAreProblemsWithFileAndLine) {
@@ -70,14 +58,14 @@ TEST(Timestamps, BadLinesAreProblemsWithFileAndLine) {
   EXPECT_EQ(entries[1].timestamp, 2000);
   EXPECT_EQ(entries[2].timestamp, 5000);
   const std::string f = file.string();
-  EXPECT_TRUE(HasProblem(problems, f, 2, "two integers")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 3, "two integers")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 5, "duplicate")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 6, "not monotonic")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 7, "two integers")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 8, "implausible")) << Dump(problems);
-  EXPECT_TRUE(HasProblem(problems, f, 9, "two integers")) << Dump(problems);
-  EXPECT_EQ(problems.size(), 7u) << Dump(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 2, "two integers")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 3, "two integers")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 5, "duplicate")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 6, "not monotonic")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 7, "two integers")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 8, "implausible")) << DumpProblems(problems);
+  EXPECT_TRUE(HasProblem(problems, f, 9, "two integers")) << DumpProblems(problems);
+  EXPECT_EQ(problems.size(), 7u) << DumpProblems(problems);
 }
 
 TEST(Timestamps, MissingEmptyAndBinaryFilesThrow) {
@@ -94,7 +82,7 @@ TEST(Timestamps, MissingEmptyAndBinaryFilesThrow) {
   WriteText(binary, std::string(100000, '\x01') + "\n\x02\x03\n");
   std::vector<Problem> problems;
   EXPECT_TRUE(ThrowsInputError([&] { ReadTimestampsFile(binary, &problems); }, {"no valid"}));
-  EXPECT_TRUE(HasProblem(problems, binary.string(), 1, "too long")) << Dump(problems);
+  EXPECT_TRUE(HasProblem(problems, binary.string(), 1, "too long")) << DumpProblems(problems);
   EXPECT_TRUE(ThrowsInputError([&] { ReadTimestampsFile(dir.path(), nullptr); }, {"directory"}));
 }
 

@@ -18,11 +18,21 @@ const char kGpsHeader[] =
     "timestamp,num_satellites,latitude,longitude,altitude,latitude_sigma,longitude_sigma,"
     "altitude_sigma,northing,easting,down,utm_zone\n";
 
-void WriteText(const std::filesystem::path& path, const std::string& text) {
-  std::filesystem::create_directories(path.parent_path());
-  std::ofstream out(path, std::ios::binary);
-  out << text;
-  BIPM_CHECK(out.good(), "cannot write ", path.string());
+bool HasProblem(const std::vector<Problem>& problems, const std::filesystem::path& file,
+                int64_t line, const std::string& needle) {
+  for (const auto& p : problems) {
+    if (p.file == file.string() && (line == 0 || p.line == line) &&
+        p.message.find(needle) != std::string::npos) {
+      return true;
+    }
+  }
+  return false;
+}
+
+std::string DumpProblems(const std::vector<Problem>& problems) {
+  std::string out;
+  for (const auto& p : problems) out += p.ToString() + "\n";
+  return out;
 }
 
 std::string ReadText(const std::filesystem::path& path) {

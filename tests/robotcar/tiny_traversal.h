@@ -12,6 +12,8 @@
 
 #include "core/error.h"
 #include "geometry/pose.h"
+#include "robotcar/problems.h"
+#include "testing/test_util.h"
 
 namespace bipm::testing {
 
@@ -31,8 +33,13 @@ void WriteTinyTraversal(const std::filesystem::path& root, const TinyTraversalSp
 // A mosaic whose every pixel holds the channel of `pattern` ("GBRG", ...) at
 // its position, taken from the colour (b, g, r).
 cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr);
-void WriteText(const std::filesystem::path& path, const std::string& text);
 std::string ReadText(const std::filesystem::path& path);
+
+// Whether a problem about `file` (at `line`, any line when 0) has `needle` in
+// its message; DumpProblems lists them all for a failure message.
+bool HasProblem(const std::vector<Problem>& problems, const std::filesystem::path& file,
+                int64_t line, const std::string& needle);
+std::string DumpProblems(const std::vector<Problem>& problems);
 
 // The INS header and a row with consistent northing/easting for lat/lon.
 extern const char kInsHeader[];

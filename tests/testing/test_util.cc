@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
+#include <fstream>
 #include <vector>
 
 #include "core/error.h"
@@ -19,6 +20,13 @@ TempDir::TempDir(const std::string& prefix) {
           Concat(prefix, "_", ::getpid(), "_", counter.fetch_add(1));
   std::filesystem::remove_all(path_);
   std::filesystem::create_directories(path_);
+}
+
+void WriteText(const std::filesystem::path& path, const std::string& text) {
+  if (!path.parent_path().empty()) std::filesystem::create_directories(path.parent_path());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  out << text;
+  BIPM_CHECK(out.good(), "cannot write ", path.string());
 }
 
 TempDir::~TempDir() {

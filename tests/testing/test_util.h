@@ -1,11 +1,15 @@
 // Shared test helpers: temporary directories and the optional ../shared data.
 #pragma once
 
+#include <cmath>
 #include <filesystem>
 #include <optional>
 #include <string>
 
 namespace bipm::testing {
+
+// Radians per degree.
+inline constexpr double kDeg = M_PI / 180.0;
 
 // A fresh directory under the system temp dir, removed when the object dies.
 class TempDir {
@@ -26,6 +30,9 @@ std::optional<std::filesystem::path> SdkReferenceDir();
 // Path to the built bipm executable (from the BIPM_EXE environment variable
 // that CTest sets).
 std::string BipmExecutable();
+
+// Writes `text` to `path`, creating its folder; throws when it cannot.
+void WriteText(const std::filesystem::path& path, const std::string& text);
 
 // Runs a shell command, returns its exit status; stdout+stderr into *output.
 int RunCommand(const std::string& command, std::string* output);
