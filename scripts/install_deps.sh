@@ -5,7 +5,7 @@ SUDO=""
 if [ "$(id -u)" -ne 0 ]; then SUDO="sudo"; fi
 PACKAGES=(
   build-essential cmake ninja-build pkg-config git
-  libopencv-dev libeigen3-dev libceres-dev libgeographiclib-dev libtbb-dev
+  libopencv-dev zlib1g-dev libeigen3-dev libceres-dev libgeographiclib-dev libtbb-dev
   libgtest-dev libgmock-dev libcli11-dev libyaml-cpp-dev
   python3 python3-numpy python3-yaml python3-torch python3-onnx python3-pil
   # the single-node Slurm cluster of the slurm test

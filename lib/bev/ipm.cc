@@ -40,15 +40,6 @@ std::string HomographyRow(const Eigen::Matrix3d& h) {
   return out.str();
 }
 
-void WritePng(const fs::path& path, const cv::Mat& image) {
-  std::vector<uint8_t> bytes;
-  // Fast compression: IPM images are many and large; size matters less.
-  if (!cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1})) {
-    throw Error(Concat("cannot encode ", path.string()));
-  }
-  WriteFileAtomic(path, bytes.data(), bytes.size());
-}
-
 constexpr const char* kFramesWrittenPlaceholder = "{{bipm:ipm:frames_written}}";
 
 std::string Hex(uint64_t value) {
@@ -356,7 +347,7 @@ IpmSummary RunIpm(const IpmOptions& options) {
   if (!options.shard.enabled() || options.shard.index == 0) {
     cv::Mat density16;
     map.density.convertTo(density16, CV_16U, 256.0);
-    WritePng(options.out / "density.png", density16);
+    WritePngAtomic(options.out / "density.png", density16);
   }
   std::vector<uint8_t> written(frames.size(), 0);
   std::vector<std::string> errors(frames.size());
@@ -369,8 +360,8 @@ IpmSummary RunIpm(const IpmOptions& options) {
                                          calib.image_width, calib.image_height);
       cv::Mat bev;
       SampleBev(RawPyramid(raw, levels), map, &bev);
-      WritePng(options.out / "ipm" / Concat(ts, ".png"), bev);
-      WritePng(options.out / "mask" / Concat(ts, ".png"), map.valid);
+      WritePngAtomic(options.out / "ipm" / Concat(ts, ".png"), bev);
+      WritePngAtomic(options.out / "mask" / Concat(ts, ".png"), map.valid);
       written[i] = 1;
     } catch (const Error& e) {
       errors[i] = Concat("frame ", ts, ": ", e.what());

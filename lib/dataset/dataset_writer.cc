@@ -5,6 +5,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "robotcar/image.h"
 #include "core/log.h"
 
 namespace bipm {
@@ -84,20 +85,10 @@ std::vector<std::string> DatasetWriter::StoredIds() const {
   return ids;
 }
 
-std::vector<uint8_t> EncodePng(const cv::Mat& image) {
-  std::vector<uint8_t> bytes;
-  // Level 1: deflate was a third of a `bipm pairs` run at level 3, for files
-  // only about 10 % smaller.
-  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1}),
-             "PNG encoding failed");
-  return bytes;
-}
-
 void DatasetWriter::WritePng(const std::string& relative_path, const cv::Mat& image) const {
   const fs::path path = root_ / relative_path;
   CreateDirectories(path.parent_path());
-  const std::vector<uint8_t> bytes = EncodePng(image);
-  WriteFileAtomic(path, bytes.data(), bytes.size());
+  WritePngAtomic(path, image);
 }
 
 void DatasetWriter::WriteText(const std::string& relative_path, const std::string& text) const {

@@ -61,7 +61,4 @@ class DatasetWriter {
   std::unique_ptr<DatasetLock> shard_lock_;
 };
 
-// PNG bytes of an image with the dataset's fixed settings.
-std::vector<uint8_t> EncodePng(const cv::Mat& image);
-
 }  // namespace bipm

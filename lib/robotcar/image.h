@@ -4,6 +4,7 @@
 #include <filesystem>
 #include <opencv2/core.hpp>
 #include <string>
+#include <vector>
 
 namespace bipm {
 
@@ -42,6 +43,12 @@ PngHeader ReadPngHeader(const std::filesystem::path& png);
 // and when expected_width/height (0 = any) do not match.
 cv::Mat LoadBayerImage(const std::filesystem::path& png, BayerPattern pattern,
                        int expected_width = 0, int expected_height = 0);
+// PNG bytes of an 8- or 16-bit image of 1 to 4 channels in OpenCV's BGR(A)
+// order, through core/png.h's fast encoder; throws Error for other types.
+std::vector<uint8_t> EncodePng(const cv::Mat& image);
+// EncodePng, written atomically (core/files.h's WriteFileAtomic).
+void WritePngAtomic(const std::filesystem::path& path, const cv::Mat& image);
+
 // The raw mosaic without demosaicing (same checks).
 cv::Mat LoadBayerMosaic(const std::filesystem::path& png, int expected_width = 0,
                         int expected_height = 0);

@@ -12,6 +12,7 @@
 #include "core/files.h"
 #include "core/log.h"
 #include "core/progress.h"
+#include "robotcar/image.h"
 #include "synth/ground_truth.h"
 #include "synth/robotcar_writer.h"
 #include "synth/scene.h"
@@ -21,13 +22,6 @@ namespace {
 
 double Since(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-}
-
-void WritePng(const fs::path& path, const cv::Mat& image) {
-  std::vector<uint8_t> bytes;
-  BIPM_CHECK(cv::imencode(".png", image, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1}), "cannot encode ",
-             path.string());
-  WriteFileAtomic(path, bytes.data(), bytes.size());
 }
 
 std::string Fixed(double value, int digits) {
@@ -74,8 +68,8 @@ void WriteGroundTruthFiles(const SynthScene& scene, const fs::path& gt_dir) {
   OrthophotoGeoreference ortho;
   cv::Mat bgr, markings;
   RenderOrthophoto(scene, &ortho, &bgr, &markings);
-  WritePng(gt_dir / "orthophoto.png", bgr);
-  WritePng(gt_dir / "markings.png", markings);
+  WritePngAtomic(gt_dir / "orthophoto.png", bgr);
+  WritePngAtomic(gt_dir / "markings.png", markings);
   WriteFileAtomic(
       gt_dir / "orthophoto.yaml",
       Concat("# Road albedo seen from straight above, north up. Pixel (col c, row r) centre:\n"
@@ -86,7 +80,7 @@ void WriteGroundTruthFiles(const SynthScene& scene, const fs::path& gt_dir) {
              Fixed(ortho.resolution, 9), "\nx_max: ", Fixed(ortho.x_max, 9), "\ny_min: ",
              Fixed(ortho.y_min, 9), "\nwidth: ", ortho.width, "\nheight: ", ortho.height,
              "\nsupersample: ", o.gt.orthophoto_supersample, "\n", georef));
-  WritePng(gt_dir / "bonnet_mask.png", scene.BonnetMask());
+  WritePngAtomic(gt_dir / "bonnet_mask.png", scene.BonnetMask());
 }
 
 }  // namespace
@@ -117,8 +111,8 @@ SynthReport RunSynth(const SynthOptions& options, const fs::path& out_dir) {
     RenderedFrame frame;
     scene.RenderFrame(i, &frame);
     const std::string name = std::to_string(scene.timestamps()[i]) + ".png";
-    WritePng(out_dir / "stereo" / "centre" / name, frame.mosaic);
-    WritePng(out_dir / "gt" / "objects" / name, frame.object_mask);
+    WritePngAtomic(out_dir / "stereo" / "centre" / name, frame.mosaic);
+    WritePngAtomic(out_dir / "gt" / "objects" / name, frame.object_mask);
     progress.Advance();
   });
   progress.Finish();
@@ -146,8 +140,7 @@ SynthReport BenchmarkSynth(const SynthOptions& options, int frames) {
     RenderedFrame frame;
     scene.RenderFrame(static_cast<size_t>(k) * (scene.frame_count() - 1) / std::max(frames - 1, 1),
                       &frame);
-    std::vector<uint8_t> bytes;
-    cv::imencode(".png", frame.mosaic, bytes, {cv::IMWRITE_PNG_COMPRESSION, 1});
+    EncodePng(frame.mosaic);  // the encoding is part of the rendering cost
   });
   SynthReport report;
   report.frames = frames;

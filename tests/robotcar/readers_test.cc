@@ -145,6 +145,21 @@ TEST(Bayer, RedAndBlueHalvesStayOnTheirSides) {
   }
 }
 
+TEST(Png, MatEncoderRoundTripsOpenCvTypesAndRefusesOthers) {
+  testing::TempDir dir;
+  cv::Mat mosaic(6, 10, CV_8UC1), colour(6, 10, CV_8UC3), wide(6, 10, CV_16UC1);
+  cv::randu(mosaic, 0, 256);
+  cv::randu(colour, 0, 256);
+  cv::randu(wide, 0, 65536);
+  WritePngAtomic(dir.path() / "m.png", mosaic);
+  EXPECT_EQ(cv::norm(LoadBayerMosaic(dir.path() / "m.png", 10, 6), mosaic, cv::NORM_INF), 0);
+  for (const cv::Mat& image : {colour, wide}) {
+    EXPECT_EQ(cv::norm(cv::imdecode(EncodePng(image), cv::IMREAD_UNCHANGED), image, cv::NORM_INF), 0);
+  }
+  EXPECT_THROW(EncodePng(cv::Mat(4, 4, CV_32FC1, cv::Scalar(0))), Error);
+  EXPECT_THROW(EncodePng(cv::Mat()), Error);
+}
+
 TEST(Bayer, LoadsPngAndChecksSize) {
   testing::TempDir dir;
   const fs::path png = dir.path() / "1000.png";
