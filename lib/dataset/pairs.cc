@@ -4,6 +4,7 @@
 #include <tbb/task_group.h>
 
 #include <algorithm>
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <cmath>
@@ -171,6 +172,30 @@ struct Item {
   enum class Action { kKeep, kGenerate, kRegenerate } action = Action::kGenerate;
   std::string why;  // for regenerate
   std::optional<PairRecord> stored;
+};
+
+// The steps of PairsSummary::phase_seconds, in the order they are printed.
+enum Phase { kDecode, kPyramid, kIpmBaseline, kFrontImage, kLabel, kGroundTruth, kWrite, kPhases };
+constexpr const char* kPhaseNames[kPhases] = {"decode",      "pyramid", "ipm baseline",
+                                              "front image", "label",   "ground truth",
+                                              "png + write"};
+
+// Adds the time from its construction to its destruction to a phase total.
+class PhaseTimer {
+ public:
+  explicit PhaseTimer(std::atomic<int64_t>* total)
+      : total_(total), start_(std::chrono::steady_clock::now()) {}
+  ~PhaseTimer() {
+    *total_ += std::chrono::duration_cast<std::chrono::nanoseconds>(
+                   std::chrono::steady_clock::now() - start_)
+                   .count();
+  }
+  PhaseTimer(const PhaseTimer&) = delete;
+  PhaseTimer& operator=(const PhaseTimer&) = delete;
+
+ private:
+  std::atomic<int64_t>* total_;
+  std::chrono::steady_clock::time_point start_;
 };
 
 struct DecodedFrame {
@@ -349,6 +374,7 @@ class PairsRun {
   std::string dataset_yaml_template_;
   std::string work_list_digest_;
   mutable std::atomic<int64_t> frames_failed_{0};
+  mutable std::array<std::atomic<int64_t>, kPhases> phase_ns_{};
   PairsSummary summary_;
 };
 
@@ -491,7 +517,11 @@ std::shared_ptr<const DecodedFrame> PairsRun::Decode(int64_t key) const {
   const fs::path path =
       context.traversal.ImagePath(*context.stream, context.stream->timestamps[frame]);
   try {
-    decoded->bgr = LoadBayerImage(path, context.bayer, calib_.image_width, calib_.image_height);
+    {
+      PhaseTimer timer(&phase_ns_[kDecode]);
+      decoded->bgr = LoadBayerImage(path, context.bayer, calib_.image_width, calib_.image_height);
+    }
+    PhaseTimer timer(&phase_ns_[kPyramid]);
     decoded->pyramid =
         RawPyramid(decoded->bgr, options_.sampling.anti_alias ? options_.sampling.max_levels : 1);
   } catch (const std::exception& e) {
@@ -562,6 +592,7 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   // The baseline: frame i's own homography IPM.
   cv::Mat ipm, front;
   {
+    PhaseTimer timer(&phase_ns_[kIpmBaseline]);
     BevSamplingMap map;
     cv::Mat bev;
     SampleOptions sample_options;
@@ -569,11 +600,17 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     context.mapper->MapPair(item->candidates[0].vehicle_j_from_vehicle_i, &map);
     SampleBev(frames[0]->pyramid, map, &bev, sample_options);
     bev.convertTo(ipm, CV_8UC3);
+  }
+  {
+    PhaseTimer timer(&phase_ns_[kFrontImage]);
     front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
   }
   LabelBuildStats build_stats;
-  const StitchResult result =
-      BuildLabel(*context.mapper, candidates, options_.stitch, &build_stats);
+  StitchResult result;
+  {
+    PhaseTimer timer(&phase_ns_[kLabel]);
+    result = BuildLabel(*context.mapper, candidates, options_.stitch, &build_stats);
+  }
   LogDebug(item->id, ": ", candidates.size(), " views, ", build_stats.cells_mapped,
            " cells mapped, ", build_stats.samples, " samples, gain lattice step ",
            build_stats.lattice_stride);
@@ -592,6 +629,7 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   record.files.clear();
   auto write = [&](const std::string& folder, const cv::Mat& image) {
     const std::string path = s + "_" + folder + "/" + name;
+    PhaseTimer timer(&phase_ns_[kWrite]);
     writer.WritePng(path, image);
     record.files.push_back(path);
   };
@@ -602,7 +640,10 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   if (options_.write_provenance) write("provenance", result.provenance);
   if (context.ground_truth) {
     cv::Mat gt, marks;
-    context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
+    {
+      PhaseTimer timer(&phase_ns_[kGroundTruth]);
+      context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
+    }
     write("gt", gt);
     write("gtmark", marks);
   }
@@ -788,6 +829,9 @@ PairsSummary PairsRun::Run() {
   summary_.frames_decoded = stats.decodes;
   summary_.cache_peak = stats.peak_resident;
   summary_.frames_failed = frames_failed_.load();
+  for (int phase = 0; phase < kPhases; ++phase) {
+    summary_.phase_seconds[kPhaseNames[phase]] = 1e-9 * static_cast<double>(phase_ns_[phase].load());
+  }
   summary_.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary_;

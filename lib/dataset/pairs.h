@@ -117,6 +117,10 @@ struct PairsSummary {
   int64_t frames_failed = 0;                      // frames that could not be read
   int64_t cache_peak = 0;                         // most frames resident at once
   double seconds = 0.0;
+  // Seconds spent in each step of building the labels, summed over the
+  // workers ("decode", "pyramid", "ipm baseline", "front image", "label",
+  // "ground truth", "png + write"); `bipm bench` sets them against the floor.
+  std::map<std::string, double> phase_seconds;
   // Dry run: one line per item to (re)generate: "generate <id>" or
   // "regenerate <id> (<why>)".
   std::vector<std::string> plan;

@@ -2,6 +2,7 @@
 
 #include <tbb/parallel_for.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <sstream>
@@ -67,6 +68,7 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
     row.labels_per_second = summary.seconds > 0 ? summary.items / summary.seconds : 0;
     row.ratio = row.floor_seconds > 0 ? summary.seconds / row.floor_seconds : 0;
     row.frames_decoded = summary.frames_decoded;
+    row.phase_seconds = summary.phase_seconds;
     result.rows.push_back(row);
   }
   SetThreadCount(saved_threads);
@@ -85,6 +87,27 @@ std::string PairsBenchResult::ToString() const {
                   static_cast<long long>(r.labels), r.pairs_seconds, r.labels_per_second, r.ratio,
                   static_cast<long long>(r.frames_decoded));
     out << line;
+  }
+  // Where a label's time goes, in worker-milliseconds per label, against the
+  // floor's worker-milliseconds per frame (decode is part of both).
+  out << "\n| threads | step | worker-ms per label | x floor per frame |\n|---|---|---|---|\n";
+  for (const auto& r : rows) {
+    const double floor_ms = 1e3 * r.floor_seconds * r.threads / std::max<int64_t>(r.frames, 1);
+    double total_ms = 0;
+    auto print = [&](const std::string& step, double ms) {
+      char line[256];
+      std::snprintf(line, sizeof(line), "| %d | %s | %.1f | %.2f |\n", r.threads, step.c_str(), ms,
+                    floor_ms > 0 ? ms / floor_ms : 0.0);
+      out << line;
+    };
+    print("floor (read + demosaic one frame)", floor_ms);
+    for (const auto& [step, seconds] : r.phase_seconds) {
+      const double ms = 1e3 * seconds / std::max<int64_t>(r.labels, 1);
+      total_ms += ms;
+      if (seconds > 0) print(step, ms);
+    }
+    print("sum of the steps", total_ms);
+    print("whole run (wall x threads)", 1e3 * r.pairs_seconds * r.threads / std::max<int64_t>(r.labels, 1));
   }
   return out.str();
 }

@@ -3,6 +3,7 @@
 #pragma once
 
 #include <filesystem>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -32,6 +33,8 @@ struct PairsBenchRow {
   double labels_per_second = 0;
   double ratio = 0;            // pairs_seconds / floor_seconds
   int64_t frames_decoded = 0;  // by RunPairs (== frames: each decoded once)
+  // RunPairs' PairsSummary::phase_seconds (summed over the workers).
+  std::map<std::string, double> phase_seconds;
 };
 
 struct PairsBenchResult {

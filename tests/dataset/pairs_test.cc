@@ -22,6 +22,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/parallel.h"
+#include "dataset/pairs_bench.h"
 #include "dataset/pairs_manifest.h"
 #include "robotcar/traversal.h"
 #include "synth/ground_truth.h"
@@ -350,6 +351,43 @@ TEST_F(PairsSynthTest, LayoutManifestAndDatasetYaml) {
     auto [it, inserted] = split_of_tile.emplace(r.tile, r.split);
     EXPECT_EQ(it->second, r.split) << r.tile;
   }
+}
+
+TEST_F(PairsSynthTest, BenchAccountsForTheRunStepByStep) {
+  PairsBenchOptions bench;
+  bench.traversal = Clean();
+  bench.calibration = kCalib;
+  bench.work_dir = Out("bench");
+  bench.threads = {1, 2};
+  bench.pairs = Options(Clean(), Out("unused"));
+  bench.pairs.stride = 6;
+  const PairsBenchResult result = RunPairsBench(bench);
+  ASSERT_EQ(result.rows.size(), 2u);
+  for (const PairsBenchRow& row : result.rows) {
+    EXPECT_EQ(row.frames, 36);
+    EXPECT_EQ(row.labels, 6);
+    // Each frame that any label needs is decoded once, whatever the threads.
+    EXPECT_GT(row.frames_decoded, 0);
+    EXPECT_LE(row.frames_decoded, row.frames);
+    EXPECT_GT(row.floor_seconds, 0);
+    EXPECT_NEAR(row.ratio, row.pairs_seconds / row.floor_seconds, 1e-9);
+    double steps = 0;
+    for (const char* step : {"decode", "pyramid", "ipm baseline", "front image", "label",
+                             "ground truth", "png + write"}) {
+      ASSERT_EQ(row.phase_seconds.count(step), 1u) << step;
+      steps += row.phase_seconds.at(step);
+    }
+    // Pyramid may round to nothing on 320x240 frames; the synthetic
+    // traversal has ground truth, which pairs renders beside each label.
+    for (const char* step :
+         {"decode", "ipm baseline", "front image", "label", "ground truth", "png + write"}) {
+      EXPECT_GT(row.phase_seconds.at(step), 0) << step;
+    }
+    // The steps are disjoint stretches of the workers' time.
+    EXPECT_LE(steps, row.pairs_seconds * row.threads);
+  }
+  EXPECT_NE(result.ToString().find("| 2 | label |"), std::string::npos) << result.ToString();
+  EXPECT_FALSE(fs::exists(Out("bench") / "bench_threads_1"));
 }
 
 TEST_F(PairsSynthTest, ThreadsOneAndTwoGiveIdenticalBytes) {
