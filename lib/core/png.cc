@@ -12,7 +12,9 @@ namespace bipm {
 namespace {
 
 void PutUint32(std::vector<uint8_t>* out, uint32_t value) {
-  for (int shift = 24; shift >= 0; shift -= 8) out->push_back(static_cast<uint8_t>(value >> shift));
+  for (int shift = 24; shift >= 0; shift -= 8) {
+    out->push_back(static_cast<uint8_t>(value >> shift));
+  }
 }
 
 void PutChunk(std::vector<uint8_t>* out, const char type[4], const uint8_t* data, size_t size) {
@@ -29,7 +31,9 @@ void PutChunk(std::vector<uint8_t>* out, const char type[4], const uint8_t* data
 // the PNG specification's recommended heuristic).
 uint64_t Cost(const uint8_t* row, size_t size) {
   uint64_t cost = 0;
-  for (size_t i = 0; i < size; ++i) cost += static_cast<uint64_t>(std::abs(static_cast<int8_t>(row[i])));
+  for (size_t i = 0; i < size; ++i) {
+    cost += static_cast<uint64_t>(std::abs(static_cast<int8_t>(row[i])));
+  }
   return cost;
 }
 
@@ -45,8 +49,8 @@ std::vector<uint8_t> EncodePng(const PngImage& image) {
   const size_t row_bytes = pixel_bytes * static_cast<size_t>(image.width);
   const size_t stride = image.row_stride ? image.row_stride : row_bytes;
   BIPM_CHECK(stride >= row_bytes, "png: row stride ", stride, " < row size ", row_bytes);
-  BIPM_CHECK(static_cast<double>(row_bytes + 1) * image.height < 2e9,
-             "png: image of ", image.width, "x", image.height, " is too large to encode");
+  BIPM_CHECK(static_cast<double>(row_bytes + 1) * image.height < 2e9, "png: image of ", image.width,
+             "x", image.height, " is too large to encode");
   const bool swap_red_blue = image.bgr_order && image.channels >= 3;
 
   // Filtered rows, each led by its filter type, as deflate's input.
@@ -68,7 +72,9 @@ std::vector<uint8_t> EncodePng(const PngImage& image) {
       uint8_t first;
       std::memcpy(&first, &probe, 1);
       if (first == 1) {
-        for (size_t i = 0; i < row_bytes; i += 2) std::swap(current[i], current[i + 1]);
+        for (size_t i = 0; i < row_bytes; i += 2) {
+          std::swap(current[i], current[i + 1]);
+        }
       }
     }
     for (size_t i = 0; i < row_bytes; ++i) {

@@ -17,10 +17,10 @@ struct PngImage {
   const uint8_t* pixels = nullptr;  // first row
   int width = 0;
   int height = 0;
-  int channels = 0;         // 1 grey, 2 grey+alpha, 3 colour, 4 colour+alpha
-  int bit_depth = 8;        // 8, or 16 (samples in host order)
-  size_t row_stride = 0;    // bytes from one row to the next (0: packed)
-  bool bgr_order = false;   // colour samples as B, G, R (OpenCV's order)
+  int channels = 0;        // 1 grey, 2 grey+alpha, 3 colour, 4 colour+alpha
+  int bit_depth = 8;       // 8, or 16 (samples in host order)
+  size_t row_stride = 0;   // bytes from one row to the next (0: packed)
+  bool bgr_order = false;  // colour samples as B, G, R (OpenCV's order)
 };
 
 // Encodes `image`; throws Error on a shape PNG cannot hold.

@@ -5,8 +5,8 @@
 
 #include "core/error.h"
 #include "core/files.h"
-#include "robotcar/image.h"
 #include "core/log.h"
+#include "robotcar/image.h"
 
 namespace bipm {
 namespace {

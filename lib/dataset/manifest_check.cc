@@ -285,7 +285,8 @@ std::string FormatManifestCheck(const ManifestCheckReport& report, int max_probl
   for (const auto& check : report.traversals) {
     out << check.VerdictLine() << "\n";
     if (check.verdict == TraversalVerdict::kMissing) continue;
-    out << "  sensors: " << (check.sensors.empty() ? "none" : JoinStrings(check.sensors, ", ")) << "\n";
+    out << "  sensors: " << (check.sensors.empty() ? "none" : JoinStrings(check.sensors, ", "))
+        << "\n";
     if (check.has_vo) {
       out << "  vo: " << check.vo_rows << " poses, " << check.vo_chain_breaks << " chain breaks";
       if (check.frames > 0)

@@ -174,11 +174,10 @@ struct Item {
   std::optional<PairRecord> stored;
 };
 
-// The steps of PairsSummary::phase_seconds, in the order they are printed.
+// The steps of PairsSummary::phase_seconds.
 enum Phase { kDecode, kPyramid, kIpmBaseline, kFrontImage, kLabel, kGroundTruth, kWrite, kPhases };
-constexpr const char* kPhaseNames[kPhases] = {"decode",      "pyramid", "ipm baseline",
-                                              "front image", "label",   "ground truth",
-                                              "png + write"};
+constexpr const char* kPhaseNames[kPhases] = {
+    "decode", "pyramid", "ipm baseline", "front image", "label", "ground truth", "png + write"};
 
 // Adds the time from its construction to its destruction to a phase total.
 class PhaseTimer {
@@ -830,7 +829,8 @@ PairsSummary PairsRun::Run() {
   summary_.cache_peak = stats.peak_resident;
   summary_.frames_failed = frames_failed_.load();
   for (int phase = 0; phase < kPhases; ++phase) {
-    summary_.phase_seconds[kPhaseNames[phase]] = 1e-9 * static_cast<double>(phase_ns_[phase].load());
+    summary_.phase_seconds[kPhaseNames[phase]] =
+        1e-9 * static_cast<double>(phase_ns_[phase].load());
   }
   summary_.seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -107,7 +107,8 @@ std::string PairsBenchResult::ToString() const {
       if (seconds > 0) print(step, ms);
     }
     print("sum of the steps", total_ms);
-    print("whole run (wall x threads)", 1e3 * r.pairs_seconds * r.threads / std::max<int64_t>(r.labels, 1));
+    print("whole run (wall x threads)",
+          1e3 * r.pairs_seconds * r.threads / std::max<int64_t>(r.labels, 1));
   }
   return out.str();
 }

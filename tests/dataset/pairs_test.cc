@@ -12,9 +12,9 @@
 #include <chrono>
 #include <cmath>
 #include <map>
-#include <set>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <set>
 #include <thread>
 
 #include "bev/calibration.h"

@@ -11,11 +11,11 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "dataset/dataset_writer.h"
-#include "robotcar/image.h"
 #include "dataset/frame_cache.h"
 #include "dataset/pairs.h"
 #include "dataset/pairs_manifest.h"
 #include "dataset/splits.h"
+#include "robotcar/image.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -75,8 +75,8 @@ TEST(Traversal, CameraWithoutTimestampsIsListedFromItsDirectory) {
   const Traversal traversal = OpenTraversal(dir.path());
   ASSERT_EQ(traversal.cameras.size(), 1u);
   EXPECT_EQ(traversal.cameras[0].timestamps, testing::TinyFrameTimes(spec));
-  EXPECT_TRUE(
-      HasProblem(traversal.problems, dir.path() / "stereo.timestamps", 0, "listed from the directory"))
+  EXPECT_TRUE(HasProblem(traversal.problems, dir.path() / "stereo.timestamps", 0,
+                         "listed from the directory"))
       << DumpProblems(traversal.problems);
   EXPECT_TRUE(HasProblem(traversal.problems, dir.path() / "mono_rear", 0, "no <timestamp>.png"))
       << DumpProblems(traversal.problems);
@@ -186,13 +186,15 @@ TEST(Inspect, NamesEveryPlantedFault) {
   EXPECT_TRUE(HasProblem(p, image(7), 0, "32x40")) << DumpProblems(p);
   EXPECT_TRUE(HasProblem(p, root / "vo" / "vo.csv", 6, "chain break")) << DumpProblems(p);
   EXPECT_TRUE(HasProblem(p, root / "vo" / "vo.csv", 9, "'x'")) << DumpProblems(p);
-  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "ins.txt", 0, "missing")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "ins.txt", 0, "missing"))
+      << DumpProblems(p);
   EXPECT_TRUE(HasProblem(p, root / "gps" / "ins.csv", 0, "not loaded")) << DumpProblems(p);
   EXPECT_TRUE(HasProblem(p, root / "gps" / "gps.csv", 0, "no valid GPS rows")) << DumpProblems(p);
   EXPECT_TRUE(HasProblem(p, dir.path() / "models" / "stereo_narrow_left_distortion_lut.bin", 0,
-                    "64x48 images need"))
+                         "64x48 images need"))
       << DumpProblems(p);
-  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "stereo.txt", 0, "missing")) << DumpProblems(p);
+  EXPECT_TRUE(HasProblem(p, dir.path() / "extrinsics" / "stereo.txt", 0, "missing"))
+      << DumpProblems(p);
   ASSERT_EQ(report.cameras.size(), 1u);
   const CameraReport& camera = report.cameras[0];
   EXPECT_EQ(camera.frames, 20u);

@@ -265,7 +265,8 @@ TEST(Ins, ZoneCrossingIsReprojectedIntoTheFirstZone) {
   WriteText(file, text);
   const InsData ins = ReadIns(file, Pose::Identity());
   ASSERT_EQ(ins.rows.size(), 4u);
-  EXPECT_TRUE(HasProblem(ins.problems, file.string(), 4, "re-projected")) << DumpProblems(ins.problems);
+  EXPECT_TRUE(HasProblem(ins.problems, file.string(), 4, "re-projected"))
+      << DumpProblems(ins.problems);
   EXPECT_EQ(ins.problems.size(), 1u) << DumpProblems(ins.problems);
   // Positions stay continuous: each step is the true ground distance.
   const LocalFrame frame(51.5, longitudes[0], 50);

@@ -154,7 +154,8 @@ TEST(Png, MatEncoderRoundTripsOpenCvTypesAndRefusesOthers) {
   WritePngAtomic(dir.path() / "m.png", mosaic);
   EXPECT_EQ(cv::norm(LoadBayerMosaic(dir.path() / "m.png", 10, 6), mosaic, cv::NORM_INF), 0);
   for (const cv::Mat& image : {colour, wide}) {
-    EXPECT_EQ(cv::norm(cv::imdecode(EncodePng(image), cv::IMREAD_UNCHANGED), image, cv::NORM_INF), 0);
+    EXPECT_EQ(cv::norm(cv::imdecode(EncodePng(image), cv::IMREAD_UNCHANGED), image, cv::NORM_INF),
+              0);
   }
   EXPECT_THROW(EncodePng(cv::Mat(4, 4, CV_32FC1, cv::Scalar(0))), Error);
   EXPECT_THROW(EncodePng(cv::Mat()), Error);
