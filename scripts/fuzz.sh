@@ -9,7 +9,7 @@
 #
 # Environment: BIPM_FUZZ_BUILD (build folder, default build-fuzz; an already
 # configured one with BIPM_FUZZ=ON is reused as it is, e.g. scripts/test.sh's
-# shared ASan+UBSan build), BIPM_FUZZ_PARALLEL (targets run at the same time,
+# build-fuzz), BIPM_FUZZ_PARALLEL (targets run at the same time,
 # default 1), BIPM_JOBS (build jobs, default 2).
 #
 # Seed corpora are made at run time (never committed) from the SDK reference
