@@ -57,6 +57,10 @@ class Reader {
                  const std::set<std::string>& known) const {
     if (!map.IsMap()) Fail(map, Concat("'", where, "' must be a map"));
     for (const auto& entry : map) {
+      // A YAML complex key ("? {a: 1}") is not a name; as<string> would throw
+      // yaml-cpp's own exception instead of an InputError naming the file.
+      if (!entry.first.IsScalar())
+        Fail(entry.first, Concat("'", where, "' has a key that is not a name"));
       const std::string key = entry.first.as<std::string>();
       if (!known.count(key)) {
         std::string list;

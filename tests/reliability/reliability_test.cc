@@ -439,6 +439,22 @@ TEST(FuzzRegressions, CalibrationStringsWithControlCharactersRoundTrip) {
   EXPECT_EQ(CalibrationToYaml(again), yaml);
 }
 
+// Found by the 10-minute fuzz run: a YAML complex key ("? ...") escaped as
+// yaml-cpp's TypedBadConversion instead of an InputError naming the file.
+TEST(FuzzRegressions, CalibrationWithAComplexKeyIsAnInputErrorNamingTheFile) {
+  const std::string yaml = CalibrationToYaml(Calibration());
+  for (const std::string& bad : {yaml + "? {multiple_of: 16}\n: 1\n", yaml + "? [a, b]\n: 2\n",
+                                 std::string("bev:\n  ? {x: 1}\n  : 0.05\n")}) {
+    try {
+      CalibrationFromYaml(bad, "complex.yaml", "/");
+      ADD_FAILURE() << "accepted:\n" << bad;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find("complex.yaml"), std::string::npos) << e.what();
+      EXPECT_NE(std::string(e.what()).find("not a name"), std::string::npos) << e.what();
+    }
+  }
+}
+
 // --- calibrate ------------------------------------------------------------------------
 
 std::string CalibrateArgs(const fs::path& traversal, const fs::path& out, int frames = 6) {
