@@ -93,6 +93,18 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
   if (r.status != "ok" && r.status != "skipped") {
     throw InputError(source, 1, Concat("bad item status '", r.status, "'"));
   }
+  // Out-of-range numbers are corruption, and a huge one would not survive
+  // the fixed-point text round trip (found by fuzzing).
+  auto check_range = [&](double value, double lo, double hi, const char* name) {
+    if (!(value >= lo && value <= hi)) {
+      throw InputError(source, 1,
+                       Concat("item record ", name, " ", value, " outside [", lo, ", ", hi, "]"));
+    }
+  };
+  check_range(r.coverage, 0.0, 1.0, "coverage");
+  check_range(r.mean_density, 0.0, 1e9, "mean_density");
+  check_range(r.latitude, -90.0, 90.0, "latitude");
+  check_range(r.longitude, -180.0, 180.0, "longitude");
   return r;
 }
 

@@ -455,6 +455,31 @@ TEST(FuzzRegressions, CalibrationWithAComplexKeyIsAnInputErrorNamingTheFile) {
   }
 }
 
+// Found by the 10-minute fuzz run: a record with latitude 5.9e62 parsed, and
+// its fixed-point text did not parse back to the same number.
+TEST(FuzzRegressions, ItemRecordWithOutOfRangeNumbersIsAnInputError) {
+  PairRecord record;
+  record.id = "t_0000";
+  record.status = "ok";
+  const std::string good = FormatRecordJson(record);
+  EXPECT_NO_THROW(ParseRecordJson(good, "good.json"));
+  for (const char* field_text : {"\"latitude\":0.0", "\"longitude\":0.0", "\"coverage\":0.0"}) {
+    const std::string field = field_text;
+    const std::string name = field.substr(1, field.find('"', 1) - 1);
+    std::string bad = good;
+    const size_t at = bad.find("\"" + name + "\":");
+    ASSERT_NE(at, std::string::npos) << name << " in " << good;
+    const size_t end = bad.find_first_of(",}", at);
+    bad.replace(at, end - at, "\"" + name + "\":5.8888888888888893e62");
+    try {
+      ParseRecordJson(bad, "bad.json");
+      ADD_FAILURE() << "accepted " << bad;
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+  }
+}
+
 // --- calibrate ------------------------------------------------------------------------
 
 std::string CalibrateArgs(const fs::path& traversal, const fs::path& out, int frames = 6) {
