@@ -144,12 +144,7 @@ std::string IpmOptions::ToYaml() const {
       << "  every: " << every << "\n"
       << "  start: " << start << "\n"
       << "  end: " << end << "\n"
-      << "  anti_alias: " << (sampling.anti_alias ? "true" : "false") << "\n"
-      << "  max_anisotropy: " << sampling.max_anisotropy << "\n"
-      << "  max_levels: " << sampling.max_levels << "\n"
-      << "  mip_bias: " << sampling.mip_bias << "\n"
-      << "  min_depth: " << sampling.min_depth << "\n"
-      << "  lens_margin: " << sampling.lens_margin << "\n";
+      << FieldsToYaml(sampling);
   return out.str();
 }
 

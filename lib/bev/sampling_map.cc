@@ -31,17 +31,7 @@ LensTable::LensTable(const CameraModel& camera, int margin)
   });
 }
 
-void BevMapOptions::Validate() const {
-  BIPM_CHECK(max_anisotropy >= 1 && max_anisotropy <= 64,
-             "BEV map: max_anisotropy must be in [1, 64], got ", max_anisotropy);
-  BIPM_CHECK(max_levels >= 1 && max_levels <= 16, "BEV map: max_levels must be in [1, 16], got ",
-             max_levels);
-  BIPM_CHECK(std::isfinite(min_depth) && min_depth > 0.0, "BEV map: min_depth must be > 0, got ",
-             min_depth);
-  BIPM_CHECK(std::isfinite(mip_bias) && mip_bias >= -4 && mip_bias <= 4,
-             "BEV map: mip_bias must be in [-4, 4], got ", mip_bias);
-  BIPM_CHECK(lens_margin >= 0 && lens_margin <= 4096, "BEV map: lens_margin must be in [0, 4096]");
-}
+void BevMapOptions::Validate() const { ValidateFields(*this, "BEV map"); }
 
 BevMapper::BevMapper(std::shared_ptr<const CameraModel> camera, const Pose& vehicle_from_camera,
                      const RoadPlane& plane, const BevGrid& grid, cv::Mat ego_mask,
@@ -188,19 +178,25 @@ void BevMapper::MapRow(const Eigen::Matrix3d& image_from_bev, bool camera_above_
   }
 }
 
-CellStatus BevMapper::FinishCell(const float* px, const float* py, const float* px_up,
-                                 const float* py_up, const float* px_down, const float* py_down,
-                                 int c, float* density, cv::Vec4f* footprint) const {
-  const int cols = grid_.cols();
+CellStatus BevMapper::RawPointStatus(float x, float y) const {
   const float max_x = static_cast<float>(camera_->width() - 1);
   const float max_y = static_cast<float>(camera_->height() - 1);
-  auto has = [](float value) { return value == value; };
-  const float x = px[c], y = py[c];
   if (!(x >= 0.f && y >= 0.f && x <= max_x && y <= max_y)) return CellStatus::kOutsideImage;
   if (!ego_mask_.empty() &&
       ego_mask_.at<uint8_t>(static_cast<int>(y + 0.5f), static_cast<int>(x + 0.5f)) != 0) {
     return CellStatus::kEgoVehicle;
   }
+  return CellStatus::kValid;
+}
+
+CellStatus BevMapper::FinishCell(const float* px, const float* py, const float* px_up,
+                                 const float* py_up, const float* px_down, const float* py_down,
+                                 int c, float* density, cv::Vec4f* footprint) const {
+  const int cols = grid_.cols();
+  auto has = [](float value) { return value == value; };
+  const float x = px[c], y = py[c];
+  const CellStatus status = RawPointStatus(x, y);
+  if (status != CellStatus::kValid) return status;
   // Jacobian by differences between neighbouring cells: central where both
   // neighbours have positions, one-sided at the edges.
   const bool left = c > 0 && has(px[c - 1]);

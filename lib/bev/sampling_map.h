@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "camera/camera_model.h"
+#include "core/option_fields.h"
 #include "geometry/pose.h"
 #include "geometry/road_plane.h"
 
@@ -85,6 +86,20 @@ struct BevMapOptions {
   // Extra undistorted pixels the lens table covers (OpenCV models). Default 0.
   int lens_margin = 0;
   void Validate() const;
+  // The one list of these fields (core/option_fields.h).
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("anti_alias", anti_alias, "Anti-aliased (mip-mapped, anisotropic) sampling")
+              .Flag("--no-anti-alias"));
+    visit(Field("max_anisotropy", max_anisotropy, "Taps along a footprint's major axis")
+              .Range(1, 64));
+    visit(Field("max_levels", max_levels, "Mip levels the sampler may use").Range(1, 16));
+    visit(Field("mip_bias", mip_bias, "Added to the mip level (log2 units)").Range(-4, 4));
+    visit(Field("min_depth", min_depth, "Cells closer than this depth (m) are invalid")
+              .OpenRange(0, 1e6));
+    visit(Field("lens_margin", lens_margin, "Extra undistorted pixels of the lens table")
+              .Range(0, 4096));
+  }
 };
 
 // Per BEV cell (row r, col c), all matrices rows x cols.
@@ -145,6 +160,13 @@ class BevMapper {
   CellStatus FinishCell(const float* px, const float* py, const float* px_up, const float* py_up,
                         const float* px_down, const float* py_down, int c, float* density,
                         cv::Vec4f* footprint) const;
+
+  // kValid when a raw position (NaN = none) lies in the image and off the
+  // ego mask, else kOutsideImage or kEgoVehicle (FinishCell's first test).
+  CellStatus RawPointStatus(float x, float y) const;
+  bool RawPointVisible(float x, float y) const {
+    return RawPointStatus(x, y) == CellStatus::kValid;
+  }
 
   const CameraModel& camera() const { return *camera_; }
   const BevGrid& grid() const { return grid_; }

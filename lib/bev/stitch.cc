@@ -12,7 +12,8 @@ FusionPolicy ParseFusionPolicy(const std::string& name) {
   if (name == "latest") return FusionPolicy::kLatest;
   if (name == "best") return FusionPolicy::kBest;
   if (name == "robust") return FusionPolicy::kRobust;
-  throw Error(Concat("unknown fusion policy '", name, "' (expected latest|best|robust)"));
+  if (name == "fused") return FusionPolicy::kFused;
+  throw Error(Concat("unknown fusion policy '", name, "' (expected latest|best|robust|fused)"));
 }
 
 std::string FusionPolicyName(FusionPolicy policy) {
@@ -23,33 +24,15 @@ std::string FusionPolicyName(FusionPolicy policy) {
       return "best";
     case FusionPolicy::kRobust:
       return "robust";
+    case FusionPolicy::kFused:
+      return "fused";
   }
   return "?";
 }
 
-void StitchOptions::Validate() const {
-  BIPM_CHECK(robust_views >= 2 && robust_views <= 16, "robust_views must be in [2, 16], got ",
-             robust_views);
-  BIPM_CHECK(
-      std::isfinite(robust_bin_seconds) && robust_bin_seconds >= 0.0 && robust_bin_seconds <= 60.0,
-      "robust_bin_seconds must be in [0, 60], got ", robust_bin_seconds);
-  BIPM_CHECK(min_overlap_cells >= 10, "min_overlap_cells must be >= 10, got ", min_overlap_cells);
-  BIPM_CHECK(std::isfinite(max_gain) && max_gain >= 1.0 && max_gain <= 100.0,
-             "max_gain must be in [1, 100], got ", max_gain);
-  BIPM_CHECK(std::isfinite(min_density) && min_density >= 0.0, "min_density must be >= 0, got ",
-             min_density);
-}
+void StitchOptions::Validate() const { ValidateFields(*this, "stitch"); }
 
-std::string StitchOptions::Describe() const {
-  std::ostringstream out;
-  out.precision(17);
-  out << "policy=" << FusionPolicyName(policy) << ";robust_views=" << robust_views
-      << ";robust_bin_seconds=" << robust_bin_seconds
-      << ";exposure_compensation=" << (exposure_compensation ? 1 : 0)
-      << ";min_overlap_cells=" << min_overlap_cells << ";max_gain=" << max_gain
-      << ";min_density=" << min_density;
-  return out.str();
-}
+std::string StitchOptions::Describe() const { return FieldsDescribe(*this); }
 
 namespace {
 
@@ -118,7 +101,9 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
     : rows_(rows), cols_(cols), options_(options) {
   options_.Validate();
   BIPM_CHECK(rows > 0 && cols > 0, "LabelStitcher: empty grid");
-  slots_ = options_.policy == FusionPolicy::kRobust ? options_.robust_views : 1;
+  slots_ = options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused
+               ? options_.robust_views
+               : 1;
   samples_.resize(static_cast<size_t>(rows) * cols * slots_);
   counts_.assign(static_cast<size_t>(rows) * cols, 0);
 }
@@ -131,7 +116,7 @@ void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint1
 }
 
 int32_t LabelStitcher::TimeBin(int frame_offset, double time_offset) const {
-  return options_.robust_bin_seconds > 0.0
+  return options_.policy == FusionPolicy::kRobust && options_.robust_bin_seconds > 0.0
              ? static_cast<int32_t>(std::floor(time_offset / options_.robust_bin_seconds))
              : frame_offset;
 }
@@ -212,6 +197,56 @@ void LabelStitcher::Add(const BevView& view) {
   channel_gains_.emplace_back(gains[0], gains[1], gains[2]);
 }
 
+LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) const {
+  FusedCell out;
+  out.bgr = cell[0].bgr;
+  out.members = 1;
+  const bool averaging =
+      options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused;
+  if (!averaging || count < 2) return out;
+  if (options_.policy == FusionPolicy::kRobust && count > 2) {
+    // Density-weighted medoid: the sample closest (L1) to the weighted
+    // majority. A mover or glare seen in a minority of the bins loses.
+    double best_cost = 0.0;
+    for (int a = 0; a < count; ++a) {
+      double cost = 0.0;
+      for (int b = 0; b < count; ++b) {
+        const cv::Vec3f d = cell[a].bgr - cell[b].bgr;
+        cost += cell[b].density * (std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]));
+      }
+      if (a == 0 || cost < best_cost) {
+        best_cost = cost;
+        out.reference = a;
+      }
+    }
+  }
+  // Consistent with the reference: within consistency_levels (mean abs).
+  const cv::Vec3f ref = cell[out.reference].bgr;
+  const float limit = static_cast<float>(3.0 * options_.consistency_levels);
+  uint32_t consistent = 0;
+  float densest = 0.f;
+  for (int k = 0; k < count; ++k) {
+    const cv::Vec3f d = cell[k].bgr - ref;
+    if (std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]) > limit) continue;
+    consistent |= 1u << k;
+    densest = std::max(densest, cell[k].density);
+  }
+  // Density-weighted mean of the consistent views near the best density:
+  // coarser views would add blur, not information.
+  const float floor = static_cast<float>(options_.fusion_density_ratio) * densest;
+  cv::Vec3f sum(0.f, 0.f, 0.f);
+  float weight = 0.f;
+  out.members = 0;
+  for (int k = 0; k < count; ++k) {
+    if (!(consistent >> k & 1u) || cell[k].density < floor) continue;
+    sum += cell[k].bgr * cell[k].density;
+    weight += cell[k].density;
+    out.members |= 1u << k;
+  }
+  out.bgr = sum / weight;
+  return out;
+}
+
 StitchResult LabelStitcher::Finish() const {
   StitchResult result;
   result.label = cv::Mat(rows_, cols_, CV_8UC3, cv::Scalar::all(0));
@@ -233,31 +268,17 @@ StitchResult LabelStitcher::Finish() const {
       const int count = counts_[index];
       if (count == 0) continue;
       const Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
-      int chosen = 0;
-      if (options_.policy == FusionPolicy::kRobust && count > 2) {
-        // Density-weighted medoid: the sample closest (L1) to the weighted
-        // majority. A mover or glare seen in a minority of views loses.
-        double best_cost = 0.0;
-        for (int a = 0; a < count; ++a) {
-          double cost = 0.0;
-          for (int b = 0; b < count; ++b) {
-            const cv::Vec3f d = cell[a].bgr - cell[b].bgr;
-            cost += cell[b].density * (std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]));
-          }
-          if (a == 0 || cost < best_cost) {
-            best_cost = cost;
-            chosen = a;
-          }
-        }
-      }
-      const Sample& s = cell[chosen];
-      label[c] =
-          cv::Vec3b(cv::saturate_cast<uint8_t>(s.bgr[0]), cv::saturate_cast<uint8_t>(s.bgr[1]),
-                    cv::saturate_cast<uint8_t>(s.bgr[2]));
+      const FusedCell fused = FuseCell(cell, count);
+      const Sample& s = cell[fused.reference];
+      label[c] = cv::Vec3b(cv::saturate_cast<uint8_t>(fused.bgr[0]),
+                           cv::saturate_cast<uint8_t>(fused.bgr[1]),
+                           cv::saturate_cast<uint8_t>(fused.bgr[2]));
       coverage[c] = 255;
       provenance[c] = s.offset;
       density[c] = s.density;
-      used[s.offset] = 1;
+      for (int k = 0; k < count; ++k) {
+        if (fused.members >> k & 1u) used[cell[k].offset] = 1;
+      }
       ++covered;
       density_sum += s.density;
     }

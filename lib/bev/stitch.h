@@ -14,29 +14,76 @@
 #include <string>
 #include <vector>
 
+#include "core/option_fields.h"
+
 namespace bipm {
 
 enum class FusionPolicy {
   kLatest,  // the paper's rule: later frames overwrite earlier ones
   kBest,    // the view with the highest sampling density wins
-  kRobust,  // density-weighted medoid of the K densest views (drops movers, glare)
+  // The K densest views of K distinct time bins; their density-weighted
+  // medoid is the reference, and the consistent views near the best density
+  // are averaged (drops movers and glare, keeps the averaging gain).
+  kRobust,
+  // The K densest views (any frames); the densest is the reference, and the
+  // consistent views near its density are averaged: independent sub-pixel
+  // phases cancel demosaicing, aliasing and sensor noise.
+  kFused,
 };
-FusionPolicy ParseFusionPolicy(const std::string& name);  // latest|best|robust
+FusionPolicy ParseFusionPolicy(const std::string& name);  // latest|best|robust|fused
 std::string FusionPolicyName(FusionPolicy policy);
+template <typename E>
+struct EnumText;
+template <>
+struct EnumText<FusionPolicy> {
+  static std::string Name(FusionPolicy p) { return FusionPolicyName(p); }
+  static FusionPolicy Parse(const std::string& s) { return ParseFusionPolicy(s); }
+};
 
 struct StitchOptions {
-  FusionPolicy policy = FusionPolicy::kLatest;  // default: the paper's rule
-  int robust_views = 5;                         // K densest views kept per cell for kRobust (2..16)
+  FusionPolicy policy = FusionPolicy::kFused;
+  int robust_views = 6;  // views kept per cell by robust and fused (2..16)
   // kRobust keeps at most one view per time bin of this length (seconds), so
   // the K views span K bins: an object moving through a cell occupies a
-  // minority of them. 0 = one bin per frame. Default 0.25 s.
+  // minority of them. 0 = one bin per frame.
   double robust_bin_seconds = 0.25;
-  bool exposure_compensation = true;  // per-frame gains from overlaps (default on)
+  // robust/fused average the consistent views whose density is at least this
+  // share of the densest consistent one: coarser views would only blur.
+  double fusion_density_ratio = 0.5;
+  // A view is consistent when its mean absolute difference from the
+  // reference, over the three channels, is at most this many 8-bit levels.
+  double consistency_levels = 12.0;
+  bool exposure_compensation = true;  // per-frame gains from overlaps
   int min_overlap_cells = 500;        // fewer common cells: the frame keeps the previous gain
   double max_gain = 3.0;              // gains are clamped to [1/max_gain, max_gain]
   double min_density = 0.0;           // samples with a lower density are ignored
   void Validate() const;              // throws Error
-  std::string Describe() const;       // canonical text for hashing and the dataset.yaml
+  std::string Describe() const;       // canonical text for hashing
+  // The one list of these fields (core/option_fields.h).
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("policy", policy, "Fusion per cell: latest (paper) | best | robust | fused"));
+    visit(Field("robust_views", robust_views, "Densest views per cell robust and fused keep")
+              .Range(2, 16));
+    visit(Field("robust_bin_seconds", robust_bin_seconds,
+                "The robust policy keeps one view per time bin of this length (0 = per frame)")
+              .Range(0, 60));
+    visit(Field("fusion_density_ratio", fusion_density_ratio,
+                "robust/fused average consistent views at least this share of the best density")
+              .Range(0, 1));
+    visit(Field("consistency_levels", consistency_levels,
+                "robust/fused: a view farther than this (mean abs, 8-bit levels) is an outlier")
+              .OpenRange(0, 255));
+    visit(Field("exposure_compensation", exposure_compensation,
+                "Equalise the frames' brightness before stitching")
+              .Flag("--no-exposure-compensation"));
+    visit(Field("min_overlap_cells", min_overlap_cells,
+                "Fewer common cells: a frame keeps the previous frame's gain")
+              .Range(10, 1e9));
+    visit(Field("max_gain", max_gain, "Exposure gains are clamped to [1/max, max]").Range(1, 100));
+    visit(Field("min_density", min_density, "Samples with a lower density are ignored")
+              .Range(0, 1e9));
+  }
 };
 
 // One frame's samples on the label grid. All three images are rows x cols.
@@ -75,9 +122,9 @@ namespace stitch_detail {
 
 // The per-cell slot rule of every policy, on any sample type T with fields
 // `density` (float) and `bin` (int32_t): kLatest keeps the last sample, kBest
-// the densest (ties to the later one), kRobust the `slots` densest of distinct
-// time bins, sorted by decreasing density (ties: the later sample first). The
-// order of the kept samples depends only on which are kept, so inserting just
+// the densest (ties to the later one), kRobust and kFused the `slots` densest
+// of distinct time bins (kFused: one bin per frame), sorted by decreasing density (ties: the later
+// sample first). The order of the kept samples depends only on which are kept, so inserting just
 // the survivors, in the same relative order, gives the same slots.
 template <typename T>
 void InsertRanked(FusionPolicy policy, int slots, T* cell, uint8_t* count, const T& sample) {
@@ -90,7 +137,8 @@ void InsertRanked(FusionPolicy policy, int slots, T* cell, uint8_t* count, const
       if (*count == 0 || sample.density >= cell[0].density) cell[0] = sample;
       *count = 1;
       return;
-    case FusionPolicy::kRobust: {
+    case FusionPolicy::kRobust:
+    case FusionPolicy::kFused: {
       // A denser view of a bin already held replaces it.
       int pos = *count;
       for (int k = 0; k < *count; ++k) {
@@ -142,7 +190,7 @@ class LabelStitcher {
     Insert(row * cols_ + col, bgr, density, static_cast<uint16_t>(frame_offset),
            TimeBin(frame_offset, time_offset));
   }
-  // The time bin of kRobust for a view.
+  // The time bin of kRobust (kFused: the frame) for a view.
   int32_t TimeBin(int frame_offset, double time_offset) const;
   // Per added or declared view: the gains applied to (B, G, R).
   const std::vector<cv::Vec3d>& channel_gains() const { return channel_gains_; }
@@ -156,6 +204,13 @@ class LabelStitcher {
     int32_t bin;
   };
   void Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset, int32_t bin);
+  // The value of a cell from its kept samples (sorted by decreasing density).
+  struct FusedCell {
+    cv::Vec3f bgr;
+    int reference = 0;     // the sample the policy trusts most (provenance)
+    uint32_t members = 0;  // bit k: sample k contributed
+  };
+  FusedCell FuseCell(const Sample* cell, int count) const;
   // Current per-cell estimate used as the exposure reference.
   void CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const;
 

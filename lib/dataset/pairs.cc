@@ -9,6 +9,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <limits>
 #include <mutex>
 #include <opencv2/imgproc.hpp>
 #include <optional>
@@ -44,79 +45,13 @@ void PairsOptions::Validate() const {
   BIPM_CHECK(list_file.empty() == root.empty(), "pairs: --list and --root go together");
   BIPM_CHECK(!calibration.empty(), "pairs: --calib FILE is required");
   BIPM_CHECK(!out.empty(), "pairs: --out DATASET is required");
-  stitch.Validate();
-  sampling.Validate();
-  BIPM_CHECK(stride >= 1 && stride <= 100000, "pairs: --stride must be in [1, 100000], got ",
-             stride);
-  BIPM_CHECK(std::isfinite(min_coverage) && min_coverage >= 0.0 && min_coverage <= 1.0,
-             "pairs: --min-coverage must be in [0, 1], got ", min_coverage);
-  ParseSplits(splits);
-  BIPM_CHECK(std::isfinite(tile_size) && tile_size >= 1.0 && tile_size <= 1e6,
-             "pairs: --tile-size must be in [1, 1e6] m, got ", tile_size);
-  BIPM_CHECK(max_frames >= 1 && max_frames <= 1000,
-             "pairs: --max-frames must be in [1, 1000], got ", max_frames);
-  BIPM_CHECK(std::isfinite(max_seconds) && max_seconds > 0.0 && max_seconds <= 600.0,
-             "pairs: --max-seconds must be in (0, 600], got ", max_seconds);
-  BIPM_CHECK(std::isfinite(min_motion) && min_motion >= 0.0 && min_motion <= 100.0,
-             "pairs: --min-motion must be in [0, 100] m, got ", min_motion);
-  BIPM_CHECK(std::isfinite(min_rotation) && min_rotation >= 0.0 && min_rotation <= 3.2,
-             "pairs: --min-rotation must be in [0, 3.2] rad, got ", min_rotation);
-  BIPM_CHECK(crop_x >= 0 && crop_y >= 0 && crop_width >= 0 && crop_height >= 0,
-             "pairs: the crop must not be negative");
-  BIPM_CHECK(a_width >= 0 && a_height >= 0 && a_width % 16 == 0 && a_height % 16 == 0 &&
-                 a_width <= 8192 && a_height <= 8192,
-             "pairs: --a-size must be multiples of 16 up to 8192 (0 = automatic), got ", a_width,
-             "x", a_height);
-  BIPM_CHECK(gt_supersample >= 1 && gt_supersample <= 8, "pairs: gt_supersample must be in [1, 8]");
-  BIPM_CHECK(cache_frames >= 0 && cache_frames <= 100000, "pairs: --cache-frames must be >= 0");
+  ValidateFields(*this, "pairs");
   shard.Validate("pairs");
 }
 
-std::string PairsOptions::ItemDescribe() const {
-  std::ostringstream out;
-  out.precision(17);
-  out << "pairs-v1;" << stitch.Describe() << ";aa=" << sampling.anti_alias
-      << ";aniso=" << sampling.max_anisotropy << ";levels=" << sampling.max_levels
-      << ";min_depth=" << sampling.min_depth << ";lens_margin=" << sampling.lens_margin
-      << ";min_coverage=" << min_coverage << ";max_frames=" << max_frames
-      << ";max_seconds=" << max_seconds << ";min_motion=" << min_motion
-      << ";min_rotation=" << min_rotation << ";crop=" << crop_x << "," << crop_y << ","
-      << crop_width << "," << crop_height << ";a=" << a_width << "x" << a_height
-      << ";provenance=" << write_provenance << ";gt=" << write_ground_truth
-      << ";gt_ss=" << gt_supersample;
-  return out.str();
-}
+std::string PairsOptions::ItemDescribe() const { return "pairs-v2;" + FieldsDescribe(*this); }
 
-std::string PairsOptions::ToYaml() const {
-  std::ostringstream out;
-  out.precision(17);
-  out << "  policy: " << FusionPolicyName(stitch.policy) << "\n"
-      << "  robust_views: " << stitch.robust_views << "\n"
-      << "  exposure_compensation: " << (stitch.exposure_compensation ? "true" : "false") << "\n"
-      << "  min_overlap_cells: " << stitch.min_overlap_cells << "\n"
-      << "  max_gain: " << stitch.max_gain << "\n"
-      << "  min_density: " << stitch.min_density << "\n"
-      << "  anti_alias: " << (sampling.anti_alias ? "true" : "false") << "\n"
-      << "  max_anisotropy: " << sampling.max_anisotropy << "\n"
-      << "  max_levels: " << sampling.max_levels << "\n"
-      << "  min_depth: " << sampling.min_depth << "\n"
-      << "  stride: " << stride << "\n"
-      << "  min_coverage: " << min_coverage << "\n"
-      << "  splits: \"" << splits << "\"\n"
-      << "  tile_size: " << tile_size << "\n"
-      << "  split_seed: " << split_seed << "\n"
-      << "  max_frames: " << max_frames << "\n"
-      << "  max_seconds: " << max_seconds << "\n"
-      << "  min_motion: " << min_motion << "\n"
-      << "  min_rotation: " << min_rotation << "\n"
-      << "  crop: [" << crop_x << ", " << crop_y << ", " << crop_width << ", " << crop_height
-      << "]\n"
-      << "  a_size: [" << a_width << ", " << a_height << "]\n"
-      << "  write_provenance: " << (write_provenance ? "true" : "false") << "\n"
-      << "  write_ground_truth: " << (write_ground_truth ? "true" : "false") << "\n"
-      << "  gt_supersample: " << gt_supersample << "\n";
-  return out.str();
-}
+std::string PairsOptions::ToYaml() const { return FieldsToYaml(*this); }
 
 std::string PairsSummary::ToString() const {
   std::ostringstream out;
@@ -254,8 +189,35 @@ bool InsPosition(const InsData& ins, int64_t t, double* latitude, double* longit
   return true;
 }
 
-// The candidate frames of label frame i: forward in time until the camera has
-// passed the far edge of frame i's grid, or a budget is spent.
+// Whether frame j (vehicle_j_from_vehicle_i) sees any cell of grid i: a
+// lattice of every 8th row and column (the far row and the last column
+// included) mapped with the mapper's own rules (depth, lens, image, ego mask).
+bool SeesGrid(const BevMapper& mapper, const Pose& vehicle_j_from_vehicle_i) {
+  const BevGrid& grid = mapper.grid();
+  const Eigen::Matrix3d image_from_bev =
+      ImageJFromBevI(mapper.camera(), mapper.vehicle_from_camera(), mapper.plane(), grid,
+                     vehicle_j_from_vehicle_i);
+  const bool above =
+      CameraAbovePlane(mapper.vehicle_from_camera(), mapper.plane(), vehicle_j_from_vehicle_i);
+  constexpr int kStep = 8;
+  const int rows = grid.rows(), cols = grid.cols();
+  std::vector<float> x(cols), y(cols);
+  for (int r = 0; r < rows; r += kStep) {
+    int a = 0, b = 0;
+    if (!mapper.RowColumnRange(image_from_bev, above, r, &a, &b)) continue;
+    mapper.MapRow(image_from_bev, above, r, a, b, x.data(), y.data(), nullptr);
+    for (int c = a; c < b; ++c) {
+      if (c % kStep != 0 && c != cols - 1) continue;
+      if (mapper.RawPointVisible(x[c], y[c])) return true;
+    }
+  }
+  return false;
+}
+
+// The candidate frames of label frame i: forward in time until no later frame
+// can improve any cell (frame j sees no cell of grid i any more, or its camera
+// has passed the far edge), the VO chain breaks, or a limit of the options is
+// reached.
 std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
                                         const Calibration& calib, const PairsOptions& options) {
   std::vector<Candidate> candidates;
@@ -264,7 +226,16 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
   const int64_t t_i = timestamps[i];
   const Pose road_from_vehicle = calib.road_plane.RoadFromVehicle();
   const Pose vehicle_from_camera = calib.VehicleFromCamera();
-  const int64_t budget = static_cast<int64_t>(options.max_seconds * 1e6);
+  const int64_t budget = options.max_seconds > 0 ? static_cast<int64_t>(options.max_seconds * 1e6)
+                                                 : std::numeric_limits<int64_t>::max();
+  // A decoded frame: BGR level 0 plus its mip levels (a third more).
+  const double frame_mib = 4.0 * calib.image_width * calib.image_height / (1024.0 * 1024.0);
+  const size_t memory_cap =
+      options.window_memory_mib > 0
+          ? static_cast<size_t>(std::max(1.0, options.window_memory_mib / frame_mib))
+          : std::numeric_limits<size_t>::max();
+  const size_t frame_cap = options.max_frames > 0 ? static_cast<size_t>(options.max_frames)
+                                                  : std::numeric_limits<size_t>::max();
   Pose last_accepted = Pose::Identity();
   for (size_t j = i; j < timestamps.size(); ++j) {
     const int64_t t_j = timestamps[j];
@@ -281,10 +252,12 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
       const bool moved = step.translation().norm() >= options.min_motion ||
                          Eigen::AngleAxisd(step.linear()).angle() >= options.min_rotation;
       if (!moved) continue;
+      // Driving on, a grid that has left the image does not come back.
+      if (!SeesGrid(*context.mapper, i_from_j->inverse())) break;
     }
     candidates.push_back({static_cast<int>(j), i_from_j->inverse()});
     last_accepted = *i_from_j;
-    if (static_cast<int>(candidates.size()) >= options.max_frames) break;
+    if (candidates.size() >= std::min(frame_cap, memory_cap)) break;
   }
   return candidates;
 }
@@ -309,15 +282,16 @@ struct FrontGeometry {
 
 FrontGeometry MakeFrontGeometry(const PairsOptions& options, int width, int height) {
   FrontGeometry g;
-  const int crop_width = options.crop_width > 0 ? options.crop_width : width - options.crop_x;
-  const int crop_height = options.crop_height > 0 ? options.crop_height : height - options.crop_y;
-  g.crop = cv::Rect(options.crop_x, options.crop_y, crop_width, crop_height);
+  const auto& [crop_x, crop_y, crop_w, crop_h] = options.crop;
+  const int crop_width = crop_w > 0 ? crop_w : width - crop_x;
+  const int crop_height = crop_h > 0 ? crop_h : height - crop_y;
+  g.crop = cv::Rect(crop_x, crop_y, crop_width, crop_height);
   BIPM_CHECK(crop_width > 0 && crop_height > 0 && g.crop.x + crop_width <= width &&
                  g.crop.y + crop_height <= height,
              "pairs: crop ", g.crop.x, ",", g.crop.y, " ", crop_width, "x", crop_height,
              " does not fit the ", width, "x", height, " image");
-  g.size = cv::Size(options.a_width > 0 ? options.a_width : DefaultFrontSize(crop_width),
-                    options.a_height > 0 ? options.a_height : DefaultFrontSize(crop_height));
+  g.size = cv::Size(options.a_size[0] > 0 ? options.a_size[0] : DefaultFrontSize(crop_width),
+                    options.a_size[1] > 0 ? options.a_size[1] : DefaultFrontSize(crop_height));
   const double sx = static_cast<double>(g.size.width) / crop_width;
   const double sy = static_cast<double>(g.size.height) / crop_height;
   // Pixel centres: a = (u - crop_x + 0.5) * s - 0.5.
@@ -811,9 +785,12 @@ PairsSummary PairsRun::Run() {
     return summary_;
   }
   const int threads = std::max(1, GetThreadCount());
-  const size_t capacity = options_.cache_frames > 0
-                              ? static_cast<size_t>(options_.cache_frames)
-                              : static_cast<size_t>(2 * options_.max_frames + 4 * threads);
+  size_t window = 1;
+  for (const Item& item : items_) window = std::max(window, item.candidates.size());
+  // Two labels' windows (consecutive labels share most frames) and the
+  // frames of the labels in flight.
+  const size_t capacity = options_.cache_frames > 0 ? static_cast<size_t>(options_.cache_frames)
+                                                    : 2 * window + 4 * threads;
   cache_ = std::make_unique<FrameCache<DecodedFrame>>(capacity,
                                                       [this](int64_t key) { return Decode(key); });
   Build(*writer);

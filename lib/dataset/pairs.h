@@ -12,6 +12,7 @@
 // from its own inputs only, so any subset (a shard) gives the same bytes.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <filesystem>
 #include <map>
@@ -20,84 +21,140 @@
 
 #include "bev/sampling_map.h"
 #include "bev/stitch.h"
+#include "core/option_fields.h"
 #include "core/shard.h"
+#include "dataset/splits.h"
 
 namespace bipm {
 
 namespace fs = std::filesystem;
 
 struct PairsOptions {
-  // Traversal directories, in order. Required unless list_file is set.
+  // Inputs: traversal directories (in order) and/or a traversal list file
+  // (ReadTraversalList) resolved against root; the calibration YAML
+  // (lib/bev/calibration.h); an SDK models directory override; the dataset
+  // directory (created if absent).
   std::vector<fs::path> traversals;
-  // Alternative (added after `traversals`): a traversal list file
-  // (ReadTraversalList) resolved against root. Default: none.
   fs::path list_file;
   fs::path root;
-  // Calibration YAML (lib/bev/calibration.h). Required.
   fs::path calibration;
-  // Overrides the calibration's SDK models directory. Default: none.
   fs::path models_dir;
-  // Dataset directory; created if absent. Required.
   fs::path out;
 
-  // Fusion policy, exposure compensation and friends. Default: latest, on.
-  StitchOptions stitch;
-  // Anti-aliased sampling of each frame. Default: BevMapOptions().
-  BevMapOptions sampling;
+  StitchOptions stitch;    // fusion policy, exposure compensation and friends
+  BevMapOptions sampling;  // anti-aliased sampling of each frame
 
-  // A label at every stride-th frame of the camera stream. Default 1.
-  int stride = 1;
-  // Labels whose covered fraction of the grid is lower are skipped. Default 0.3.
-  double min_coverage = 0.3;
-  // Split names and fractions. Default "train=0.8,test=0.2".
-  std::string splits = "train=0.8,test=0.2";
-  // Side of the square geographic tiles that decide the split. Default 100 m.
-  double tile_size = 100.0;
-  // Seed of the tile-to-split hash. Default 0.
-  uint64_t split_seed = 0;
+  int stride = 1;                             // a label at every stride-th frame
+  double min_coverage = 0.3;                  // labels covering less are skipped
+  std::string splits = "train=0.8,test=0.2";  // split names and fractions
+  double tile_size = 100.0;                   // geographic split tiles (m)
+  uint64_t split_seed = 0;                    // seed of the tile-to-split hash
 
-  // Candidate frames per label (the origin included). Default 40.
-  int max_frames = 40;
-  // Candidates lie at most this long after the origin. Default 8 s.
-  double max_seconds = 8.0;
-  // A candidate is skipped unless it moved this far (metres) or turned this
-  // much (radians) since the previous accepted one: standing still adds
-  // nothing. Default 0.5 m, 0.02 rad.
+  // The candidate window. By default a label's candidates go on until no
+  // later frame can improve any cell: the grid has left frame j's image (or
+  // its camera has passed the far edge), the VO chain breaks or the traversal
+  // ends. These only limit it (0 = no limit):
+  int max_frames = 0;            // candidate frames per label, the origin included
+  double max_seconds = 30.0;     // candidates lie at most this long after the origin
+  int window_memory_mib = 2048;  // decoded candidate frames of one label at most
+  // A candidate is skipped unless it moved this far (m) or turned this much
+  // (rad) since the previous accepted one: standing still adds nothing.
   double min_motion = 0.5;
   double min_rotation = 0.02;
 
-  // Front image (A): crop of the undistorted image (0 width/height = the whole
-  // image), then resized to a_width x a_height (0 = half the crop, rounded
-  // down to a multiple of 16). Both must be multiples of 16 (the generator
+  // Front image (A): crop X Y W H of the undistorted image (0 width/height =
+  // to the image edge), then resized to W x H (0 = half the crop, rounded
+  // down to a multiple of 16). Sizes must be multiples of 16 (the generator
   // down-samples four times).
-  int crop_x = 0, crop_y = 0, crop_width = 0, crop_height = 0;
-  int a_width = 0, a_height = 0;
+  std::array<int, 4> crop{};
+  std::array<int, 2> a_size{};
 
-  // Write <split>_provenance/<id>.png (16-bit frame offsets). Default true.
-  bool write_provenance = true;
-  // Write <split>_gt and <split>_gtmark for synthetic traversals. Default true.
-  bool write_ground_truth = true;
-  // Supersampling of the ground-truth rendering. Default 2.
-  int gt_supersample = 2;
+  bool write_provenance = true;    // <split>_provenance/<id>.png (16-bit frame offsets)
+  bool write_ground_truth = true;  // <split>_gt*/ for synthetic traversals
+  int gt_supersample = 2;          // supersampling of the ground-truth rendering
 
-  // Decoded frames kept at most (0 = automatic: 2 * max_frames + 4 * threads).
-  int cache_frames = 0;
-  // Only report what would be (re)generated; write nothing. Default false.
-  bool dry_run = false;
+  int cache_frames = 0;  // decoded frames kept at most (0 = automatic)
+  bool dry_run = false;  // only report what would be (re)generated
   // --shard K/N: build only block K of the work list (core/shard.h), write
   // only those items and the shard record .shards/K-of-N.txt; the
   // dataset-level files are left to `bipm merge` (lib/dataset/pairs_shards.h).
-  // Not part of ItemDescribe or ToYaml: a shard's items and a merged dataset
-  // are the bytes of an unsharded run. Default: not sharded.
+  // Not a field: a shard's items and a merged dataset are the bytes of an
+  // unsharded run. Default: not sharded.
   ShardSpec shard;
-  // Progress bar on stderr (when it is a terminal). Default true.
-  bool progress = true;
+  bool progress = true;  // progress bar on stderr (when it is a terminal)
+
+  // The one list of the fields (core/option_fields.h): CLI, validation, the
+  // options block of dataset.yaml and the item hash all come from it.
+  template <typename V>
+  void VisitFields(V&& visit) {
+    constexpr FieldRole kInput = FieldRole::kRun;  // paths: identified by their contents
+    visit(Field("traversals", traversals, "Traversal directories").Flag("TRAVERSAL").Role(kInput));
+    visit(Field("list_file", list_file, "Traversal list file (bipm manifest select output)")
+              .Flag("--list")
+              .Role(kInput));
+    visit(Field("root", root, "Directory holding the traversals of --list").Role(kInput));
+    visit(Field("calibration", calibration, "Calibration file (YAML, lib/bev format)")
+              .Flag("--calib")
+              .Role(kInput));
+    visit(Field("models_dir", models_dir, "Camera models directory override").Role(kInput));
+    visit(Field("out", out, "Dataset directory").Role(kInput));
+    stitch.VisitFields(visit);
+    sampling.VisitFields(visit);
+    visit(Field("stride", stride, "A label at every N-th frame")
+              .Role(FieldRole::kRecord)
+              .Range(1, 100000));
+    visit(Field("min_coverage", min_coverage, "Skip labels covering less of the grid than this")
+              .Range(0, 1));
+    visit(Field("splits", splits, "Split fractions, e.g. train=0.8,test=0.2")
+              .Role(FieldRole::kRecord)
+              .Check([](const std::string& s) { ParseSplits(s); }));
+    visit(Field("tile_size", tile_size, "Geographic split tile size, metres")
+              .Role(FieldRole::kRecord)
+              .Range(1, 1e6));
+    visit(
+        Field("split_seed", split_seed, "Seed of the tile-to-split hash").Role(FieldRole::kRecord));
+    visit(Field("max_frames", max_frames, "Candidate frames per label at most (0 = no cap)")
+              .Range(0, 65000));
+    visit(Field("max_seconds", max_seconds, "Candidates within this time at most (0 = no cap)")
+              .Range(0, 3600));
+    visit(Field("window_memory_mib", window_memory_mib,
+                "Decoded candidate frames of one label at most this many MiB (0 = no cap)")
+              .Range(0, 1 << 22));
+    visit(Field("min_motion", min_motion,
+                "Skip candidates that moved less than this (m) since the last one")
+              .Range(0, 100));
+    visit(Field("min_rotation", min_rotation, "... and turned less than this (rad)").Range(0, 3.2));
+    visit(Field("crop", crop, "Crop of the undistorted front image: X Y W H")
+              .Check([](const std::array<int, 4>& c) {
+                BIPM_CHECK(c[0] >= 0 && c[1] >= 0 && c[2] >= 0 && c[3] >= 0,
+                           "the crop must not be negative");
+              }));
+    visit(Field("a_size", a_size, "Front image size W H (multiples of 16, 0 = automatic)")
+              .Check([](const std::array<int, 2>& a) {
+                BIPM_CHECK(a[0] >= 0 && a[1] >= 0 && a[0] % 16 == 0 && a[1] % 16 == 0 &&
+                               a[0] <= 8192 && a[1] <= 8192,
+                           "must be multiples of 16 up to 8192 (0 = automatic), got ", a[0], "x",
+                           a[1]);
+              }));
+    visit(Field("write_provenance", write_provenance, "Write <split>_provenance/")
+              .Flag("--no-provenance"));
+    visit(Field("write_ground_truth", write_ground_truth,
+                "Write <split>_gt*/ for synthetic traversals")
+              .Flag("--no-ground-truth"));
+    visit(Field("gt_supersample", gt_supersample, "Supersampling of the ground truth").Range(1, 8));
+    visit(Field("cache_frames", cache_frames, "Decoded frames kept at most (0 = automatic)")
+              .Role(FieldRole::kRun)
+              .Range(0, 100000));
+    visit(Field("dry_run", dry_run, "List the items that would be (re)generated; write nothing")
+              .Role(FieldRole::kRun));
+    visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(FieldRole::kRun));
+  }
 
   // Throws Error naming the option.
   void Validate() const;
   // Canonical text of every option that changes an item's bytes (hashed).
   std::string ItemDescribe() const;
-  // YAML map of all options (written into dataset.yaml).
+  // YAML map of the recorded options (written into dataset.yaml).
   std::string ToYaml() const;
 };
 

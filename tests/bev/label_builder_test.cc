@@ -198,10 +198,11 @@ TEST_P(BuildLabelPolicies, CompensatedLabelMatchesReferenceClosely) {
   EXPECT_LT(worst, worst_reference + 0.015);
   // Same cells, same provenance; colours within the gain difference.
   EXPECT_EQ(CountDifferent(actual.coverage, expected.coverage), 0);
-  // The robust medoid compares colours, so slightly different gains may pick
+  // The robust medoid and the consistency test compare colours, so slightly
+  // different gains may pick
   // another of the kept views in a few cells.
   const int moved = CountDifferent(actual.provenance, expected.provenance);
-  if (GetParam() == FusionPolicy::kRobust) {
+  if (GetParam() == FusionPolicy::kRobust || GetParam() == FusionPolicy::kFused) {
     EXPECT_LT(moved, 0.05 * cv::countNonZero(expected.coverage));
   } else {
     EXPECT_EQ(moved, 0);
@@ -213,7 +214,7 @@ TEST_P(BuildLabelPolicies, CompensatedLabelMatchesReferenceClosely) {
 
 INSTANTIATE_TEST_SUITE_P(Policies, BuildLabelPolicies,
                          ::testing::Values(FusionPolicy::kLatest, FusionPolicy::kBest,
-                                           FusionPolicy::kRobust),
+                                           FusionPolicy::kRobust, FusionPolicy::kFused),
                          [](const auto& info) { return FusionPolicyName(info.param); });
 
 TEST(BuildLabel, RejectsCandidatesOutOfOrder) {

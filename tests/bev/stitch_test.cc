@@ -35,7 +35,8 @@ BevView MakeView(int offset, const cv::Mat& bgr, float density, cv::Rect seen) {
 }
 
 TEST(FusionPolicy, ParseAndName) {
-  for (auto p : {FusionPolicy::kLatest, FusionPolicy::kBest, FusionPolicy::kRobust})
+  for (auto p :
+       {FusionPolicy::kLatest, FusionPolicy::kBest, FusionPolicy::kRobust, FusionPolicy::kFused})
     EXPECT_EQ(ParseFusionPolicy(FusionPolicyName(p)), p);
   EXPECT_THROW(ParseFusionPolicy("median"), Error);
 }
@@ -52,6 +53,7 @@ TEST(StitchOptions, ValidateRejectsBadValues) {
 
 TEST(LabelStitcher, LatestOverwritesAndRecordsProvenance) {
   StitchOptions options;
+  options.policy = FusionPolicy::kLatest;
   options.exposure_compensation = false;
   LabelStitcher stitcher(kRows, kCols, options);
   const cv::Mat a(kRows, kCols, CV_32FC3, cv::Scalar(10, 20, 30));
@@ -86,6 +88,64 @@ TEST(LabelStitcher, BestKeepsDensestView) {
   EXPECT_EQ(result.provenance.at<uint16_t>(25, 5), 0);
   EXPECT_EQ(result.provenance.at<uint16_t>(15, 5), 1);
   EXPECT_FLOAT_EQ(result.density.at<float>(25, 5), 5.f);
+}
+
+// Runs one policy over views of constant colours `values` with `densities`.
+cv::Vec3b FuseConstantViews(FusionPolicy policy, const std::vector<double>& values,
+                            const std::vector<float>& densities, int* frames_used = nullptr) {
+  StitchOptions options;
+  options.policy = policy;
+  options.exposure_compensation = false;
+  LabelStitcher stitcher(kRows, kCols, options);
+  for (size_t k = 0; k < values.size(); ++k) {
+    stitcher.Add(MakeView(static_cast<int>(k),
+                          cv::Mat(kRows, kCols, CV_32FC3, cv::Scalar::all(values[k])), densities[k],
+                          cv::Rect(0, 0, kCols, kRows)));
+  }
+  const StitchResult result = stitcher.Finish();
+  if (frames_used) *frames_used = result.frames_used;
+  return result.label.at<cv::Vec3b>(7, 9);
+}
+
+TEST(LabelStitcher, AveragingPoliciesKeepAValueSeenIdenticallyByEveryView) {
+  for (FusionPolicy policy : {FusionPolicy::kFused, FusionPolicy::kRobust}) {
+    for (int n : {1, 2, 3, 6, 9}) {
+      const std::vector<double> values(n, 117.0);
+      std::vector<float> densities;
+      for (int k = 0; k < n; ++k) densities.push_back(1.f + 0.3f * k);
+      EXPECT_EQ(FuseConstantViews(policy, values, densities), cv::Vec3b(117, 117, 117))
+          << FusionPolicyName(policy) << " n=" << n;
+    }
+  }
+}
+
+TEST(LabelStitcher, FusedIsTheDensityWeightedMeanOfTheConsistentViewsNearTheBest) {
+  // Views (value, density): 100 @ 4, 110 @ 3, 106 @ 2.5 are consistent and
+  // dense enough (>= 0.5 * 4); 200 @ 3.5 is an outlier (a mover); 130 @ 1 is
+  // too coarse (and inconsistent anyway); 103 @ 1.5 is consistent but coarse.
+  const std::vector<double> values = {130, 106, 110, 200, 103, 100};
+  const std::vector<float> densities = {1.f, 2.5f, 3.f, 3.5f, 1.5f, 4.f};
+  StitchOptions defaults;
+  ASSERT_EQ(defaults.fusion_density_ratio, 0.5);
+  const double expected = (100 * 4.0 + 110 * 3.0 + 106 * 2.5) / (4.0 + 3.0 + 2.5);
+  ASSERT_EQ(cv::saturate_cast<uint8_t>(expected), 105);
+  int used = 0;
+  const cv::Vec3b fused = FuseConstantViews(FusionPolicy::kFused, values, densities, &used);
+  EXPECT_EQ(fused, cv::Vec3b::all(cv::saturate_cast<uint8_t>(expected)));
+  EXPECT_EQ(used, 3);
+  // The densest view alone (best) is further from the mean of the views.
+  EXPECT_EQ(FuseConstantViews(FusionPolicy::kBest, values, densities), cv::Vec3b::all(100));
+}
+
+TEST(LabelStitcher, AnOutlierViewIsVotedOutEvenWhenItIsTheDensest) {
+  // robust: the medoid of the bins is road, so the dense bright view (a car
+  // at the moment the cell is closest) drops out; the rest are averaged.
+  const std::vector<double> values = {90, 92, 88, 91, 240};
+  const std::vector<float> densities = {2.f, 2.2f, 2.4f, 2.6f, 3.f};
+  const double expected = (90 * 2.0 + 92 * 2.2 + 88 * 2.4 + 91 * 2.6) / (2.0 + 2.2 + 2.4 + 2.6);
+  EXPECT_EQ(FuseConstantViews(FusionPolicy::kRobust, values, densities),
+            cv::Vec3b::all(cv::saturate_cast<uint8_t>(expected)));
+  EXPECT_EQ(FuseConstantViews(FusionPolicy::kLatest, values, densities), cv::Vec3b::all(240));
 }
 
 TEST(LabelStitcher, RobustDropsMinorityOutliersLatestKeepsThem) {

@@ -2,10 +2,12 @@
 // records, dataset writer, options.
 #include <gtest/gtest.h>
 #include <tbb/parallel_for.h>
+#include <yaml-cpp/yaml.h>
 
 #include <atomic>
 #include <map>
 #include <opencv2/core.hpp>
+#include <set>
 #include <thread>
 
 #include "core/error.h"
@@ -190,7 +192,7 @@ TEST(PairsOptions, ValidateNamesTheOption) {
   o.min_coverage = 1.5;
   expect_error(o, "--min-coverage");
   o = options;
-  o.a_width = 100;
+  o.a_size[0] = 100;
   expect_error(o, "--a-size");
   o = options;
   o.splits = "train=0.9";
@@ -204,6 +206,90 @@ TEST(PairsOptions, ValidateNamesTheOption) {
   o = options;
   o.stitch.policy = FusionPolicy::kRobust;
   EXPECT_NE(o.ItemDescribe(), options.ItemDescribe());
+}
+
+// A valid value different from the field's current one.
+template <typename T>
+void Mutate(const OptionField<T>& f) {
+  T& v = *f.value;
+  if constexpr (std::is_same_v<T, bool>) {
+    v = !v;
+  } else if constexpr (std::is_same_v<T, FusionPolicy>) {
+    v = v == FusionPolicy::kLatest ? FusionPolicy::kRobust : FusionPolicy::kLatest;
+  } else if constexpr (std::is_arithmetic_v<T>) {
+    const double lo = f.has_range ? f.lo : 0.0, hi = f.has_range ? std::min(f.hi, 1e6) : 1e6;
+    T candidate = static_cast<T>(lo + 0.37 * (hi - lo));
+    if (candidate == v || (f.lo_open && !(static_cast<double>(candidate) > lo)))
+      candidate = static_cast<T>(hi);
+    v = candidate;
+  } else if constexpr (std::is_same_v<T, std::string>) {
+    v = "train=0.5,test=0.5";  // the only string field: splits
+  } else if constexpr (std::is_same_v<T, fs::path>) {
+    v = "elsewhere";
+  } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {
+    v.push_back("another");
+  } else {
+    for (auto& e : v) e += 16;
+  }
+}
+
+int CountFields(PairsOptions& o) {
+  int n = 0;
+  o.VisitFields([&](const auto&) { ++n; });
+  return n;
+}
+
+TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTripsThroughYaml) {
+  PairsOptions base;
+  base.traversals = {"t"};
+  base.calibration = "c.yaml";
+  base.out = "o";
+  base.Validate();
+  const int n = CountFields(base);
+  ASSERT_GT(n, 30);
+  std::set<std::string> keys;
+  for (int k = 0; k < n; ++k) {
+    PairsOptions o = base;
+    FieldRole role = FieldRole::kRun;
+    std::string key;
+    int index = 0;
+    o.VisitFields([&](const auto& f) {
+      if (index++ != k) return;
+      Mutate(f);
+      role = f.role;
+      key = f.key;
+    });
+    EXPECT_TRUE(keys.insert(key).second) << "key defined twice: " << key;
+    // --list and --root only go together (a cross-field rule of Validate).
+    if (key != "list_file" && key != "root") EXPECT_NO_THROW(o.Validate()) << key;
+    EXPECT_EQ(o.ItemDescribe() != base.ItemDescribe(), role == FieldRole::kOutput) << key;
+    EXPECT_EQ(o.ToYaml() != base.ToYaml(), role != FieldRole::kRun) << key;
+    // The YAML reads back into the same options.
+    PairsOptions back;
+    FieldsFromYaml(YAML::Load(o.ToYaml()), &back);
+    EXPECT_EQ(back.ToYaml(), o.ToYaml()) << key;
+    EXPECT_EQ(back.ItemDescribe(), o.ItemDescribe()) << key;
+  }
+  // The fields the old hand-written lists missed are in.
+  for (const char* k : {"mip_bias", "lens_margin", "robust_bin_seconds", "fusion_density_ratio"}) {
+    EXPECT_NE(base.ToYaml().find(std::string(k) + ":"), std::string::npos) << k;
+    EXPECT_NE(base.ItemDescribe().find(std::string(k) + "="), std::string::npos) << k;
+  }
+}
+
+TEST(PairsOptions, RangeErrorsNameTheFlag) {
+  PairsOptions o;
+  o.traversals = {"t"};
+  o.calibration = "c.yaml";
+  o.out = "o";
+  o.sampling.mip_bias = 9;
+  try {
+    o.Validate();
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--mip-bias must be in [-4, 4], got 9"), std::string::npos)
+        << e.what();
+  }
 }
 
 }  // namespace

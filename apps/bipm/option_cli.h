@@ -1,0 +1,64 @@
+// CLI11 binding of an options struct's field list (core/option_fields.h):
+// every field with a flag becomes an option with its doc and default, so a
+// new field reaches the command line without a line here.
+#pragma once
+
+#include <CLI/CLI.hpp>
+#include <filesystem>
+#include <string>
+#include <type_traits>
+#include <vector>
+
+#include "core/option_fields.h"
+
+namespace bipm::app {
+
+template <typename T>
+void BindField(CLI::App* app, const OptionField<T>& f) {
+  const std::string flag = FieldFlag(f);
+  if (flag.empty()) return;
+  T* v = f.value;
+  const std::string doc = f.doc;
+  if constexpr (std::is_same_v<T, bool>) {
+    if (flag.rfind("--no-", 0) == 0) {
+      app->add_flag_callback(
+          flag, [v] { *v = false; }, "Turn off (default on): " + doc);
+    } else {
+      app->add_flag(flag, *v, doc);
+    }
+  } else if constexpr (std::is_enum_v<T>) {
+    app->add_option_function<std::string>(
+           flag, [v](const std::string& s) { *v = EnumText<T>::Parse(s); }, doc)
+        ->default_str(EnumText<T>::Name(*v));
+  } else if constexpr (std::is_same_v<T, std::filesystem::path>) {
+    app->add_option_function<std::string>(
+        flag, [v](const std::string& s) { *v = s; }, doc);
+  } else if constexpr (std::is_same_v<T, std::vector<std::filesystem::path>>) {
+    app->add_option_function<std::vector<std::string>>(
+        flag,
+        [v](const std::vector<std::string>& list) {
+          for (const auto& s : list) v->emplace_back(s);
+        },
+        doc);
+  } else if constexpr (option_detail::IsArray<T>::value) {
+    using E = typename T::value_type;
+    app->add_option_function<std::vector<E>>(
+           flag,
+           [v](const std::vector<E>& list) {
+             for (size_t i = 0; i < v->size() && i < list.size(); ++i) (*v)[i] = list[i];
+           },
+           doc)
+        ->expected(static_cast<int>(std::tuple_size<T>::value))
+        ->default_str(option_detail::ToText(*v));
+  } else {
+    app->add_option(flag, *v, doc)->capture_default_str();
+  }
+}
+
+// Binds every field of *options (which must outlive the parse).
+template <typename Options>
+void BindFields(CLI::App* app, Options* options) {
+  options->VisitFields([app](const auto& f) { BindField(app, f); });
+}
+
+}  // namespace bipm::app
