@@ -16,6 +16,7 @@ struct SynthCli {
   std::string out;
   std::string preset = "demo";
   std::string config;
+  std::string traffic;
   int frames = 0, width = 0, height = 0, objects = -1, supersample = 0, bench = 0;
   int64_t seed = -1;
   bool night = false, slope = false, no_bonnet = false, no_markings = false;
@@ -38,6 +39,10 @@ Command RegisterSynth(CLI::App& parent) {
   c->add_option("--seed", cli->seed, "Random seed")->check(CLI::NonNegativeNumber);
   c->add_option("--objects", cli->objects, "Number of moving objects")
       ->check(CLI::NonNegativeNumber);
+  c->add_option("--traffic", cli->traffic,
+                "story: the scripted moving objects; random: traffic drawn from --seed "
+                "(--objects = expected number)")
+      ->check(CLI::IsMember({"story", "random"}));
   c->add_option("--supersample", cli->supersample, "Rays per pixel along each axis")
       ->check(CLI::PositiveNumber);
   c->add_flag("--night", cli->night, "Night: dark scene lit by the headlights");
@@ -58,6 +63,7 @@ Command RegisterSynth(CLI::App& parent) {
             if (cli->height) o.camera.height = cli->height;
             if (cli->seed >= 0) o.seed = static_cast<uint64_t>(cli->seed);
             if (cli->objects >= 0) o.objects.count = cli->objects;
+            if (!cli->traffic.empty()) o.objects.traffic = cli->traffic;
             if (cli->supersample) o.camera.supersample = cli->supersample;
             if (cli->night) o.lighting.night = true;
             if (cli->slope) o.road.slope = true;

@@ -20,8 +20,11 @@ namespace bipm {
 
 // A moving box standing on the road; positions in road coordinates.
 struct SynthObject {
-  enum class Kind { kCar, kVan, kCyclist, kPedestrian };
+  enum class Kind { kCar, kVan, kCyclist, kPedestrian, kBus };
+  // How it moves relative to the ego (random traffic; the scripted story is kStory).
+  enum class Motion { kStory, kOncoming, kSameFaster, kSameSlower, kCrossing, kParked };
   Kind kind = Kind::kCar;
+  Motion motion = Motion::kStory;
   double s0 = 0, d0 = 0;                           // position at time 0 (s along, d right), metres
   double vs = 0, vd = 0;                           // velocity in m/s along s and d
   double length = 4.4, width = 1.8, height = 1.5;  // metres (length along its motion)
@@ -44,6 +47,10 @@ struct RenderedFrame {
 
 class SynthScene {
  public:
+  // The ego vehicle's footprint in the vehicle frame (x forward of the camera,
+  // y right), metres: random traffic keeps clear of it at every instant.
+  static constexpr double kEgoFront = 2.2, kEgoRear = -2.8, kEgoHalfWidth = 0.95;
+
   explicit SynthScene(const SynthOptions& options);
 
   const SynthOptions& options() const { return options_; }
@@ -68,6 +75,8 @@ class SynthScene {
   double DriveD(double t) const;
 
   const std::vector<SynthObject>& objects() const { return objects_; }
+  // Replaces the moving objects (tests place hand-built boxes).
+  void SetObjects(std::vector<SynthObject> objects) { objects_ = std::move(objects); }
   std::vector<ObjectBox> ObjectsAt(double t) const;
   // Image brightness factor of a frame (illumination change x exposure).
   double FrameBrightness(size_t frame) const { return brightness_[frame]; }
@@ -102,6 +111,7 @@ class SynthScene {
   const RayTable& Rays() const;
   void BuildLevelTable(RayTable* table) const;
   void BuildObjects();
+  void BuildRandomTraffic();
   void BuildLighting();
 
   SynthOptions options_;

@@ -57,6 +57,7 @@ void ForEachField(Options& o, F&& f) {
   f("road", "slope_start_fraction", o.road.slope_start_fraction);
   f("road", "slope_length", o.road.slope_length);
   f("objects", "count", o.objects.count);
+  f("objects", "traffic", o.objects.traffic);
   f("lighting", "night", o.lighting.night);
   f("lighting", "night_ambient", o.lighting.night_ambient);
   f("lighting", "headlight_intensity", o.lighting.headlight_intensity);
@@ -200,6 +201,8 @@ void SynthOptions::Validate() const {
   CheckRange(road.slope_length, 10, 1000, "road.slope_length");
   BIPM_CHECK(objects.count >= 0 && objects.count <= 64,
              "synth option objects.count must be in [0, 64], got ", objects.count);
+  BIPM_CHECK(objects.traffic == "story" || objects.traffic == "random",
+             "synth option objects.traffic must be story|random, got '", objects.traffic, "'");
   CheckRange(lighting.night_ambient, 0, 1, "lighting.night_ambient");
   CheckRange(lighting.headlight_intensity, 0, 1e4, "lighting.headlight_intensity");
   CheckRange(lighting.fog_distance, 0, 1e6, "lighting.fog_distance");

@@ -61,7 +61,15 @@ struct SynthRoadOptions {
 };
 
 struct SynthObjectOptions {
-  int count = 0;  // moving boxes (cars, vans, cyclists, a pedestrian); 0 = none
+  // story: that many boxes of the scripted story (cars, vans, cyclists,
+  // pedestrians); random: the expected number of random traffic objects (the
+  // count is drawn in [count/2, 3*count/2]); 0 = none.
+  int count = 0;
+  // story: the scripted hard cases (docs/synth.md); random: kinds (cars, vans
+  // and buses taller than the camera, cyclists, pedestrians), directions
+  // (oncoming, same direction faster or slower, crossing, parked), speeds and
+  // positions drawn from `seed`, never overlapping the ego vehicle.
+  std::string traffic = "story";
 };
 
 struct SynthLightingOptions {
