@@ -14,6 +14,14 @@ class SynthGroundTruthSource : public GroundTruthSource {
     *bev = RenderGroundTruthBev(gt_, frame, gt_.road_plane, calib.grid, supersample);
     *marks = RenderGroundTruthMarkingBev(gt_, frame, gt_.road_plane, calib.grid, supersample);
   }
+  void RenderFreeShare(int64_t label_timestamp, const std::vector<int64_t>& view_timestamps,
+                       const Calibration& calib, cv::Mat* share, cv::Mat* views) const override {
+    std::vector<size_t> frames;
+    frames.reserve(view_timestamps.size());
+    for (const int64_t t : view_timestamps) frames.push_back(gt_.FrameOf(t));
+    RenderGroundTruthFreeShare(gt_, gt_.FrameOf(label_timestamp), frames, gt_.road_plane,
+                               calib.grid, share, views);
+  }
 
  private:
   SynthGroundTruth gt_;

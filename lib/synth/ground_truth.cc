@@ -108,8 +108,12 @@ size_t SynthGroundTruth::FrameOf(int64_t timestamp) const {
 }
 
 SynthGroundTruth MakeSynthGroundTruth(const SynthOptions& options) {
+  return MakeSynthGroundTruth(std::make_shared<const SynthScene>(options));
+}
+
+SynthGroundTruth MakeSynthGroundTruth(std::shared_ptr<const SynthScene> scene) {
+  BIPM_CHECK(scene != nullptr, "synth ground truth: no scene");
   SynthGroundTruth gt;
-  auto scene = std::make_shared<SynthScene>(options);
   gt.timestamps = scene->timestamps();
   for (size_t i = 0; i < gt.timestamps.size(); ++i) {
     gt.world_from_vehicle.push_back(scene->FrameWorldFromVehicle(i));
@@ -193,6 +197,162 @@ cv::Mat RenderGroundTruthObjectBev(const SynthGroundTruth& gt, size_t frame_inde
     }
   }
   return mask;
+}
+
+void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
+                                const std::vector<size_t>& view_frames, const RoadPlane& plane,
+                                const BevGrid& grid, cv::Mat* share, cv::Mat* views) {
+  grid.Validate();
+  plane.Validate();
+  BIPM_CHECK(share != nullptr, "GT free share: no output");
+  BIPM_CHECK(label_frame < gt.world_from_vehicle.size(), "GT free share: frame ", label_frame,
+             " out of range (", gt.world_from_vehicle.size(), " frames)");
+  const SynthScene& scene = *gt.scene;
+  const SynthWorld& world = scene.world();
+  const CameraModel& camera = scene.camera();
+  const auto& bonnet = scene.options().bonnet;
+  const double width = camera.width(), height = camera.height();
+
+  // Per view: vehicle_from_world, the camera centre (the vehicle origin) and
+  // the boxes at its time, each with a horizontal wedge from the camera that
+  // contains every ray that can reach it (a cheap cull before the slab test).
+  struct ViewBox {
+    Eigen::Matrix3d object_from_world;
+    Eigen::Vector3d origin_in_object;  // camera centre
+    Eigen::Vector3d half;              // box [-hx, hx] x [-hy, hy] x [-2 hz, 0]
+    bool cull = false;                 // the wedge test applies
+    Eigen::Vector2d edge_lo{0, 0}, edge_hi{0, 0};
+  };
+  struct View {
+    Eigen::Matrix3d vehicle_from_world;
+    Eigen::Vector3d centre;  // camera centre in the world
+    std::vector<ViewBox> boxes;
+  };
+  std::vector<View> prepared;
+  prepared.reserve(view_frames.size());
+  for (const size_t frame : view_frames) {
+    BIPM_CHECK(frame < gt.world_from_vehicle.size(), "GT free share: view frame ", frame,
+               " out of range (", gt.world_from_vehicle.size(), " frames)");
+    View view;
+    const Pose& world_from_vehicle = gt.world_from_vehicle[frame];
+    view.vehicle_from_world = world_from_vehicle.linear().transpose();
+    view.centre = world_from_vehicle.translation();
+    for (const ObjectBox& box : scene.ObjectsAt(scene.TimeOf(gt.timestamps[frame]))) {
+      ViewBox vb;
+      vb.object_from_world = box.world_from_object.linear().transpose();
+      vb.origin_in_object =
+          vb.object_from_world * (view.centre - box.world_from_object.translation());
+      vb.half = box.half_size;
+      // Horizontal wedge from the camera over the box's 8 corners (world x, y).
+      const Eigen::Vector2d c = view.centre.head<2>();
+      const Eigen::Vector2d mid = box.world_from_object.translation().head<2>() - c;
+      const double radius = box.half_size.head<2>().norm() + 2 * box.half_size.z();
+      if (mid.norm() > 1.5 * radius + 0.5) {
+        const double heading = std::atan2(mid.y(), mid.x());
+        double lo = 0, hi = 0;
+        for (int k = 0; k < 8; ++k) {
+          const Eigen::Vector3d corner((k & 1 ? 1 : -1) * box.half_size.x(),
+                                       (k & 2 ? 1 : -1) * box.half_size.y(),
+                                       k & 4 ? -2 * box.half_size.z() : 0.0);
+          const Eigen::Vector2d p = (box.world_from_object * corner).head<2>() - c;
+          double a = std::atan2(p.y(), p.x()) - heading;
+          a = std::remainder(a, 2 * M_PI);
+          lo = std::min(lo, a);
+          hi = std::max(hi, a);
+        }
+        lo = heading + lo - 1e-6;
+        hi = heading + hi + 1e-6;
+        vb.cull = true;
+        vb.edge_lo = Eigen::Vector2d(std::cos(lo), std::sin(lo));
+        vb.edge_hi = Eigen::Vector2d(std::cos(hi), std::sin(hi));
+      }
+      view.boxes.push_back(vb);
+    }
+    prepared.push_back(std::move(view));
+  }
+
+  // Segment (origin, origin + dir), t in [0, 1], against the box (slab test, as
+  // the renderer intersects its rays with the boxes).
+  auto hits = [](const ViewBox& b, const Eigen::Vector3d& dir) {
+    const double lo[3] = {-b.half.x(), -b.half.y(), -2 * b.half.z()};
+    const double hi[3] = {b.half.x(), b.half.y(), 0.0};
+    double t_near = 0.0, t_far = 1.0;
+    for (int a = 0; a < 3; ++a) {
+      const double o = b.origin_in_object[a];
+      if (std::abs(dir[a]) < 1e-15) {
+        if (o < lo[a] || o > hi[a]) return false;
+        continue;
+      }
+      double t1 = (lo[a] - o) / dir[a], t2 = (hi[a] - o) / dir[a];
+      if (t1 > t2) std::swap(t1, t2);
+      t_near = std::max(t_near, t1);
+      t_far = std::min(t_far, t2);
+      if (t_near > t_far) return false;
+    }
+    return t_near < 1.0;
+  };
+
+  const Pose world_from_road = gt.world_from_vehicle[label_frame] * plane.VehicleFromRoad();
+  const int rows = grid.rows(), cols = grid.cols();
+  share->create(rows, cols, CV_8UC1);
+  if (views) views->create(rows, cols, CV_8UC1);
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows, 4), [&](const tbb::blocked_range<int>& range) {
+    std::vector<Eigen::Vector3d> points(cols);
+    std::vector<int> seeing(cols), free(cols);
+    for (int r = range.begin(); r < range.end(); ++r) {
+      for (int c = 0; c < cols; ++c) {
+        const Eigen::Vector2d xy = grid.CellCenter(r, c);
+        const Eigen::Vector2d w = SurfacePoint(world, world_from_road, xy.x(), xy.y());
+        points[c] = world.road().has_slope()
+                        ? Eigen::Vector3d(w.x(), w.y(), world.SurfaceZ(w.x(), w.y()))
+                        : world_from_road * Eigen::Vector3d(xy.x(), xy.y(), 0.0);
+      }
+      std::fill(seeing.begin(), seeing.end(), 0);
+      std::fill(free.begin(), free.end(), 0);
+      for (const View& view : prepared) {
+        for (int c = 0; c < cols; ++c) {
+          const Eigen::Vector3d dir = points[c] - view.centre;
+          const Eigen::Vector3d p = view.vehicle_from_world * dir;  // vehicle = camera frame
+          if (p.x() <= 1e-6) continue;
+          if (bonnet.enabled && p.z() > 1e-12) {
+            const double k = bonnet.drop / p.z(), bx = k * p.x(), by = k * p.y();
+            if (k < 1.0 && std::abs(by) <= bonnet.half_width &&
+                bx <= bonnet.front - bonnet.curvature * by * by) {
+              continue;
+            }
+          }
+          const auto raw = camera.ProjectToRaw(p);
+          if (!raw || !(raw->x() >= -0.5 && raw->x() < width - 0.5 && raw->y() >= -0.5 &&
+                        raw->y() < height - 0.5)) {
+            continue;
+          }
+          ++seeing[c];
+          bool occluded = false;
+          for (const ViewBox& b : view.boxes) {
+            if (b.cull) {
+              const double cross_lo = b.edge_lo.x() * dir.y() - b.edge_lo.y() * dir.x();
+              const double cross_hi = dir.x() * b.edge_hi.y() - dir.y() * b.edge_hi.x();
+              if (cross_lo < 0 || cross_hi < 0) continue;
+            }
+            if (hits(b, b.object_from_world * dir)) {
+              occluded = true;
+              break;
+            }
+          }
+          if (!occluded) ++free[c];
+        }
+      }
+      uint8_t* share_row = share->ptr<uint8_t>(r);
+      uint8_t* views_row = views ? views->ptr<uint8_t>(r) : nullptr;
+      for (int c = 0; c < cols; ++c) {
+        share_row[c] =
+            seeing[c] == 0
+                ? 0
+                : static_cast<uint8_t>((510 * free[c] + seeing[c]) / (2 * seeing[c]));  // round
+        if (views_row) views_row[c] = static_cast<uint8_t>(std::min(seeing[c], 255));
+      }
+    }
+  });
 }
 
 cv::Mat LoadGroundTruthObjectMask(const SynthGroundTruth& gt, size_t frame_index) {

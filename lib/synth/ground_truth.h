@@ -40,6 +40,8 @@ struct SynthGroundTruth {
 SynthGroundTruth LoadSynthGroundTruth(const fs::path& traversal_dir);
 // Same, straight from options (no files), e.g. for tests.
 SynthGroundTruth MakeSynthGroundTruth(const SynthOptions& options);
+// Same, around an existing scene (e.g. one with hand-placed objects).
+SynthGroundTruth MakeSynthGroundTruth(std::shared_ptr<const SynthScene> scene);
 
 // The true BEV of a frame: for each grid cell the road albedo (no objects, no
 // lighting) at the road point the cell stands for, averaged over
@@ -56,6 +58,20 @@ cv::Mat RenderGroundTruthMarkingBev(const SynthGroundTruth& gt, size_t frame_ind
 // CV_8UC1: 255 where a moving object's footprint covers the cell centre at the frame's time.
 cv::Mat RenderGroundTruthObjectBev(const SynthGroundTruth& gt, size_t frame_index,
                                    const RoadPlane& plane, const BevGrid& grid);
+// Exact free share of the label frame's BEV cells over a set of views. The
+// cells of `grid`, placed by `plane` under the vehicle at `label_frame`, stand
+// for road points (on a slope: dropped along the plane normal onto the true
+// surface). View j (frame view_frames[j], true pose and objects at its time)
+// SEES a point when it projects in front of the camera into the raw image
+// (inside [-0.5, width - 0.5) x [-0.5, height - 0.5)) and its ray does not
+// cross the ego bonnet; it sees it FREE when the segment from the camera to
+// the point meets no moving object's box (exact slab intersection with the
+// renderer's boxes). *share (CV_8UC1) = round(255 * free / seeing), 0 where no
+// view sees the cell; *views (optional, CV_8UC1) = seeing views, clamped to
+// 255. Parallel over rows, deterministic.
+void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
+                                const std::vector<size_t>& view_frames, const RoadPlane& plane,
+                                const BevGrid& grid, cv::Mat* share, cv::Mat* views = nullptr);
 // The image-space object mask of a frame (gt/objects/<ts>.png); CV_8UC1.
 cv::Mat LoadGroundTruthObjectMask(const SynthGroundTruth& gt, size_t frame_index);
 
