@@ -502,6 +502,12 @@ void PairsRun::Decide(DatasetWriter* writer) {
     } else if (!writer->FilesPresent(*item.stored)) {
       item.action = Item::Action::kRegenerate;
       item.why = "files missing";
+    } else if (contexts_[item.traversal].ground_truth && item.stored->status == "ok" &&
+               std::find(item.stored->files.begin(), item.stored->files.end(),
+                         item.stored->split + "_gtfree/" + item.id + ".png") ==
+                   item.stored->files.end()) {
+      item.action = Item::Action::kRegenerate;  // written before <split>_gtfree existed
+      item.why = "gtfree missing";
     } else {
       item.action = Item::Action::kKeep;
     }
@@ -638,13 +644,18 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   write("mask", result.coverage);
   if (options_.write_provenance) write("provenance", result.provenance);
   if (context.ground_truth) {
-    cv::Mat gt, marks;
+    cv::Mat gt, marks, free_share;
     {
       PhaseTimer timer(&phase_ns_[kGroundTruth]);
       context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
+      std::vector<int64_t> views;  // every candidate, as the label could have used it
+      for (const Candidate& c : item->candidates)
+        views.push_back(context.stream->timestamps[c.frame_index]);
+      context.ground_truth->RenderFreeShare(item->timestamp, views, calib_, &free_share);
     }
     write("gt", gt);
     write("gtmark", marks);
+    write("gtfree", free_share);
   }
   record.status = "ok";
   record.reason.clear();
@@ -697,7 +708,8 @@ std::string PairsRun::DatasetYamlTemplate() const {
   bev_from_front /= bev_from_front(2, 2);
   const Eigen::Matrix3d k_front = front_.a_from_undistorted * camera.K();
   std::ostringstream out;
-  out << "# bipm pairs dataset; folders <split>_{A,B,ipm,mask,provenance[,gt,gtmark]}/<id>.png\n"
+  out << "# bipm pairs dataset; folders "
+         "<split>_{A,B,ipm,mask,provenance[,gt,gtmark,gtfree]}/<id>.png\n"
       << "format: bipm-pairs-1\n"
       << "front_image:\n  width: " << front_.size.width << "\n  height: " << front_.size.height
       << "\n  crop: [" << front_.crop.x << ", " << front_.crop.y << ", " << front_.crop.width
