@@ -209,7 +209,10 @@ void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
              " out of range (", gt.world_from_vehicle.size(), " frames)");
   const SynthScene& scene = *gt.scene;
   const SynthWorld& world = scene.world();
-  const CameraModel& camera = scene.camera();
+  const OpencvCameraModel& camera = scene.camera();
+  const Pose image_from_camera = camera.image_from_camera();
+  const Eigen::Matrix3d K = camera.K(), K_raw = camera.K_raw();
+  const RadialTangential lens = camera.distortion();
   const auto& bonnet = scene.options().bonnet;
   const double width = camera.width(), height = camera.height();
 
@@ -321,9 +324,17 @@ void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
               continue;
             }
           }
-          const auto raw = camera.ProjectToRaw(p);
-          if (!raw || !(raw->x() >= -0.5 && raw->x() < width - 0.5 && raw->y() >= -0.5 &&
-                        raw->y() < height - 0.5)) {
+          // camera.ProjectToRaw(p), inlined (it dominated the cost).
+          const Eigen::Vector3d pi = image_from_camera * p;
+          if (pi.z() <= 1e-9) continue;
+          const Eigen::Vector3d h = K * pi;
+          const double nx = (h.x() / h.z() - K(0, 2)) / K(0, 0);
+          const double ny = (h.y() / h.z() - K(1, 2)) / K(1, 1);
+          if (nx * nx + ny * ny > 4.0) continue;  // past the lens's valid field
+          const Eigen::Vector2d d = lens.Distort(Eigen::Vector2d(nx, ny));
+          const double raw_x = K_raw(0, 0) * d.x() + K_raw(0, 1) * d.y() + K_raw(0, 2);
+          const double raw_y = K_raw(1, 1) * d.y() + K_raw(1, 2);
+          if (!(raw_x >= -0.5 && raw_x < width - 0.5 && raw_y >= -0.5 && raw_y < height - 0.5)) {
             continue;
           }
           ++seeing[c];

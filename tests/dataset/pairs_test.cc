@@ -272,6 +272,17 @@ TEST_F(PairsSynthTest, RobustLeavesFarFewerMovingObjectPixelsThanLatest) {
       static_cast<long long>(in_latest), static_cast<long long>(in_robust),
       static_cast<long long>(all_latest), static_cast<long long>(all_robust));
   ASSERT_GT(in_latest, 200) << "the clip should show moving objects";
+  // The exact free share sees them too: cells hidden in some views only.
+  int64_t partial = 0, hidden = 0;
+  for (const PairRecord& r : ReadManifest(latest.out)) {
+    if (r.status != "ok") continue;
+    const cv::Mat free_share = Read(latest.out, r, "gtfree", cv::IMREAD_UNCHANGED);
+    partial += cv::countNonZero(free_share > 0 & free_share < 255);
+    hidden += cv::countNonZero(free_share > 0 & free_share < 128);
+  }
+  std::printf("gtfree cells seen free in some views only: %lld (in under half: %lld)\n",
+              static_cast<long long>(partial), static_cast<long long>(hidden));
+  EXPECT_GT(partial, 1000);
   // Measured 350 vs 124 (0.35).
   EXPECT_LT(in_robust, in_latest / 2);
   EXPECT_LE(all_robust, all_latest);
@@ -329,8 +340,17 @@ TEST_F(PairsSynthTest, LayoutManifestAndDatasetYaml) {
   for (const auto& r : records) {
     if (r.status != "ok") continue;
     ++ok;
-    for (const char* folder : {"A", "B", "ipm", "mask", "provenance", "gt", "gtmark"})
+    for (const char* folder : {"A", "B", "ipm", "mask", "provenance", "gt", "gtmark", "gtfree"})
       EXPECT_TRUE(fs::exists(options.out / (r.split + "_" + folder) / (r.id + ".png"))) << folder;
+    // No moving objects: every cell a candidate view sees is free in all of them,
+    // and the label only covers cells its views see.
+    const cv::Mat free_share = Read(options.out, r, "gtfree", cv::IMREAD_UNCHANGED);
+    const cv::Mat mask = Read(options.out, r, "mask", cv::IMREAD_GRAYSCALE);
+    ASSERT_EQ(free_share.type(), CV_8UC1);
+    ASSERT_EQ(free_share.size(), mask.size());
+    EXPECT_EQ(cv::countNonZero(free_share != 0 & free_share != 255), 0);
+    EXPECT_EQ(cv::countNonZero(mask != 0 & free_share != 255), 0);
+    EXPECT_GT(cv::countNonZero(free_share), free_share.total() / 4);
     EXPECT_TRUE(r.has_position);
     EXPECT_NEAR(r.latitude, 51.752, 0.01);
     const cv::Mat a = Read(options.out, r, "A");
