@@ -1,4 +1,4 @@
 bipm_add_library(NAME bev
-  SOURCES calibration.cc homography.cc sampling_map.cc sampler.cc stitch.cc label_builder.cc ipm.cc
+  SOURCES calibration.cc homography.cc sampling_map.cc sampler.cc stitch.cc label_builder.cc ipm.cc exposure_fit.cc
   DEPS bipm::robotcar bipm::camera bipm::geometry bipm::core TBB::tbb yaml-cpp opencv_core opencv_imgproc
        opencv_imgcodecs)

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <limits>
 
+#include "bev/exposure_fit.h"
 #include "bev/homography.h"
 #include "core/error.h"
 
@@ -24,6 +25,7 @@ struct ViewMap {
   const RawPyramid* pyramid = nullptr;
   int frame_offset = 0;
   double time_offset = 0.0;
+  Pose image_from_road = Pose::Identity();  // camera j's optical frame from road frame i
   cv::Vec3f gain{1.f, 1.f, 1.f};
 };
 
@@ -115,6 +117,8 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
                                       grid, c.vehicle_j_from_vehicle_i);
     v.above =
         CameraAbovePlane(mapper.vehicle_from_camera(), mapper.plane(), c.vehicle_j_from_vehicle_i);
+    v.image_from_road = ImageJFromRoadI(mapper.camera(), mapper.vehicle_from_camera(),
+                                        mapper.plane(), c.vehicle_j_from_vehicle_i);
     v.pyramid = c.pyramid;
     v.frame_offset = c.frame_offset;
     v.time_offset = c.time_offset;
@@ -125,7 +129,25 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
   const float min_density = static_cast<float>(options.min_density);
   auto usable = [&](float d) { return d > 0.0f && !(d < min_density); };
 
-  // 1. Exposure gains on the lattice, with LabelStitcher's own rule.
+  // Vignetting radius of a raw position (exposure_fit.h).
+  const float vcx = static_cast<float>(mapper.camera().K()(0, 2));
+  const float vcy = static_cast<float>(mapper.camera().K()(1, 2));
+  const float half_w = 0.5f * mapper.camera().width(), half_h = 0.5f * mapper.camera().height();
+  const float inv_half_diag2 = 1.f / (half_w * half_w + half_h * half_h);
+  double vignetting_b1 = 0.0, vignetting_b2 = 0.0;
+  // The sample of view v at raw (x, y) with its exposure and the fitted
+  // vignetting undone.
+  auto corrected = [&](const ViewMap& v, float x, float y, const float acc[3]) {
+    float f = 1.f;
+    if (vignetting_b1 != 0.0 || vignetting_b2 != 0.0) {
+      const double r2 = VignettingRadius2(x, y, vcx, vcy, inv_half_diag2);
+      f = static_cast<float>(std::exp(-(vignetting_b1 * r2 + vignetting_b2 * r2 * r2)));
+    }
+    return cv::Vec3f(acc[0] * v.gain[0] * f, acc[1] * v.gain[1] * f, acc[2] * v.gain[2] * f);
+  };
+
+  // 1. Exposure gains on the lattice: the joint photometric fit
+  // (exposure_fit.h), or LabelStitcher's pairwise median rule.
   int stride = 0;
   if (options.exposure_compensation && views.size() > 1) {
     stride = GainLatticeStride(rows, cols);
@@ -135,7 +157,10 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
     lattice_options.min_overlap_cells =
         std::max(10, (options.min_overlap_cells + stride * stride - 1) / (stride * stride));
     LabelStitcher lattice(lattice_rows, lattice_cols, lattice_options);
-    for (const ViewMap& v : views) {
+    std::vector<ExposureObservation> observations;
+    for (size_t view_index = 0; view_index < views.size(); ++view_index) {
+      const ViewMap& v = views[view_index];
+      std::vector<std::vector<ExposureObservation>> row_observations(lattice_rows);
       BevView lv;
       lv.frame_offset = v.frame_offset;
       lv.time_offset = v.time_offset;
@@ -195,6 +220,26 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
                 sampler.Sample(x, y, footprint, acc);
                 ++sampled;
                 lv.bgr.at<cv::Vec3f>(k, m) = cv::Vec3f(acc[0], acc[1], acc[2]);
+                // Only footprints wholly inside the image and off the ego
+                // mask: clamped or bonnet taps would bias the fit.
+                const float reach = 0.5f * (footprint[3] - 1.f) *
+                                        std::max(std::abs(footprint[1]), std::abs(footprint[2])) +
+                                    std::exp2(footprint[0]);
+                if (!(mapper.RawPointVisible(x - reach, y - reach) &&
+                      mapper.RawPointVisible(x + reach, y - reach) &&
+                      mapper.RawPointVisible(x - reach, y + reach) &&
+                      mapper.RawPointVisible(x + reach, y + reach))) {
+                  continue;
+                }
+                ExposureObservation o;
+                o.view = static_cast<int32_t>(view_index);
+                o.cell = k * lattice_cols + m;
+                o.bgr = cv::Vec3f(acc[0], acc[1], acc[2]);
+                o.r2 = VignettingRadius2(x, y, vcx, vcy, inv_half_diag2);
+                const Eigen::Vector2d p = grid.CellCenter(r, c);
+                o.range = static_cast<float>(
+                    (v.image_from_road * Eigen::Vector3d(p.x(), p.y(), 0.0)).norm());
+                row_observations[k].push_back(o);
                 lv.valid.at<uint8_t>(k, m) = 255;
                 // Differences over a stride: undo the stride in the density.
                 lv.density.at<float>(k, m) = density / static_cast<float>(stride);
@@ -203,12 +248,33 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
             mapped_total += mapped;
             samples_total += sampled;
           });
-      lattice.Add(lv);
+      if (options.photometric_fit) {
+        for (const auto& row : row_observations)
+          observations.insert(observations.end(), row.begin(), row.end());
+      } else {
+        lattice.Add(lv);
+      }
     }
-    const auto& gains = lattice.channel_gains();
-    for (size_t i = 0; i < views.size(); ++i) {
-      views[i].gain = cv::Vec3f(static_cast<float>(gains[i][0]), static_cast<float>(gains[i][1]),
-                                static_cast<float>(gains[i][2]));
+    if (options.photometric_fit) {
+      const ExposureModel model = FitExposureModel(observations, static_cast<int>(views.size()),
+                                                   lattice_rows * lattice_cols);
+      vignetting_b1 = model.b1;
+      vignetting_b2 = model.b2;
+      const double max_log = std::log(options.max_gain);
+      for (size_t i = 0; i < views.size(); ++i) {
+        for (int k = 0; k < 3; ++k) {
+          views[i].gain[k] =
+              static_cast<float>(std::exp(-std::clamp(model.log_gain[i][k], -max_log, max_log)));
+        }
+      }
+      if (stats) stats->exposure = model;
+
+    } else {
+      const auto& gains = lattice.channel_gains();
+      for (size_t i = 0; i < views.size(); ++i) {
+        views[i].gain = cv::Vec3f(static_cast<float>(gains[i][0]), static_cast<float>(gains[i][1]),
+                                  static_cast<float>(gains[i][2]));
+      }
     }
   }
 
@@ -277,9 +343,8 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
           [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint) {
             float acc[3] = {0.f, 0.f, 0.f};
             sampler.Sample(x, y, footprint, acc);
-            stitcher.InsertSample(
-                r, c, cv::Vec3f(acc[0] * v.gain[0], acc[1] * v.gain[1], acc[2] * v.gain[2]),
-                density, v.frame_offset, v.time_offset);
+            stitcher.InsertSample(r, c, corrected(v, x, y, acc), density, v.frame_offset,
+                                  v.time_offset);
             decided[static_cast<size_t>(r) * cols + c] = 1;
             sampled.fetch_add(1, std::memory_order_relaxed);
           });
@@ -323,9 +388,8 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
                 float acc[3] = {0.f, 0.f, 0.f};
                 samplers[cell[k].view].Sample(cell[k].x, cell[k].y, cell[k].footprint, acc);
                 ++sampled;
-                stitcher.InsertSample(
-                    r, c, cv::Vec3f(acc[0] * v.gain[0], acc[1] * v.gain[1], acc[2] * v.gain[2]),
-                    cell[k].density, v.frame_offset, v.time_offset);
+                stitcher.InsertSample(r, c, corrected(v, cell[k].x, cell[k].y, acc),
+                                      cell[k].density, v.frame_offset, v.time_offset);
               }
             }
           }

@@ -23,6 +23,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "bev/exposure_fit.h"
 #include "bev/sampler.h"
 #include "bev/sampling_map.h"
 #include "bev/stitch.h"
@@ -41,6 +42,7 @@ struct LabelBuildStats {
   int64_t cells_mapped = 0;  // raw positions computed (all candidates)
   int64_t samples = 0;       // anti-aliased samples taken
   int lattice_stride = 0;    // exposure-gain lattice step (0 = no compensation)
+  ExposureModel exposure;    // the joint photometric fit (when photometric_fit)
 };
 
 // The label of frame i from its candidates (the first one is frame i itself,

@@ -54,11 +54,15 @@ struct StitchOptions {
   // reference, over the three channels, is at most this many 8-bit levels.
   double consistency_levels = 12.0;
   bool exposure_compensation = true;  // per-frame gains from overlaps
-  int min_overlap_cells = 500;        // fewer common cells: the frame keeps the previous gain
-  double max_gain = 3.0;              // gains are clamped to [1/max_gain, max_gain]
-  double min_density = 0.0;           // samples with a lower density are ignored
-  void Validate() const;              // throws Error
-  std::string Describe() const;       // canonical text for hashing
+  // Gains from the joint fit of exposure, vignetting and haze
+  // (lib/bev/exposure_fit.h), vignetting removed from the samples; false:
+  // pairwise median gains against the label built so far.
+  bool photometric_fit = true;
+  int min_overlap_cells = 500;   // fewer common cells: the frame keeps the previous gain
+  double max_gain = 3.0;         // gains are clamped to [1/max_gain, max_gain]
+  double min_density = 0.0;      // samples with a lower density are ignored
+  void Validate() const;         // throws Error
+  std::string Describe() const;  // canonical text for hashing
   // The one list of these fields (core/option_fields.h).
   template <typename V>
   void VisitFields(V&& visit) {
@@ -77,6 +81,9 @@ struct StitchOptions {
     visit(Field("exposure_compensation", exposure_compensation,
                 "Equalise the frames' brightness before stitching")
               .Flag("--no-exposure-compensation"));
+    visit(Field("photometric_fit", photometric_fit,
+                "Gains from a joint fit of exposure, vignetting and haze (else pairwise medians)")
+              .Flag("--no-photometric-fit"));
     visit(Field("min_overlap_cells", min_overlap_cells,
                 "Fewer common cells: a frame keeps the previous frame's gain")
               .Range(10, 1e9));

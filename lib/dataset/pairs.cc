@@ -592,7 +592,11 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   }
   LogDebug(item->id, ": ", candidates.size(), " views, ", build_stats.cells_mapped,
            " cells mapped, ", build_stats.samples, " samples, gain lattice step ",
-           build_stats.lattice_stride);
+           build_stats.lattice_stride, "; photometric fit: vignetting ", build_stats.exposure.b1,
+           " ", build_stats.exposure.b2, ", haze ", build_stats.exposure.beta[1],
+           "/m, last view gain ",
+           build_stats.exposure.log_gain.empty() ? 0.0 : build_stats.exposure.log_gain.back()[1],
+           ", ", build_stats.exposure.cells_used, " cells");
   frames.clear();
   releaser.Upto(keys.size());
   record.frames_used = result.frames_used;

@@ -1,0 +1,71 @@
+// Joint photometric fit of the views of one label: per-view exposure,
+// lens vignetting and a haze slope, from road cells seen by several views.
+//
+// A road cell c seen by view k at raw pixel p and range d (metres) shows
+//   log I_k(c) = log L(c) + e_k + b1 * r2(p) + b2 * r2(p)^2 + beta * d
+// with L the cell's radiance, e_k the view's log exposure (per channel, e_0 =
+// 0: the label frame is the reference), r2 the squared distance of p from
+// the principal point in units of the half image diagonal (vignetting,
+// shared by the channels) and beta the per-channel haze slope. Fitting only
+// e_k (what pairwise median gains do) lets the systematic differences between
+// consecutive views, which see each cell a little lower in the image and a
+// little closer, leak into the gains: along a 60-frame window they compound
+// to 10-20 % of brightness between the near and the far end of a label. The
+// joint model explains them, so the gains come out unbiased; the fitted
+// vignetting is also removed from every sample (the haze term only keeps it
+// out of the gains: its correction depends on the unknown albedo).
+//
+// Linear in all unknowns; solved by block coordinate descent (cell radiances,
+// view exposures, shared terms) with Huber weights (moving objects, glare,
+// misregistration), deterministic.
+#pragma once
+
+#include <cstdint>
+#include <opencv2/core.hpp>
+#include <vector>
+
+namespace bipm {
+
+struct ExposureObservation {
+  int32_t view = 0;
+  int32_t cell = 0;
+  cv::Vec3f bgr;      // sample value, 0..255
+  float r2 = 0.f;     // squared normalised distance from the principal point
+  float range = 0.f;  // metres from the camera to the road point
+};
+
+struct ExposureFitOptions {
+  bool fit_vignetting = true;
+  bool fit_haze = true;
+  int iterations = 40;
+  double huber = 0.04;  // log units (about 4 % brightness)
+  // Samples outside [min_level, max_level] carry noise or no ratio information.
+  float min_level = 8.f;
+  float max_level = 247.f;
+};
+
+struct ExposureModel {
+  std::vector<cv::Vec3d> log_gain;  // e_k per view and channel (e_0 = 0)
+  double b1 = 0.0, b2 = 0.0;        // vignetting, log domain
+  cv::Vec3d beta{0, 0, 0};          // haze slope per channel (1/m)
+  int cells_used = 0;               // cells seen by at least two views
+  int observations_used = 0;
+  // Factor that undoes view k's exposure (per channel) and the vignetting at
+  // r2: multiply a sample by it.
+  cv::Vec3f Correction(int view, float r2) const;
+  double LogVignetting(double r2) const { return b1 * r2 + b2 * r2 * r2; }
+};
+
+// views: number of views (observations reference 0..views-1); cells: number
+// of distinct cell ids. Views without usable observations keep e = the
+// previous view's (or 0).
+ExposureModel FitExposureModel(const std::vector<ExposureObservation>& observations, int views,
+                               int cells, const ExposureFitOptions& options = ExposureFitOptions());
+
+// r2 of raw pixel (x, y) for principal point (cx, cy) of a width x height image.
+inline float VignettingRadius2(float x, float y, float cx, float cy, float inv_half_diag2) {
+  const float dx = x - cx, dy = y - cy;
+  return (dx * dx + dy * dy) * inv_half_diag2;
+}
+
+}  // namespace bipm
