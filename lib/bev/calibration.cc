@@ -113,12 +113,22 @@ Calibration FromNode(const YAML::Node& root, const std::string& file, const fs::
   if (!root || root.IsNull()) throw InputError(file, "calibration file is empty");
   reader.CheckKeys(root, "", {"camera", "road_plane", "bev", "ego_mask"});
   if (const YAML::Node camera = root["camera"]) {
-    reader.CheckKeys(camera, "camera",
-                     {"dir", "width", "height", "bayer", "model", "vehicle_from_camera"});
+    reader.CheckKeys(
+        camera, "camera",
+        {"dir", "width", "height", "bayer", "demosaic", "model", "vehicle_from_camera"});
     reader.Get(camera, "dir", "camera", &calib.camera_dir);
     reader.Get(camera, "width", "camera", &calib.image_width);
     reader.Get(camera, "height", "camera", &calib.image_height);
     reader.Get(camera, "bayer", "camera", &calib.bayer);
+    if (const YAML::Node demosaic = camera["demosaic"]) {
+      std::string name;
+      reader.Get(camera, "demosaic", "camera", &name);
+      try {
+        calib.demosaic = ParseDemosaicMethod(name);
+      } catch (const Error& e) {
+        reader.Fail(demosaic, Concat("'camera.demosaic': ", e.what()));
+      }
+    }
     reader.GetArray(camera, "vehicle_from_camera", "camera", &calib.vehicle_from_camera);
     if (const YAML::Node model = camera["model"]) {
       reader.CheckKeys(model, "camera.model",
@@ -240,6 +250,8 @@ std::string CalibrationToYaml(const Calibration& c) {
       << "  width: " << c.image_width << "  # raw image size, pixels\n"
       << "  height: " << c.image_height << "\n"
       << "  bayer: " << Quote(c.bayer) << "  # GBRG|RGGB|BGGR|GRBG, \"\" = camera default\n"
+      << "  demosaic: " << Quote(DemosaicMethodName(c.demosaic))
+      << "  # bilinear|vng|edge-aware|malvar\n"
       << "  model:\n"
       << "    kind: " << Quote(c.model.kind) << "  # sdk (models/<name>.txt + LUT) | opencv\n"
       << "    sdk_name: " << Quote(c.model.sdk_name) << "  # \"\" = SDK name for camera.dir\n"

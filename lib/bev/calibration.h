@@ -8,6 +8,8 @@
 //     width: 1280                 # raw image size, pixels
 //     height: 960
 //     bayer: GBRG                 # GBRG|RGGB|BGGR|GRBG; "" = the camera's RobotCar default
+//     demosaic: malvar            # bilinear|vng|edge-aware|malvar (robotcar/image.h); absent =
+//                                 # kDefaultDemosaicMethod, chosen in docs/demosaic.md
 //     model:
 //       kind: sdk                 # sdk: RobotCar models/<name>.txt + LUT; opencv: OpenCV YAML
 //       sdk_name: stereo_narrow_left  # "" = the SDK's name for camera.dir
@@ -47,6 +49,7 @@
 #include "camera/camera_model.h"
 #include "geometry/pose.h"
 #include "geometry/road_plane.h"
+#include "robotcar/image.h"
 
 namespace bipm {
 
@@ -71,6 +74,8 @@ struct Calibration {
   int image_width = 1280;
   int image_height = 960;
   std::string bayer;  // "" = DefaultBayerPattern(camera_dir)
+  // How every stage (ipm, calibrate, pairs, bench) demosaics the frames.
+  DemosaicMethod demosaic = kDefaultDemosaicMethod;
   CameraModelRef model;
   std::array<double, 6> vehicle_from_camera = {0, 0, 0, 0, 0, 0};
   RoadPlane road_plane;

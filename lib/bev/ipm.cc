@@ -308,8 +308,8 @@ IpmSummary RunIpm(const IpmOptions& options) {
       cv::Mat raw;
       Clock::time_point t0 = Clock::now();
       try {
-        raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern, calib.image_width,
-                             calib.image_height);
+        raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern, calib.demosaic,
+                             calib.image_width, calib.image_height);
       } catch (const Error& e) {
         summary.failures.push_back(e.what());
         continue;
@@ -356,7 +356,7 @@ IpmSummary RunIpm(const IpmOptions& options) {
   tbb::parallel_for(block_begin, block_end, [&](size_t i) {
     const int64_t ts = frames[i];
     try {
-      const cv::Mat raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern,
+      const cv::Mat raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern, calib.demosaic,
                                          calib.image_width, calib.image_height);
       cv::Mat bev;
       SampleBev(RawPyramid(raw, levels), map, &bev);

@@ -44,7 +44,8 @@ std::string PathString(const fs::path& path) {
 // Grey [0, 1] undistorted image of one frame.
 cv::Mat LoadUndistortedGrey(const fs::path& png, BayerPattern pattern, const Calibration& calib,
                             const CameraModel& camera) {
-  const cv::Mat bgr = LoadBayerImage(png, pattern, calib.image_width, calib.image_height);
+  const cv::Mat bgr =
+      LoadBayerImage(png, pattern, calib.demosaic, calib.image_width, calib.image_height);
   cv::Mat grey8, grey;
   cv::cvtColor(bgr, grey8, cv::COLOR_BGR2GRAY);
   grey8.convertTo(grey, CV_32F, 1.0 / 255.0);

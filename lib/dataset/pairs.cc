@@ -518,7 +518,8 @@ std::shared_ptr<const DecodedFrame> PairsRun::Decode(int64_t key) const {
   try {
     {
       PhaseTimer timer(&phase_ns_[kDecode]);
-      decoded->bgr = LoadBayerImage(path, context.bayer, calib_.image_width, calib_.image_height);
+      decoded->bgr = LoadBayerImage(path, context.bayer, calib_.demosaic, calib_.image_width,
+                                    calib_.image_height);
     }
     PhaseTimer timer(&phase_ns_[kPyramid]);
     decoded->pyramid =

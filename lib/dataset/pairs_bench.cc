@@ -33,7 +33,7 @@ double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration
   tbb::parallel_for(size_t{0}, stream.timestamps.size(), [&](size_t k) {
     try {
       const cv::Mat bgr = LoadBayerImage(t.ImagePath(stream, stream.timestamps[k]), bayer,
-                                         calib.image_width, calib.image_height);
+                                         calib.demosaic, calib.image_width, calib.image_height);
       (void)bgr;
     } catch (const std::exception&) {
       // Unreadable frames cost what they cost in the real run too.

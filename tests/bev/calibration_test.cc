@@ -3,6 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <opencv2/imgcodecs.hpp>
+#include <set>
+#include <string>
 
 #include "bev/bev_test_util.h"
 #include "camera/sdk_model.h"
@@ -190,6 +192,51 @@ TEST(Calibration, EgoMaskCombinesRowsPolygonAndPng) {
   EXPECT_EQ(cv::countNonZero(mask), 8 * 64 + 55 + 1);
   calib.ego_mask.png = "missing.png";
   EXPECT_THROW(BuildEgoMask(calib), InputError);
+}
+
+// camera.demosaic: every method round-trips, an absent key is the default, the
+// canonical YAML (what `bipm pairs` hashes) changes with it, and a bad name is
+// an InputError naming the file and line.
+TEST(Calibration, DemosaicKeyRoundTripsAndChangesTheCanonicalText) {
+  testing::TempDir dir;
+  EXPECT_EQ(Calibration().demosaic, kDefaultDemosaicMethod);
+  WriteFileAtomic(dir.path() / "absent.yaml", "camera:\n  dir: stereo/centre\n");
+  EXPECT_EQ(LoadCalibration(dir.path() / "absent.yaml").demosaic, kDefaultDemosaicMethod);
+  std::set<std::string> texts;
+  for (const DemosaicMethod method : {DemosaicMethod::kBilinear, DemosaicMethod::kVng,
+                                      DemosaicMethod::kEdgeAware, DemosaicMethod::kMalvar}) {
+    Calibration calib;
+    calib.demosaic = method;
+    const fs::path path = dir.path() / (DemosaicMethodName(method) + ".yaml");
+    SaveCalibration(path, calib, "");
+    EXPECT_EQ(LoadCalibration(path).demosaic, method) << DemosaicMethodName(method);
+    texts.insert(CalibrationToYaml(calib));
+    Calibration overridden;
+    ApplyOverride(&overridden, "camera.demosaic=" + DemosaicMethodName(method));
+    EXPECT_EQ(overridden.demosaic, method);
+  }
+  EXPECT_EQ(texts.size(), 4u);  // so the calibration hash of `bipm pairs` differs too
+  WriteFileAtomic(dir.path() / "upper.yaml", "camera:\n  demosaic: VNG\n");
+  EXPECT_EQ(LoadCalibration(dir.path() / "upper.yaml").demosaic, DemosaicMethod::kVng);
+
+  const fs::path bad = dir.path() / "bad.yaml";
+  WriteFileAtomic(bad, "camera:\n  dir: stereo/centre\n  demosaic: cubic\n");
+  try {
+    LoadCalibration(bad);
+    FAIL() << "unknown demosaicing method accepted";
+  } catch (const InputError& e) {
+    const std::string what = e.what();
+    EXPECT_EQ(e.line(), 3);
+    EXPECT_NE(what.find(bad.string()), std::string::npos) << what;
+    EXPECT_NE(what.find("camera.demosaic"), std::string::npos) << what;
+    EXPECT_NE(what.find("'cubic'"), std::string::npos) << what;
+    EXPECT_NE(what.find("malvar"), std::string::npos) << what;  // the accepted names
+  }
+  WriteFileAtomic(bad, "camera:\n  demosaic: [1, 2]\n");
+  EXPECT_THROW(LoadCalibration(bad), InputError);
+  Calibration calib;
+  EXPECT_THROW(ApplyOverride(&calib, "camera.demosaic=cubic"), Error);
+  EXPECT_EQ(calib.demosaic, kDefaultDemosaicMethod);
 }
 
 }  // namespace
