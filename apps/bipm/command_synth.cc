@@ -18,7 +18,7 @@ struct SynthCli {
   std::string config;
   int frames = 0, width = 0, height = 0, objects = -1, supersample = 0, bench = 0;
   int64_t seed = -1;
-  bool night = false, slope = false, no_bonnet = false, no_markings = false;
+  bool night = false, slope = false, no_bonnet = false, no_markings = false, gt_rgb = false;
 };
 
 Command RegisterSynth(CLI::App& parent) {
@@ -44,6 +44,8 @@ Command RegisterSynth(CLI::App& parent) {
   c->add_flag("--slope", cli->slope, "Add a sloped road segment (planar IPM failure case)");
   c->add_flag("--no-bonnet", cli->no_bonnet, "Hide the ego bonnet");
   c->add_flag("--no-markings", cli->no_markings, "Bare road without painted markings");
+  c->add_flag("--gt-rgb", cli->gt_rgb,
+              "Also write gt/rgb/<ts>.png: the noise-free BGR image before mosaicing");
   c->add_option("--bench", cli->bench,
                 "Only measure: render N frames in memory and print frames/second (nothing written)")
       ->check(CLI::PositiveNumber);
@@ -63,6 +65,7 @@ Command RegisterSynth(CLI::App& parent) {
             if (cli->slope) o.road.slope = true;
             if (cli->no_bonnet) o.bonnet.enabled = false;
             if (cli->no_markings) o.road.markings = false;
+            if (cli->gt_rgb) o.gt.rgb = true;
             o.Validate();
             if (cli->bench) {
               const SynthReport r = BenchmarkSynth(o, cli->bench);

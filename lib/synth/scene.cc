@@ -458,7 +458,8 @@ cv::Mat SynthScene::BonnetMask() const {
   return mask;
 }
 
-void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) const {
+void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
+                             bool with_clean_bgr) const {
   BIPM_CHECK(frame < timestamps_.size(), "synth: frame ", frame, " out of range");
   const RayTable& table = Rays();
   const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
@@ -593,6 +594,7 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
   out->mosaic.create(h, w, CV_8UC1);
   out->object_mask.create(h, w, CV_8UC1);
   if (with_bgr) out->bgr.create(h, w, CV_8UC3);
+  if (with_clean_bgr) out->clean_bgr.create(h, w, CV_8UC3);
   // Flat road: world_from_vehicle is a rotation about the vertical and a shift
   // of the level table's road frame, so the table's precomputed hits apply.
   const Eigen::Matrix3d level_rotation =
@@ -619,6 +621,7 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
       uint8_t* mosaic_row = out->mosaic.ptr<uint8_t>(v);
       uint8_t* mask_row = out->object_mask.ptr<uint8_t>(v);
       uint8_t* bgr_row = with_bgr ? out->bgr.ptr<uint8_t>(v) : nullptr;
+      uint8_t* clean_row = with_clean_bgr ? out->clean_bgr.ptr<uint8_t>(v) : nullptr;
       for (int u = 0; u < w; ++u) {
         Eigen::Vector3f sum = Eigen::Vector3f::Zero();
         bool object_hit = false;
@@ -760,8 +763,12 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr) co
         const int mosaic_channel = (v % 2 == 0) ? (u % 2 == 0 ? 1 : 0) : (u % 2 == 0 ? 2 : 1);
         const size_t pixel = static_cast<size_t>(v) * w + u;
         for (int c = 0; c < 3; ++c) {
-          if (!with_bgr && c != mosaic_channel) continue;
+          if (!with_bgr && !clean_row && c != mosaic_channel) continue;
           float value = sum[c] * gain;
+          if (clean_row) {
+            clean_row[3 * u + c] =
+                static_cast<uint8_t>(static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f)));
+          }
           if (read2 > 0 || shot2 > 0) {
             const float sigma = std::sqrt(read2 + shot2 * std::max(value, 0.0f));
             value += sigma * HashNoise(noise_key, 3 * pixel + c);

@@ -40,6 +40,10 @@ struct RenderedFrame {
   cv::Mat mosaic;       // CV_8UC1 Bayer GBRG (what stereo/centre/<ts>.png holds)
   cv::Mat bgr;          // CV_8UC3, the same pixels before mosaicing (if requested)
   cv::Mat object_mask;  // CV_8UC1, 255 where any ray of the pixel hit a moving object
+
+  // CV_8UC3, the pixels without sensor noise (exposure, vignetting and
+  // quantisation as the mosaic; if requested): the truth for demosaicing.
+  cv::Mat clean_bgr;
 };
 
 class SynthScene {
@@ -72,8 +76,9 @@ class SynthScene {
   // Image brightness factor of a frame (illumination change x exposure).
   double FrameBrightness(size_t frame) const { return brightness_[frame]; }
 
-  // Renders one frame; with_bgr also fills out->bgr.
-  void RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr = false) const;
+  // Renders one frame; with_bgr also fills out->bgr, with_clean_bgr out->clean_bgr.
+  void RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr = false,
+                   bool with_clean_bgr = false) const;
   // 255 where the ego bonnet covers a pixel (any of its rays).
   cv::Mat BonnetMask() const;
 

@@ -92,6 +92,7 @@ SynthReport RunSynth(const SynthOptions& options, const fs::path& out_dir) {
   for (const char* dir : {"stereo/centre", "vo", "gps", "models", "extrinsics", "gt/objects"}) {
     CreateDirectories(out_dir / dir);
   }
+  if (options.gt.rgb) CreateDirectories(out_dir / "gt" / "rgb");
   WriteFileAtomic(out_dir / "synth.yaml", SynthOptionsToYaml(scene.options()));
   WriteSdkModelFiles(out_dir / "models", SdkModelNameForCamera("stereo/centre"), scene.camera());
   WriteExtrinsicsFile(out_dir / "extrinsics" / "stereo.txt", {0, 0, 0, 0, 0, 0});
@@ -109,10 +110,11 @@ SynthReport RunSynth(const SynthOptions& options, const fs::path& out_dir) {
   ProgressBar progress("synth", static_cast<int64_t>(scene.frame_count()));
   tbb::parallel_for(size_t{0}, scene.frame_count(), [&](size_t i) {
     RenderedFrame frame;
-    scene.RenderFrame(i, &frame);
+    scene.RenderFrame(i, &frame, false, options.gt.rgb);
     const std::string name = std::to_string(scene.timestamps()[i]) + ".png";
     WritePngAtomic(out_dir / "stereo" / "centre" / name, frame.mosaic);
     WritePngAtomic(out_dir / "gt" / "objects" / name, frame.object_mask);
+    if (options.gt.rgb) WritePngAtomic(out_dir / "gt" / "rgb" / name, frame.clean_bgr);
     progress.Advance();
   });
   progress.Finish();

@@ -87,6 +87,7 @@ void ForEachField(Options& o, F&& f) {
   f("gt", "orthophoto_resolution", o.gt.orthophoto_resolution);
   f("gt", "orthophoto_margin", o.gt.orthophoto_margin);
   f("gt", "orthophoto_supersample", o.gt.orthophoto_supersample);
+  f("gt", "rgb", o.gt.rgb);
 }
 
 void CheckRange(double value, double lo, double hi, const char* name) {

@@ -113,6 +113,9 @@ struct SynthGtOptions {
   double orthophoto_resolution = 0.1;  // metres per orthophoto pixel
   double orthophoto_margin = 25.0;     // metres around the driven path
   int orthophoto_supersample = 2;      // samples per orthophoto pixel along each axis
+  // Also write gt/rgb/<ts>.png: each frame's BGR image before mosaicing and
+  // without sensor noise (the truth of a demosaicing measurement).
+  bool rgb = false;
 };
 
 struct SynthOptions {
