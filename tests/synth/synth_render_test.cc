@@ -387,6 +387,32 @@ TEST(SynthRender, DemosaicingAFlatColourPatchReturnsTheColour) {
   }
 }
 
+// The noise-free image (gt/rgb/, the truth of demosaicing) changes nothing in
+// the mosaic, differs from the noisy image by the sensor noise only, and is
+// the noisy image itself when the sensor has no noise.
+TEST(SynthRender, CleanImageIsTheMosaicWithoutItsNoise) {
+  SynthOptions o = SynthPreset("test");
+  const SynthScene scene(o);
+  RenderedFrame plain, with_clean;
+  scene.RenderFrame(10, &plain);
+  scene.RenderFrame(10, &with_clean, true, true);
+  ASSERT_EQ(with_clean.clean_bgr.type(), CV_8UC3);
+  EXPECT_EQ(cv::norm(plain.mosaic, with_clean.mosaic, cv::NORM_INF), 0.0);
+  cv::Mat noise;
+  cv::subtract(with_clean.bgr, with_clean.clean_bgr, noise, cv::noArray(), CV_32F);
+  cv::Scalar mean, stddev;
+  cv::meanStdDev(noise.reshape(1), mean, stddev);
+  EXPECT_NEAR(mean[0], 0.0, 0.2);
+  EXPECT_GT(stddev[0], 0.8);  // read noise 1.0 plus shot noise
+  EXPECT_LT(stddev[0], 6.0);
+  o.sensor.read_noise = 0;
+  o.sensor.shot_noise = 0;
+  const SynthScene quiet(o);
+  RenderedFrame q;
+  quiet.RenderFrame(10, &q, true, true);
+  EXPECT_EQ(cv::norm(q.bgr, q.clean_bgr, cv::NORM_INF), 0.0);
+}
+
 TEST(SynthRender, SameSeedSameBytesWithOneAndTwoThreads) {
   SynthOptions o = SynthPreset("test");
   o.objects.count = 5;
