@@ -10,6 +10,7 @@ camera:
   width: 1280  # raw image size, pixels
   height: 960
   bayer: "GBRG"  # GBRG|RGGB|BGGR|GRBG, "" = camera default
+  demosaic: "malvar"  # bilinear|vng|edge-aware|malvar (docs/demosaic.md)
   model:
     kind: "sdk"  # sdk (models/<name>.txt + LUT) | opencv
     sdk_name: "stereo_narrow_left"  # "" = SDK name for camera.dir

@@ -27,7 +27,7 @@ std::string BayerPatternName(BayerPattern pattern);
 //               interpolation, 5x5 kernels, our own implementation
 enum class DemosaicMethod { kBilinear, kVng, kEdgeAware, kMalvar };
 // The method every stage uses unless the calibration names another.
-constexpr DemosaicMethod kDefaultDemosaicMethod = DemosaicMethod::kBilinear;
+constexpr DemosaicMethod kDefaultDemosaicMethod = DemosaicMethod::kMalvar;
 // "bilinear", "vng", "edge-aware" (also "ea"), "malvar" (case-insensitive).
 // Throws Error naming the accepted names on anything else.
 DemosaicMethod ParseDemosaicMethod(const std::string& name);

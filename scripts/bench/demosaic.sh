@@ -79,3 +79,17 @@ PY
   done
 done
 "$PYTHON" scripts/bench/demosaic_metrics.py "$OUT" --methods $METHODS --sizes $SIZES
+# Timing on its own: the first seed, every 8th frame, each demosaiced 5 times
+# (the per-frame runs above demosaic once, so allocation and cache misses of a
+# fresh frame weigh more), the methods interleaved, two passes.
+first_seed=${SEEDS%% *}
+echo
+echo "### Time per frame, one thread, --repeats 5 (seed $first_seed)"
+for size in $SIZES; do
+  for pass in 1 2; do
+    for m in $METHODS; do
+      "$BIPM" --log-level warning demosaic "$OUT/${size}_seed$first_seed/traversal" \
+        --calib "$OUT/${size}_seed$first_seed/$m/calib.yaml" --every 8 --repeats 5
+    done
+  done
+done

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 
 #include "robotcar/extrinsics.h"
@@ -220,6 +221,28 @@ TEST(Demosaic, EveryMethodPlacesTheColoursOfEveryPattern) {
           ASSERT_EQ(flat.at<cv::Vec3b>(r, c), colour) << what << " at " << r << "," << c;
     }
   }
+}
+
+// No method moves the image: the centroid of a bright square on grey stays
+// put (OpenCV 4.6's VNG alone would move it two rows up; DemosaicBayer undoes that).
+TEST(Demosaic, NoMethodShiftsTheImage) {
+  cv::Mat scene(48, 64, CV_8UC1, cv::Scalar(50));
+  scene(cv::Rect(21, 17, 13, 11)).setTo(210);
+  const auto centroid = [](const cv::Mat& grey) {
+    const cv::Moments m = cv::moments(grey - 50);
+    return cv::Point2d(m.m10 / m.m00, m.m01 / m.m00);
+  };
+  const cv::Point2d expected = centroid(scene);
+  for (const BayerPattern pattern : kPatterns)
+    for (const DemosaicMethod method : kMethods) {
+      // A grey scene's mosaic is the scene itself, whatever the pattern.
+      const cv::Mat bgr = DemosaicBayer(scene, pattern, method);
+      cv::Mat grey;
+      cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+      const cv::Point2d got = centroid(grey);
+      EXPECT_NEAR(got.x, expected.x, 0.25) << DemosaicMethodName(method);
+      EXPECT_NEAR(got.y, expected.y, 0.25) << DemosaicMethodName(method);
+    }
 }
 
 // Malvar-He-Cutler against the paper's formulas written out pixel by pixel
