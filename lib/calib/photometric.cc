@@ -642,6 +642,18 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
       }
     }
   }
+  // Inside the bounds too: a plane that aligns the frames no better than
+  // leaving them unmoved was fitted to structure that moves with the camera
+  // (with the sharper Malvar demosaicing a textureless night no longer runs
+  // into the bound, it settles on a wrong plane).
+  if (result.static_rms <= result.final_rms) {
+    result.failure = Concat(
+        "the data cannot determine the plane: the frames agree better unmoved, rms grey ",
+        result.static_rms, ", than through the best plane, ", result.final_rms,
+        ": the image structure moves with the camera, not with the road: a headlight pattern at "
+        "night, lens dirt, or too little road texture");
+    return Finished(std::move(result), start);
+  }
 
   ceres::Covariance::Options covariance_options;
   covariance_options.algorithm_type = ceres::DENSE_SVD;
