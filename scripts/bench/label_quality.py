@@ -121,6 +121,8 @@ def plan_scene(seed, variant, width, height, label_seconds, traffic_key):
         "drive": d,
         "road": road,
         "objects": {},
+        # a finer orthophoto only sharpens the independent GT check (gt_from_orthophoto)
+        "gt": dict(orthophoto_resolution=0.05),
         # a global exposure: the sudden-change gain from frame 0 with an
         # auto-exposure so slow (1e4 frames) that it stays (drift < 2 %).
         "lighting": dict(sudden_change_fraction=0.0, sudden_change_gain=exposure,
@@ -152,6 +154,14 @@ def detect_traffic(bipm, tmp):
                      "drive": {"frames": 4}, "objects": {"traffic": "random"}})
     p, _ = run([bipm, "synth", "--config", cfg, "--out", os.path.join(tmp, "probe_trav")], check=False)
     shutil.rmtree(os.path.join(tmp, "probe_trav"), ignore_errors=True)
+    if p.returncode != 0:
+        # make sure the probe itself is fine without the key
+        write_yaml(cfg, {"preset": "test", "camera": {"width": 64, "height": 48, "supersample": 1},
+                         "drive": {"frames": 4}, "objects": {"count": 1}})
+        p0, _ = run([bipm, "synth", "--config", cfg, "--out", os.path.join(tmp, "probe_trav")], check=False)
+        shutil.rmtree(os.path.join(tmp, "probe_trav"), ignore_errors=True)
+        if p0.returncode != 0:
+            log("WARNING: the traffic probe fails without objects.traffic too:", p0.stdout[-300:])
     return ("traffic" if p.returncode == 0 else "count"), p.stdout.strip().splitlines()[-1:] if p.stdout else []
 
 
@@ -374,8 +384,23 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
                 bc[code] = (s["psnr"][0], s["gain"])
             report.setdefault("bayer_check_done", {})[width] = bc
             checks["bayer"] = bc
+    # independent GT check on every label: orthophoto resampled through gt/poses.csv
+    gtc = []
+    for ti in label_ts:
+        row = man_def.get(ti)
+        if row is None:
+            continue
+        gt = imread(os.path.join(def_dir, "%s_gt" % row["split"], row["id"] + ".png"))
+        if gt is None:
+            continue
+        o = ref.gt_from_orthophoto(T, grid, ti)
+        s = score(gt, np.ones(gt.shape[:2], bool), o)
+        gtc.append(s["psnr"])
+    gt_check = np.mean(np.array(gtc), axis=0).tolist() if gtc else None
+    ipm_check = [res[t]["plain IPM"]["psnr"][0] for t in res]
     report["traversals"][name] = dict(seed=seed, variant=variant, width=width, height=height, stride=stride,
                                       labels=len(label_ts), eligible=n_e, meta=meta, times=times, errors=errors,
+                                      gt_vs_ortho=gt_check, plain_ipm_near=float(np.mean(ipm_check)) if ipm_check else None,
                                       window_frames=[len(wins[t]) for t in label_ts])
     return res
 
@@ -562,6 +587,12 @@ def build_report(a, report, results, methods):
         L.append("- Bayer code check (plain IPM of the first label, width %d, 4-12 m band PSNR vs GT, gain): %s; "
                  "used: %s" % (w, ", ".join("%s %.2f dB (gain %.2f)" % (k, v[0], v[1]) for k, v in codes.items()),
                                ref.GBRG_CODE))
+    L.append("- Ground-truth check: `<split>_gt` vs gt/orthophoto.png resampled through gt/poses.csv "
+             "(PSNR per band, mean over labels) and plain IPM 4-12 m PSNR, per traversal:")
+    for n, t in report["traversals"].items():
+        L.append("  - %s: GT vs orthophoto %s dB; plain IPM near %s dB" % (
+            n, "/".join(fmt(x, 1) for x in t["gt_vs_ortho"]) if t.get("gt_vs_ortho") else "n/a",
+            fmt(t.get("plain_ipm_near"))))
     L.append("")
     L.append("## Traversals")
     L.append("")

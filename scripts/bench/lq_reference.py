@@ -168,6 +168,8 @@ class Grid:
         r, c = np.mgrid[0:self.rows, 0:self.cols]
         self.x = x_max - (r + 0.5) * res
         self.y = y_min + (c + 0.5) * res
+        n = self.rows * self.cols
+        self.p_road = np.stack([self.x.ravel(), self.y.ravel(), np.zeros(n), np.ones(n)])
 
 
 def map_cells(trav, grid, ti, tj):
@@ -175,7 +177,7 @@ def map_cells(trav, grid, ti, tj):
     grid i seen by frame j, and validity."""
     cam = trav.cam
     n = grid.rows * grid.cols
-    p_road = np.stack([grid.x.ravel(), grid.y.ravel(), np.zeros(n), np.ones(n)])
+    p_road = grid.p_road
     img_from_road_i = (cam.image_from_camera @ np.linalg.inv(cam.vehicle_from_camera)
                        @ trav.vj_from_vi(ti, tj) @ trav.vehicle_from_road)
     p = img_from_road_i @ p_road
@@ -257,3 +259,32 @@ def plain_stitch_many(trav, grid, label_ts, progress=None):
             cov |= valid
             prov[valid] = trav.index[tj] - trav.index[ti]
     return acc, wins
+
+
+def read_gt_poses(trav):
+    out = {}
+    with open(os.path.join(trav, "gt", "poses.csv")) as f:
+        f.readline()
+        for line in f:
+            p = line.strip().split(",")
+            if len(p) >= 7:
+                out[int(p[0])] = se3_from_xyzrpy(p[1:7])
+    return out
+
+
+def gt_from_orthophoto(trav, grid, ti, poses=None):
+    """Independent check of the ground truth: gt/orthophoto.png (world albedo,
+    north up) sampled bilinearly at the world points of grid i's cells through
+    gt/poses.csv (world_from_vehicle) and the true road plane."""
+    poses = poses or read_gt_poses(trav.dir)
+    with open(os.path.join(trav.dir, "gt", "orthophoto.yaml")) as f:
+        geo = yaml.safe_load(f)
+    ortho = cv2.imread(os.path.join(trav.dir, "gt", "orthophoto.png"), cv2.IMREAD_COLOR)
+    n = grid.rows * grid.cols
+    p_road = np.stack([grid.x.ravel(), grid.y.ravel(), np.zeros(n), np.ones(n)])
+    pw = poses[ti] @ trav.vehicle_from_road @ p_road
+    res = float(geo["resolution"])
+    col = (pw[1] - float(geo["y_min"])) / res - 0.5
+    row = (float(geo["x_max"]) - pw[0]) / res - 0.5
+    return sample(ortho, col.astype(np.float32).reshape(grid.rows, grid.cols),
+                  row.astype(np.float32).reshape(grid.rows, grid.cols))
