@@ -619,10 +619,10 @@ def main():
     ap.add_argument("--seed-list", default=None, help="explicit comma-separated seeds (overrides --seeds)")
     ap.add_argument("--resolutions", default=None, help="comma list of WxH (default 640x480,1280x960)")
     ap.add_argument("--variants", default=None, help="comma list of clean,jitter,traffic (default all)")
-    ap.add_argument("--labels", type=int, default=None, help="labels per traversal (default 7, quick 4)")
+    ap.add_argument("--labels", type=int, default=None, help="labels per traversal (default 6, quick 4)")
     ap.add_argument("--label-seconds", type=float, default=None,
                     help="seconds of the drive that hold the labels (default 3, quick 2)")
-    ap.add_argument("--supersample", type=int, default=None, help="synth rays per pixel per axis (default 2, quick 1)")
+    ap.add_argument("--supersample", type=int, default=None, help="synth rays per pixel per axis (default 1: the 2x2 default of synth costs 4x)")
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--out", default=os.path.join(REPO, "out", "label_quality"))
     ap.add_argument("--quick", action="store_true", help="1 seed, 640x480 only, 4 labels, supersample 1")
@@ -633,9 +633,9 @@ def main():
                    else list(range(1, 1 + (a.seeds or (1 if q else 3)))))
     a.resolutions = (a.resolutions or ("640x480" if q else "640x480,1280x960")).split(",")
     a.variants = (a.variants or "clean,jitter,traffic").split(",")
-    a.labels = a.labels or (4 if q else 7)
+    a.labels = a.labels or (4 if q else 6)
     a.label_seconds = a.label_seconds or (2.0 if q else 3.0)
-    a.supersample = a.supersample or (1 if q else 2)
+    a.supersample = a.supersample or 1
     a.bipm = os.path.abspath(a.bipm)
     if not os.access(a.bipm, os.X_OK):
         sys.exit("label_quality: no bipm binary at %s (set BIPM=path)" % a.bipm)

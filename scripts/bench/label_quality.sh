@@ -12,9 +12,9 @@
 #   --seeds N | --seed-list 1,4,9     seeds (default 3; --quick 1)
 #   --resolutions 640x480,1280x960    raw image sizes
 #   --variants clean,jitter,traffic
-#   --labels N                        labels evaluated per traversal (default 7; --quick 4)
+#   --labels N                        labels evaluated per traversal (default 6; --quick 4)
 #   --label-seconds S                 drive seconds holding the labels (default 3)
-#   --supersample N                   synth rays per pixel per axis (default 2; --quick 1)
+#   --supersample N                   synth rays per pixel per axis (default 1)
 #   --out DIR                         output directory (default out/label_quality)
 #   --threads N                       bipm --threads (default nproc)
 #   --keep                            keep traversals and runs under DIR/work

@@ -188,8 +188,8 @@ def map_cells(trav, grid, ti, tj):
     v = cam.fy * p[1] / zs + cam.cy
     w, h = cam.width, cam.height
     valid &= (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
-    u = np.where(valid, u, 0).astype(np.float32).reshape(1, n)
-    v = np.where(valid, v, 0).astype(np.float32).reshape(1, n)
+    u = np.where(valid, u, 0).astype(np.float32).reshape(grid.rows, grid.cols)
+    v = np.where(valid, v, 0).astype(np.float32).reshape(grid.rows, grid.cols)
     # SDK LUT: undistorted pixel -> raw position, bilinear between the entries.
     rx = cv2.remap(cam.lutx, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
     ry = cv2.remap(cam.luty, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).ravel()
