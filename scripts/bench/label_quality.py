@@ -306,6 +306,9 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     runs = {"bipm pairs default": []}
     for pol in policies:
         runs["bipm pairs %s" % pol] = ["--policy", pol]
+    if a.no_exposure_row:
+        # diagnostic row: default options without exposure compensation
+        runs["bipm pairs no-exposure-comp"] = ["--no-exposure-compensation"]
     if window_ok:
         runs["bipm pairs window-unlimited"] = ["--max-frames", "0", "--max-seconds", "0", "--min-motion", "0",
                                               "--min-rotation", "0"]
@@ -626,6 +629,8 @@ def main():
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--out", default=os.path.join(REPO, "out", "label_quality"))
     ap.add_argument("--quick", action="store_true", help="1 seed, 640x480 only, 4 labels, supersample 1")
+    ap.add_argument("--no-exposure-row", action="store_true",
+                    help="also run bipm pairs --no-exposure-compensation (diagnostic row)")
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals (re-used by a later run)")
     a = ap.parse_args()
     q = a.quick
@@ -653,7 +658,8 @@ def main():
     window_ok = None
     window_msg = ""
     methods = ["plain IPM", "bipm ipm", "plain stitcher", "bipm pairs default"] + \
-        ["bipm pairs %s" % p for p in report["policies"]] + ["bipm pairs window-unlimited"]
+        ["bipm pairs %s" % p for p in report["policies"]] + ["bipm pairs window-unlimited"] + \
+        (["bipm pairs no-exposure-comp"] if a.no_exposure_row else [])
     results = {}
     for res in a.resolutions:
         w, h = [int(x) for x in res.split("x")]
