@@ -697,6 +697,11 @@ def main():
                 if not a.keep:
                     shutil.rmtree(os.path.join(a.out, "work", name, "trav"), ignore_errors=True)
                     shutil.rmtree(os.path.join(a.out, "work", name, "runs"), ignore_errors=True)
+                # partial report after every traversal (a long run can be read while it goes)
+                report["wall"] = time.time() - t_start
+                text, _ = build_report(a, report, results, methods)
+                with open(os.path.join(a.out, "label_quality.partial.md"), "w") as f:
+                    f.write(text)
     report["wall"] = time.time() - t_start
     text, checks = build_report(a, report, results, methods)
     text += "## Commands (first traversal)\n\n```\n" + "\n".join(next(iter(report["commands"].values()), [])) + \
