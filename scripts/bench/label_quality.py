@@ -312,6 +312,10 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     if window_ok:
         runs["bipm pairs window-unlimited"] = ["--max-frames", "0", "--max-seconds", "0", "--min-motion", "0",
                                               "--min-rotation", "0"]
+    elif a.window_proxy:
+        # the binary rejects "0 = no limit": the widest window it accepts instead
+        # (1000 frames, 600 s, no motion skip), reported as a proxy
+        runs["bipm pairs window-unlimited"] = ["--max-frames", "1000", "--max-seconds", "600", "--min-motion", "0"]
     cmds = {}
     for m, extra in runs.items():
         d = os.path.join(work, "runs", m.replace(" ", "_"))
@@ -463,8 +467,9 @@ def build_report(a, report, results, methods):
              "[min-max over seeds]")
     L.append("- policies found in `bipm pairs --help`: %s; unlimited window (`--max-frames 0 --max-seconds 0 "
              "--min-motion 0 --min-rotation 0`): %s; traffic: %s" %
-             (", ".join(report["policies"]), "accepted" if report["window_ok"] else "n/a (rejected by the binary: "
-              + report["window_msg"] + ")", report["traffic_mode"]))
+             (", ".join(report["policies"]), "accepted" if report["window_ok"] else "rejected by the binary (" + report["window_msg"] + ")" +
+              ("; the row 'window-unlimited' is the PROXY --max-frames 1000 --max-seconds 600 --min-motion 0"
+               if a.window_proxy else ""), report["traffic_mode"]))
     L.append("")
     checks = []
     for (res, var), per_method in results.items():
@@ -550,7 +555,8 @@ def build_report(a, report, results, methods):
         else:
             dd = [de["psnr"][k] - un["psnr"][k] for k in range(len(BANDS))]
             checks.append(("PASS" if all(abs(x) <= 0.1 for x in dd) else "FAIL", tag,
-                           "default window within 0.1 dB of unlimited in every band",
+                           "default window within 0.1 dB of unlimited in every band" +
+                           ("" if report["window_ok"] else " (PROXY: 1000 frames, 600 s, min-motion 0)"),
                            "default - unlimited: " + ", ".join("%+.2f" % x for x in dd) +
                            "; coverage %.1f vs %.1f %%" % (100 * de["coverage"], 100 * un["coverage"])))
         if var == "traffic":
@@ -629,6 +635,9 @@ def main():
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--out", default=os.path.join(REPO, "out", "label_quality"))
     ap.add_argument("--quick", action="store_true", help="1 seed, 640x480 only, 4 labels, supersample 1")
+    ap.add_argument("--no-window-proxy", dest="window_proxy", action="store_false",
+                    help="when the binary rejects --max-frames 0 etc., mark the window check n/a instead of "
+                         "running the widest accepted window (--max-frames 1000 --max-seconds 600 --min-motion 0)")
     ap.add_argument("--no-exposure-row", action="store_true",
                     help="also run bipm pairs --no-exposure-compensation (diagnostic row)")
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals (re-used by a later run)")

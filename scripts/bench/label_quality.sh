@@ -18,6 +18,7 @@
 #   --out DIR                         output directory (default out/label_quality)
 #   --threads N                       bipm --threads (default nproc)
 #   --keep                            keep traversals and runs under DIR/work
+#   --no-window-proxy                 window check n/a if "0 = no limit" is rejected (default: widest accepted window)
 #   --no-exposure-row                 also run bipm pairs --no-exposure-compensation (diagnostic)
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3:
 # needs numpy, OpenCV, PyYAML).
