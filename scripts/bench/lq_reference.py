@@ -176,7 +176,6 @@ def map_cells(trav, grid, ti, tj):
     """Raw-image position (mapx, mapy, float32, rows x cols) of every cell of
     grid i seen by frame j, and validity."""
     cam = trav.cam
-    n = grid.rows * grid.cols
     p_road = grid.p_road
     img_from_road_i = (cam.image_from_camera @ np.linalg.inv(cam.vehicle_from_camera)
                        @ trav.vj_from_vi(ti, tj) @ trav.vehicle_from_road)
