@@ -17,6 +17,7 @@ struct SynthCli {
   std::string preset = "demo";
   std::string config;
   std::string traffic;
+  std::string vo_error;
   int frames = 0, width = 0, height = 0, objects = -1, supersample = 0, bench = 0;
   int64_t seed = -1;
   bool night = false, slope = false, no_bonnet = false, no_markings = false, gt_rgb = false;
@@ -45,6 +46,9 @@ Command RegisterSynth(CLI::App& parent) {
       ->check(CLI::IsMember({"story", "random"}));
   c->add_option("--supersample", cli->supersample, "Rays per pixel along each axis")
       ->check(CLI::PositiveNumber);
+  c->add_option("--vo-error", cli->vo_error,
+                "VO error of vo/vo.csv: exact|realistic|strong (default: the preset's, exact)")
+      ->check(CLI::IsMember({"exact", "realistic", "strong"}));
   c->add_flag("--night", cli->night, "Night: dark scene lit by the headlights");
   c->add_flag("--slope", cli->slope, "Add a sloped road segment (planar IPM failure case)");
   c->add_flag("--no-bonnet", cli->no_bonnet, "Hide the ego bonnet");
@@ -72,6 +76,7 @@ Command RegisterSynth(CLI::App& parent) {
             if (cli->no_bonnet) o.bonnet.enabled = false;
             if (cli->no_markings) o.road.markings = false;
             if (cli->gt_rgb) o.gt.rgb = true;
+            if (!cli->vo_error.empty()) SetVoErrorLevel(cli->vo_error, &o.vo);
             o.Validate();
             if (cli->bench) {
               const SynthReport r = BenchmarkSynth(o, cli->bench);

@@ -117,6 +117,19 @@ void WriteVoCsv(const fs::path& path, const SynthScene& scene) {
       v[3 + i] += o.vo.rotation_noise * HashGaussian(o.seed, 210 + i, k);
     }
     v[5] += o.vo.yaw_drift * distance;
+    // A VO glitch: a larger jump of random direction and axis on this step.
+    if (o.vo.glitch_probability > 0 && HashUniform(o.seed, 220, k) < o.vo.glitch_probability) {
+      Eigen::Vector3d t(HashGaussian(o.seed, 221, k), HashGaussian(o.seed, 222, k),
+                        HashGaussian(o.seed, 223, k));
+      Eigen::Vector3d axis(HashGaussian(o.seed, 224, k), HashGaussian(o.seed, 225, k),
+                           HashGaussian(o.seed, 226, k));
+      t = t.normalized() * o.vo.glitch_translation;
+      axis.normalize();
+      for (int i = 0; i < 3; ++i) {
+        v[i] += t[i];
+        v[3 + i] += o.vo.glitch_rotation * axis[i];
+      }
+    }
     out << ts[k] << "," << ts[k - 1];
     for (double value : v) out << "," << Format("%.9f", value);
     out << "\n";

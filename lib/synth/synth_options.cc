@@ -74,10 +74,14 @@ void ForEachField(Options& o, F&& f) {
   f("bonnet", "front", o.bonnet.front);
   f("bonnet", "curvature", o.bonnet.curvature);
   f("bonnet", "half_width", o.bonnet.half_width);
+  f("vo", "level", o.vo.level);
   f("vo", "translation_noise", o.vo.translation_noise);
   f("vo", "rotation_noise", o.vo.rotation_noise);
   f("vo", "scale_drift", o.vo.scale_drift);
   f("vo", "yaw_drift", o.vo.yaw_drift);
+  f("vo", "glitch_probability", o.vo.glitch_probability);
+  f("vo", "glitch_translation", o.vo.glitch_translation);
+  f("vo", "glitch_rotation", o.vo.glitch_rotation);
   f("geo", "origin_latitude", o.geo.origin_latitude);
   f("geo", "origin_longitude", o.geo.origin_longitude);
   f("geo", "origin_altitude", o.geo.origin_altitude);
@@ -222,6 +226,12 @@ void SynthOptions::Validate() const {
   CheckRange(vo.rotation_noise, 0, 0.1, "vo.rotation_noise");
   CheckRange(vo.scale_drift, -0.5, 0.5, "vo.scale_drift");
   CheckRange(vo.yaw_drift, -0.01, 0.01, "vo.yaw_drift");
+  BIPM_CHECK(vo.level == "exact" || vo.level == "realistic" || vo.level == "strong" ||
+                 vo.level == "custom",
+             "synth option vo.level must be exact|realistic|strong|custom, got '", vo.level, "'");
+  CheckRange(vo.glitch_probability, 0, 1, "vo.glitch_probability");
+  CheckRange(vo.glitch_translation, 0, 5, "vo.glitch_translation");
+  CheckRange(vo.glitch_rotation, 0, 0.5, "vo.glitch_rotation");
   CheckRange(geo.origin_latitude, -80, 84, "geo.origin_latitude");
   CheckRange(geo.origin_longitude, -180, 180, "geo.origin_longitude");
   CheckRange(geo.origin_altitude, -500, 9000, "geo.origin_altitude");
@@ -237,9 +247,31 @@ void SynthOptions::Validate() const {
              "synth option gt.orthophoto_supersample must be in [1, 8]");
 }
 
+void SetVoErrorLevel(const std::string& level, SynthVoOptions* vo) {
+  constexpr double kDeg = M_PI / 180.0;
+  if (level == "exact") {
+    vo->scale_drift = 0.0;
+    vo->translation_noise = 0.0;
+    vo->rotation_noise = 0.0;
+  } else if (level == "realistic") {
+    vo->scale_drift = 0.005;
+    vo->translation_noise = 0.001;
+    vo->rotation_noise = 0.01 * kDeg;
+  } else if (level == "strong") {
+    vo->scale_drift = 0.01;
+    vo->translation_noise = 0.003;
+    vo->rotation_noise = 0.03 * kDeg;
+  } else {
+    throw Error("unknown VO error level '" + level + "' (expected exact|realistic|strong)");
+  }
+  vo->level = level;
+}
+
 SynthOptions SynthPreset(const std::string& name) {
   SynthOptions o;
   o.preset = name;
+  // The demo stays on exact VO until pose refinement measurably cures the
+  // realistic level (issue 16); `--vo-error realistic` shows the problem.
   if (name == "demo") return o;
   if (name == "test") {
     o.camera.width = 320;
@@ -296,6 +328,17 @@ SynthOptions SynthOptionsFromYaml(const std::string& text, const std::string& fi
       options = SynthPreset(root["preset"].as<std::string>());
     } catch (const std::exception& e) {
       throw InputError(file_name, root["preset"].Mark().line + 1, e.what());
+    }
+  }
+  // vo.level first: it sets every VO number the file does not give.
+  if (root["vo"] && root["vo"].IsMap() && root["vo"]["level"]) {
+    const YAML::Node node = root["vo"]["level"];
+    try {
+      const std::string level = node.as<std::string>();
+      if (level != "custom") SetVoErrorLevel(level, &options.vo);
+      options.vo.level = level;
+    } catch (const std::exception& e) {
+      throw InputError(file_name, node.Mark().line + 1, Concat("bad value for vo.level: ", e.what()));
     }
   }
   std::map<std::string, std::set<std::string>> known;

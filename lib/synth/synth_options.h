@@ -98,13 +98,31 @@ struct SynthBonnetOptions {
   double half_width = 0.95;  // metres
 };
 
-// Visual odometry noise; all zero gives the exact relative poses.
+// Visual odometry error of vo/vo.csv (every frame-to-frame step; the errors
+// accumulate along the chain like a real VO's); all zero gives the exact
+// relative poses. gt/poses.csv always keeps the true poses.
 struct SynthVoOptions {
+  // Named level the numbers below came from (SetVoErrorLevel):
+  // exact | realistic | strong | custom (informational once set; the
+  // numbers rule). In a synth.yaml, `vo.level` sets every number the file
+  // does not give.
+  std::string level = "exact";
   double translation_noise = 0.0;  // metres (sigma per frame, each axis)
   double rotation_noise = 0.0;     // radians (sigma per frame, each axis)
-  double scale_drift = 0.0;        // relative scale error of every translation
+  double scale_drift = 0.0;        // relative scale bias of every translation (0.005 = 0.5 %)
   double yaw_drift = 0.0;          // radians of yaw error per metre travelled
+  // Rare larger jumps (VO glitches): with this probability per frame, the
+  // step gets an extra translation of glitch_translation metres (random
+  // direction) and rotation of glitch_rotation radians (random axis).
+  double glitch_probability = 0.0;
+  double glitch_translation = 0.0;
+  double glitch_rotation = 0.0;
 };
+
+// The VO error levels: exact (all zero), realistic (0.5 % scale, 1 mm and
+// 0.01 deg per frame), strong (1 %, 3 mm, 0.03 deg). Glitches and yaw drift
+// are left as they are. Throws Error for another name.
+void SetVoErrorLevel(const std::string& level, SynthVoOptions* vo);
 
 struct SynthGeoOptions {
   double origin_latitude = 51.7520;   // degrees; the drive starts here
