@@ -1,5 +1,7 @@
 # Layers, lowest first. A library may only depend on those listed above it.
-foreach(layer core geometry camera robotcar bev synth calib dataset infer)
+set(BIPM_LAYERS core geometry camera robotcar bev synth calib dataset infer
+    CACHE INTERNAL "the libraries of lib/, lowest layer first")
+foreach(layer ${BIPM_LAYERS})
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/CMakeLists.txt)
     add_subdirectory(${layer})
   endif()

@@ -23,7 +23,7 @@ Command RegisterPairs(CLI::App& parent) {
   AddShardOption(command, &options->shard);
   SetExample(command,
              "bipm pairs /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "
-             "--out /data/pairs --policy fused --stride 2 --splits train=0.8,test=0.2 --threads 8");
+             "--out /data/pairs --policy robust --stride 2 --splits train=0.8,test=0.2 --threads 8");
   return {command, [=] {
             options->Validate();
             const PairsSummary summary = RunPairs(*options);

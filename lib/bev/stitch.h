@@ -41,7 +41,7 @@ struct EnumText<FusionPolicy> {
 };
 
 struct StitchOptions {
-  FusionPolicy policy = FusionPolicy::kFused;
+  FusionPolicy policy = FusionPolicy::kRobust;
   int robust_views = 6;  // views kept per cell by robust and fused (2..16)
   // kRobust keeps at most one view per time bin of this length (seconds), so
   // the K views span K bins: an object moving through a cell occupies a

@@ -131,7 +131,9 @@ def plan_scene(seed, variant, width, height, label_seconds, traffic_key):
     }
     if variant == "traffic":
         if traffic_key == "traffic":
+            # random traffic from the seed; count is the expected number
             opts["objects"]["traffic"] = "random"
+            opts["objects"]["count"] = 12
         else:
             opts["objects"]["count"] = 8
     else:

@@ -257,6 +257,7 @@ int64_t MovingObjectCells(const fs::path& traversal, const fs::path& dataset, do
 TEST_F(PairsSynthTest, RobustLeavesFarFewerMovingObjectPixelsThanLatest) {
   PairsOptions latest = Options(Dynamic(), Out("dyn_latest"));
   latest.stride = 3;
+  latest.stitch.policy = FusionPolicy::kLatest;
   PairsOptions robust = latest;
   robust.out = Out("dyn_robust");
   robust.stitch.policy = FusionPolicy::kRobust;

@@ -204,7 +204,7 @@ TEST(PairsOptions, ValidateNamesTheOption) {
   EXPECT_EQ(DefaultFrontSize(1280), 640);
   // Hash input changes with the policy.
   o = options;
-  o.stitch.policy = FusionPolicy::kRobust;
+  o.stitch.policy = FusionPolicy::kLatest;
   EXPECT_NE(o.ItemDescribe(), options.ItemDescribe());
 }
 
