@@ -225,17 +225,6 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
     const cv::Vec3f d = a - b;
     return std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]);
   };
-  if (out.reference != 0) {
-    // The medoid only vouches for the majority; the densest view that agrees
-    // with it is the sharpest estimate of the road.
-    const cv::Vec3f medoid = cell[out.reference].bgr;
-    for (int k = 0; k < count; ++k) {
-      if (distance(cell[k].bgr, medoid) <= limit) {
-        out.reference = k;  // samples are sorted by decreasing density
-        break;
-      }
-    }
-  }
   // Consistent with the reference: within consistency_levels (mean abs).
   const cv::Vec3f ref = cell[out.reference].bgr;
   uint32_t consistent = 0;
