@@ -59,7 +59,7 @@ step "bipm pairs: stitched labels from future frames"
 STRIDE=8
 [ "$PRESET" = test ] && STRIDE=2
 time "${BIPM[@]}" pairs "$TRAV" --calib "$OUT/refined.yaml" --out "$OUT/dataset" \
-  --policy robust --stride "$STRIDE" --splits train=0.7,test=0.3
+  --stride "$STRIDE" --splits train=0.7,test=0.3
 
 step "train a tiny Incremental Spatial Transformer generator (CPU smoke run)"
 # A real run trains 200 epochs on a GPU with VGG16 weights (README, Generator).

@@ -21,9 +21,10 @@ Command RegisterPairs(CLI::App& parent) {
   auto options = std::make_shared<PairsOptions>();
   BindFields(command, options.get());
   AddShardOption(command, &options->shard);
-  SetExample(command,
-             "bipm pairs /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "
-             "--out /data/pairs --policy robust --stride 2 --splits train=0.8,test=0.2 --threads 8");
+  SetExample(
+      command,
+      "bipm pairs /data/2014-12-09-13-21-02 --calib calib/robotcar/stereo_centre.yaml "
+      "--out /data/pairs --policy robust --stride 2 --splits train=0.8,test=0.2 --threads 8");
   return {command, [=] {
             options->Validate();
             const PairsSummary summary = RunPairs(*options);

@@ -338,7 +338,8 @@ SynthOptions SynthOptionsFromYaml(const std::string& text, const std::string& fi
       if (level != "custom") SetVoErrorLevel(level, &options.vo);
       options.vo.level = level;
     } catch (const std::exception& e) {
-      throw InputError(file_name, node.Mark().line + 1, Concat("bad value for vo.level: ", e.what()));
+      throw InputError(file_name, node.Mark().line + 1,
+                       Concat("bad value for vo.level: ", e.what()));
     }
   }
   std::map<std::string, std::set<std::string>> known;
