@@ -1,7 +1,9 @@
-// Subcommand registry. Each command_*.cc defines one registrar that adds its
-// CLI11 subcommand and returns the action to run when it is chosen. main()
-// applies the global options (--threads, --log-level) first, then runs the
-// action, which validates the options and calls one library function.
+// Subcommands. Each command_*.cc defines the Make* function(s) below: it adds
+// its CLI11 subcommand and returns the action to run when it is chosen.
+// main.cc's command table lists them in the order `bipm --help` shows.
+// main() applies the global options (--threads, --log-level) first, then
+// runs the action, which validates the options and calls one library
+// function.
 #pragma once
 
 #include <CLI/CLI.hpp>
@@ -17,11 +19,20 @@ struct Command {
   CLI::App* app;
   std::function<void()> run;
 };
-using CommandRegistrar = std::function<Command(CLI::App& parent)>;
+using CommandMaker = Command (*)(CLI::App& parent);
 
-// Called from static initialisers in each command file.
-bool RegisterCommand(int order, CommandRegistrar registrar);
-std::vector<std::pair<int, CommandRegistrar>>& Registry();
+Command MakeInfo(CLI::App& parent);
+Command MakeManifest(CLI::App& parent);
+Command MakeSynth(CLI::App& parent);
+Command MakeSynthGt(CLI::App& parent);
+Command MakeIpm(CLI::App& parent);
+Command MakeDemosaic(CLI::App& parent);
+Command MakeCalibrate(CLI::App& parent);
+Command MakePairs(CLI::App& parent);
+Command MakeMerge(CLI::App& parent);
+Command MakeEval(CLI::App& parent);
+Command MakeBench(CLI::App& parent);
+Command MakeVersion(CLI::App& parent);
 
 // Adds the "Example:" footer every subcommand shows under --help.
 void SetExample(CLI::App* command, const std::string& example);
@@ -31,6 +42,3 @@ void SetExample(CLI::App* command, const std::string& example);
 void AddShardOption(CLI::App* command, ShardSpec* shard);
 
 }  // namespace bipm::app
-
-#define BIPM_REGISTER_COMMAND(order, fn) \
-  static const bool bipm_registered_##fn = ::bipm::app::RegisterCommand(order, fn)

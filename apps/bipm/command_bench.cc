@@ -47,5 +47,6 @@ Command RegisterBench(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(90, RegisterBench);
+
+Command MakeBench(CLI::App& parent) { return RegisterBench(parent); }
 }  // namespace bipm::app

@@ -91,5 +91,6 @@ Command RegisterCalibrate(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(30, RegisterCalibrate);
+
+Command MakeCalibrate(CLI::App& parent) { return RegisterCalibrate(parent); }
 }  // namespace bipm::app

@@ -46,5 +46,6 @@ Command RegisterDemosaic(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(26, RegisterDemosaic);
+
+Command MakeDemosaic(CLI::App& parent) { return RegisterDemosaic(parent); }
 }  // namespace bipm::app

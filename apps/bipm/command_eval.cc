@@ -57,5 +57,6 @@ Command RegisterEval(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(80, RegisterEval);
+
+Command MakeEval(CLI::App& parent) { return RegisterEval(parent); }
 }  // namespace bipm::app

@@ -50,5 +50,6 @@ Command RegisterInfo(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(10, RegisterInfo);
+
+Command MakeInfo(CLI::App& parent) { return RegisterInfo(parent); }
 }  // namespace bipm::app

@@ -94,5 +94,6 @@ Command RegisterIpm(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(25, RegisterIpm);
+
+Command MakeIpm(CLI::App& parent) { return RegisterIpm(parent); }
 }  // namespace bipm::app

@@ -109,5 +109,6 @@ Command RegisterManifest(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(20, RegisterManifest);
+
+Command MakeManifest(CLI::App& parent) { return RegisterManifest(parent); }
 }  // namespace bipm::app

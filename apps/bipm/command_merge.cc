@@ -39,5 +39,6 @@ Command RegisterMerge(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(45, RegisterMerge);
+
+Command MakeMerge(CLI::App& parent) { return RegisterMerge(parent); }
 }  // namespace bipm::app

@@ -40,5 +40,6 @@ Command RegisterPairs(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(40, RegisterPairs);
+
+Command MakePairs(CLI::App& parent) { return RegisterPairs(parent); }
 }  // namespace bipm::app

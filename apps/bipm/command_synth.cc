@@ -146,6 +146,7 @@ Command RegisterSynthGt(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(20, RegisterSynth);
-BIPM_REGISTER_COMMAND(21, RegisterSynthGt);
+
+Command MakeSynth(CLI::App& parent) { return RegisterSynth(parent); }
+Command MakeSynthGt(CLI::App& parent) { return RegisterSynthGt(parent); }
 }  // namespace bipm::app

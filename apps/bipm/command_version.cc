@@ -14,5 +14,6 @@ Command RegisterVersion(CLI::App& parent) {
 }
 
 }  // namespace
-BIPM_REGISTER_COMMAND(99, RegisterVersion);
+
+Command MakeVersion(CLI::App& parent) { return RegisterVersion(parent); }
 }  // namespace bipm::app

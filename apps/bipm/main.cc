@@ -8,14 +8,33 @@
 
 namespace bipm::app {
 
-std::vector<std::pair<int, CommandRegistrar>>& Registry() {
-  static std::vector<std::pair<int, CommandRegistrar>> registry;
-  return registry;
-}
+namespace {
 
-bool RegisterCommand(int order, CommandRegistrar registrar) {
-  Registry().emplace_back(order, std::move(registrar));
-  return true;
+// The command table: name and maker, in the order `bipm --help` lists them
+// (the pipeline's order). The name is checked against what the maker adds.
+struct CommandEntry {
+  const char* name;
+  CommandMaker make;
+};
+constexpr CommandEntry kCommands[] = {
+    {"synth", MakeSynth},       {"synth-gt", MakeSynthGt},    {"info", MakeInfo},
+    {"manifest", MakeManifest}, {"calibrate", MakeCalibrate}, {"ipm", MakeIpm},
+    {"demosaic", MakeDemosaic}, {"pairs", MakePairs},         {"merge", MakeMerge},
+    {"eval", MakeEval},         {"bench", MakeBench},         {"version", MakeVersion},
+};
+
+}  // namespace
+
+std::vector<Command> MakeCommands(CLI::App& app) {
+  std::vector<Command> commands;
+  for (const CommandEntry& entry : kCommands) {
+    commands.push_back(entry.make(app));
+    if (commands.back().app->get_name() != entry.name) {
+      throw Error(
+          Concat("command table: '", entry.name, "' made '", commands.back().app->get_name(), "'"));
+    }
+  }
+  return commands;
 }
 
 void SetExample(CLI::App* command, const std::string& example) {
@@ -53,11 +72,7 @@ int main(int argc, char** argv) {
   app.set_version_flag("--version", "bipm 0.1.0");
   app.footer("Run 'bipm <command> --help' for a command's options and an example.");
 
-  auto& registry = bipm::app::Registry();
-  std::stable_sort(registry.begin(), registry.end(),
-                   [](const auto& a, const auto& b) { return a.first < b.first; });
-  std::vector<bipm::app::Command> commands;
-  for (auto& entry : registry) commands.push_back(entry.second(app));
+  const std::vector<bipm::app::Command> commands = bipm::app::MakeCommands(app);
 
   try {
     app.parse(argc, argv);

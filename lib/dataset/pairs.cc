@@ -237,6 +237,10 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
   const size_t frame_cap = options.max_frames > 0 ? static_cast<size_t>(options.max_frames)
                                                   : std::numeric_limits<size_t>::max();
   Pose last_accepted = Pose::Identity();
+  int64_t last_time = t_i;
+  const int64_t interval = options.min_interval > 0
+                               ? static_cast<int64_t>(options.min_interval * 1e6)
+                               : std::numeric_limits<int64_t>::max();
   for (size_t j = i; j < timestamps.size(); ++j) {
     const int64_t t_j = timestamps[j];
     if (t_j - t_i > budget) break;
@@ -251,12 +255,13 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
       const Pose step = last_accepted.inverse() * *i_from_j;
       const bool moved = step.translation().norm() >= options.min_motion ||
                          Eigen::AngleAxisd(step.linear()).angle() >= options.min_rotation;
-      if (!moved) continue;
+      if (!moved && t_j - last_time < interval) continue;
       // Driving on, a grid that has left the image does not come back.
       if (!SeesGrid(*context.mapper, i_from_j->inverse())) break;
     }
     candidates.push_back({static_cast<int>(j), i_from_j->inverse()});
     last_accepted = *i_from_j;
+    last_time = t_j;
     if (candidates.size() >= std::min(frame_cap, memory_cap)) break;
   }
   return candidates;

@@ -61,6 +61,9 @@ struct PairsOptions {
   // (rad) since the previous accepted one: standing still adds nothing.
   double min_motion = 0.5;
   double min_rotation = 0.02;
+  // ... or unless this long (s) has passed: at a standstill, views spread in
+  // time still let robust fusion outvote objects moving past.
+  double min_interval = 0.0;
 
   // Front image (A): crop X Y W H of the undistorted image (0 width/height =
   // to the image edge), then resized to W x H (0 = half the crop, rounded

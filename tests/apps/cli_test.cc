@@ -11,6 +11,18 @@ TEST(Cli, HelpListsSubcommandsAndExitsZero) {
   EXPECT_NE(output.find("version"), std::string::npos) << output;
 }
 
+TEST(Cli, HelpListsEveryCommandOnceInPipelineOrder) {
+  std::string output;
+  ASSERT_EQ(testing::RunCommand(testing::BipmExecutable() + " --help", &output), 0);
+  size_t at = 0;
+  for (const char* name : {"synth", "synth-gt", "info", "manifest", "calibrate", "ipm",
+                           "demosaic", "pairs", "merge", "eval", "bench", "version"}) {
+    const size_t found = output.find(std::string("  ") + name + " ", at);
+    ASSERT_NE(found, std::string::npos) << name << " missing or out of order:\n" << output;
+    at = found + 1;
+  }
+}
+
 TEST(Cli, UnknownSubcommandFailsWithOneLine) {
   std::string output;
   EXPECT_NE(testing::RunCommand(testing::BipmExecutable() + " no-such-command", &output), 0);
