@@ -165,6 +165,60 @@ void ExpectSameTree(const fs::path& a, const fs::path& b) {
   }
 }
 
+// The default window runs until no later frame sees any cell of the grid:
+// checked against every cell of the grid projected with the camera model
+// (not the mapper's lattice), frame by frame, with every frame accepted.
+TEST_F(PairsSynthTest, WindowEndsWhenTheGridLeavesTheImage) {
+  PairsOptions options = Options(Dynamic(), Out("window"));
+  options.stitch.policy = FusionPolicy::kLatest;
+  options.min_motion = 0;
+  options.min_rotation = 0;
+  options.stride = 8;
+  RunPairs(options);
+  const Calibration calib = LoadCalibration(kCalib);
+  const Traversal t = OpenTraversal(Dynamic());
+  const CameraStream& stream = t.RequireCamera(calib.camera_dir);
+  const auto camera = LoadCameraModel(calib, Dynamic(), "");
+  const Pose camera_from_vehicle = calib.VehicleFromCamera().inverse();
+  const Pose vehicle_from_road = calib.road_plane.VehicleFromRoad();
+  const int bonnet_row = calib.ego_mask.bonnet_row;
+  auto sees_grid = [&](const Pose& vehicle_j_from_vehicle_i) {
+    for (int r = 0; r < calib.grid.rows(); ++r)
+      for (int c = 0; c < calib.grid.cols(); ++c) {
+        const Eigen::Vector2d xy = calib.grid.CellCenter(r, c);
+        const Eigen::Vector3d p = camera_from_vehicle * vehicle_j_from_vehicle_i *
+                                  vehicle_from_road * Eigen::Vector3d(xy.x(), xy.y(), 0.0);
+        if (p.x() < 0.2) continue;
+        // The lens table covers the undistorted image only.
+        const auto undistorted = camera->ProjectToUndistorted(p);
+        if (!undistorted || undistorted->x() < 0 || undistorted->y() < 0 ||
+            undistorted->x() > camera->width() - 1 || undistorted->y() > camera->height() - 1)
+          continue;
+        const auto raw = camera->ProjectToRaw(p);
+        if (raw && raw->x() >= 0 && raw->y() >= 0 && raw->x() <= camera->width() - 1 &&
+            raw->y() <= camera->height() - 1 && (bonnet_row < 0 || raw->y() + 0.5 < bonnet_row))
+          return true;
+      }
+    return false;
+  };
+  int checked = 0;
+  for (const PairRecord& r : ReadManifest(options.out)) {
+    const int i = r.frame_index;
+    int expected = 0;  // frames i, i+1, ... up to the first that sees nothing of grid i
+    for (size_t j = i; j < stream.timestamps.size(); ++j, ++expected) {
+      const auto j_from_i = t.vo->trajectory.Relative(stream.timestamps[j], r.timestamp);
+      ASSERT_TRUE(j_from_i.has_value());
+      if (static_cast<int>(j) != i && !sees_grid(*j_from_i)) break;
+    }
+    if (i + expected >= static_cast<int>(stream.timestamps.size())) continue;  // clip ended first
+    // The mapper's lattice (every 8th cell) may miss a last sliver by a frame.
+    EXPECT_LE(r.frames_considered, expected) << r.id;
+    EXPECT_GE(r.frames_considered, expected - 1) << r.id;
+    ++checked;
+  }
+  EXPECT_GE(checked, 5);
+}
+
 TEST_F(PairsSynthTest, StitchedLabelBeatsIpmInTheFarHalf) {
   PairsOptions options = Options(Clean(), Out("quality"));
   options.stride = 4;
