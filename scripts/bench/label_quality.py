@@ -350,11 +350,15 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     man_def = read_manifest(def_dir)
     res = {}
     checks = {}
-    for ti in label_ts:
+    def label_gt(ti):
+        """The manifest row and ground truth of label ti (None, None if absent)."""
         row = man_def.get(ti)
         if row is None:
-            continue
-        gt = imread(os.path.join(def_dir, "%s_gt" % row["split"], row["id"] + ".png"))
+            return None, None
+        return row, imread(os.path.join(def_dir, "%s_gt" % row["split"], row["id"] + ".png"))
+
+    for ti in label_ts:
+        row, gt = label_gt(ti)
         if gt is None:
             continue
         gtfree = imread(os.path.join(def_dir, "%s_gtfree" % row["split"], row["id"] + ".png"), cv2.IMREAD_GRAYSCALE)
@@ -383,9 +387,8 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     # reference self-check: bayer code (first label of the first traversal of a resolution)
     if report.get("bayer_check_done", {}).get(width) is None and label_ts:
         ti = label_ts[0]
-        row = man_def.get(ti)
-        if row is not None:
-            gt = imread(os.path.join(def_dir, "%s_gt" % row["split"], row["id"] + ".png"))
+        row, gt = label_gt(ti)
+        if gt is not None:
             bc = {}
             for code in ref.BAYER_CODES:
                 img, cov = ref.plain_ipm(T, grid, ti, code)
@@ -396,10 +399,7 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     # independent GT check on every label: orthophoto resampled through gt/poses.csv
     gtc = []
     for ti in label_ts:
-        row = man_def.get(ti)
-        if row is None:
-            continue
-        gt = imread(os.path.join(def_dir, "%s_gt" % row["split"], row["id"] + ".png"))
+        row, gt = label_gt(ti)
         if gt is None:
             continue
         o = ref.gt_from_orthophoto(T, grid, ti)
