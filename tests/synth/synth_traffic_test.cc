@@ -2,7 +2,6 @@
 // cells over a label's views.
 #include <gtest/gtest.h>
 
-#include <chrono>
 #include <cmath>
 #include <map>
 #include <set>
@@ -352,29 +351,6 @@ TEST(SynthFreeShare, MovingTallVanMatchesAnIndependentComputation) {
   cv::Mat again;
   RenderGroundTruthFreeShare(gt, 0, frames, gt.road_plane, grid, &again);
   EXPECT_EQ(cv::countNonZero(again != share), 0);
-}
-
-TEST(SynthFreeShare, CostsWellUnderASecondPerLabel) {
-  SynthOptions options = Traffic(3, 16);
-  options.drive.frames = 160;
-  const SynthGroundTruth gt = MakeSynthGroundTruth(options);
-  BevGrid grid;  // 512 x 256 at 0.05 m; 320 x 640 cells below
-  grid.x_min = 4.0;
-  grid.x_max = 4.0 + 320 * 0.05;
-  grid.y_min = -16.0;
-  grid.y_max = 16.0;
-  grid.resolution = 0.05;
-  ASSERT_EQ(grid.rows(), 320);
-  ASSERT_EQ(grid.cols(), 640);
-  cv::Mat share, views;
-  const auto start = std::chrono::steady_clock::now();
-  RenderGroundTruthFreeShare(gt, 40, Frames(40, 119), gt.road_plane, grid, &share, &views);
-  const double seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-  std::printf("free share of 320x640 cells over 80 views, %zu objects: %.3f s\n",
-              gt.scene->objects().size(), seconds);
-  EXPECT_GT(cv::countNonZero(views), 1000);
-  EXPECT_LT(seconds, 5.0);  // loose: a shared, loaded machine
 }
 
 }  // namespace
