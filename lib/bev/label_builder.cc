@@ -268,7 +268,6 @@ StitchResult BuildLabel(const BevMapper& mapper, const std::vector<LabelCandidat
         }
       }
       if (stats) stats->exposure = model;
-
     } else {
       const auto& gains = lattice.channel_gains();
       for (size_t i = 0; i < views.size(); ++i) {

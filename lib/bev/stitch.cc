@@ -204,16 +204,17 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
   const bool averaging =
       options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused;
   if (!averaging || count < 2) return out;
+  auto distance = [](const cv::Vec3f& a, const cv::Vec3f& b) {
+    const cv::Vec3f d = a - b;
+    return std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]);
+  };
   if (options_.policy == FusionPolicy::kRobust && count > 2) {
     // Density-weighted medoid: the sample closest (L1) to the weighted
     // majority. A mover or glare seen in a minority of the bins loses.
     double best_cost = 0.0;
     for (int a = 0; a < count; ++a) {
       double cost = 0.0;
-      for (int b = 0; b < count; ++b) {
-        const cv::Vec3f d = cell[a].bgr - cell[b].bgr;
-        cost += cell[b].density * (std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]));
-      }
+      for (int b = 0; b < count; ++b) cost += cell[b].density * distance(cell[a].bgr, cell[b].bgr);
       if (a == 0 || cost < best_cost) {
         best_cost = cost;
         out.reference = a;
@@ -221,10 +222,6 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
     }
   }
   const float limit = static_cast<float>(3.0 * options_.consistency_levels);
-  auto distance = [](const cv::Vec3f& a, const cv::Vec3f& b) {
-    const cv::Vec3f d = a - b;
-    return std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]);
-  };
   // Consistent with the reference: within consistency_levels (mean abs).
   const cv::Vec3f ref = cell[out.reference].bgr;
   uint32_t consistent = 0;
