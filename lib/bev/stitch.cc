@@ -211,10 +211,16 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
   if (options_.policy == FusionPolicy::kRobust && count > 2) {
     // Density-weighted medoid: the sample closest (L1) to the weighted
     // majority. A mover or glare seen in a minority of the bins loses.
+    double weight[16];
+    for (int b = 0; b < count; ++b) {
+      weight[b] = options_.vote_density_power == 1.0
+                      ? cell[b].density
+                      : std::pow(cell[b].density, options_.vote_density_power);
+    }
     double best_cost = 0.0;
     for (int a = 0; a < count; ++a) {
       double cost = 0.0;
-      for (int b = 0; b < count; ++b) cost += cell[b].density * distance(cell[a].bgr, cell[b].bgr);
+      for (int b = 0; b < count; ++b) cost += weight[b] * distance(cell[a].bgr, cell[b].bgr);
       if (a == 0 || cost < best_cost) {
         best_cost = cost;
         out.reference = a;

@@ -42,11 +42,17 @@ struct EnumText<FusionPolicy> {
 
 struct StitchOptions {
   FusionPolicy policy = FusionPolicy::kRobust;
-  int robust_views = 6;  // views kept per cell by robust and fused (2..16)
+  // Views kept per cell by robust and fused (2..16). robust's 12 bins span
+  // 3 s: a mover hiding a cell from the nearest viewpoints rarely fills them.
+  int robust_views = 12;
   // kRobust keeps at most one view per time bin of this length (seconds), so
   // the K views span K bins: an object moving through a cell occupies a
   // minority of them. 0 = one bin per frame.
   double robust_bin_seconds = 0.25;
+  // robust's medoid weighs each view by density^power: 1 lets the few
+  // nearest views outvote the rest, 0 gives every time bin one vote but lets
+  // blurred far views pick the cluster. 0.75 measured best over random traffic.
+  double vote_density_power = 0.75;
   // robust/fused average the consistent views whose density is at least this
   // share of the densest consistent one: coarser views would only blur.
   double fusion_density_ratio = 0.5;
@@ -72,6 +78,9 @@ struct StitchOptions {
     visit(Field("robust_bin_seconds", robust_bin_seconds,
                 "The robust policy keeps one view per time bin of this length (0 = per frame)")
               .Range(0, 60));
+    visit(Field("vote_density_power", vote_density_power,
+                "robust's medoid weighs each view by density^power (0 = one vote per time bin)")
+              .Range(0, 2));
     visit(Field("fusion_density_ratio", fusion_density_ratio,
                 "robust/fused average consistent views at least this share of the best density")
               .Range(0, 1));

@@ -308,10 +308,14 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     runs = {"bipm pairs default": []}
     for pol in policies:
         runs["bipm pairs %s" % pol] = ["--policy", pol]
+    for name_, flags in a.extra:
+        runs["bipm pairs %s" % name_] = flags
     if a.no_exposure_row:
         # diagnostic row: default options without exposure compensation
         runs["bipm pairs no-exposure-comp"] = ["--no-exposure-compensation"]
-    if window_ok:
+    if not a.window_row:
+        pass
+    elif window_ok:
         runs["bipm pairs window-unlimited"] = ["--max-frames", "0", "--max-seconds", "0", "--min-motion", "0",
                                               "--min-rotation", "0"]
     elif a.window_proxy:
@@ -642,6 +646,12 @@ def main():
                          "running the widest accepted window (--max-frames 1000 --max-seconds 600 --min-motion 0)")
     ap.add_argument("--no-exposure-row", action="store_true",
                     help="also run bipm pairs --no-exposure-compensation (diagnostic row)")
+    ap.add_argument("--policies", default=None,
+                    help="comma list: only these policy rows (default: every policy --help lists)")
+    ap.add_argument("--extra", action="append", default=[], metavar="NAME:FLAGS",
+                    help="an extra bipm pairs row, e.g. 'views12:--robust-views 12' (repeatable)")
+    ap.add_argument("--no-window-row", dest="window_row", action="store_false",
+                    help="skip the unlimited-window row")
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals (re-used by a later run)")
     a = ap.parse_args()
     q = a.quick
@@ -653,6 +663,7 @@ def main():
     a.label_seconds = a.label_seconds or (2.0 if q else 3.0)
     a.supersample = a.supersample or 1
     a.bipm = os.path.abspath(a.bipm)
+    a.extra = [(e.split(":", 1)[0], e.split(":", 1)[1].split()) for e in a.extra]
     if not os.access(a.bipm, os.X_OK):
         sys.exit("label_quality: no bipm binary at %s (set BIPM=path)" % a.bipm)
     os.makedirs(a.out, exist_ok=True)
@@ -661,6 +672,8 @@ def main():
     p, _ = run([a.bipm, "version"], check=False)
     report["version"] = (p.stdout.strip().splitlines() or ["?"])[0]
     report["policies"] = detect_policies(a.bipm)
+    if a.policies:
+        report["policies"] = [p for p in report["policies"] if p in a.policies.split(",")]
     report["traffic_mode"], msg = detect_traffic(a.bipm, os.path.join(a.out, "work"))
     report["traffic_mode"] = ("objects.traffic: random" if report["traffic_mode"] == "traffic"
                               else "objects.count: 8 (scripted story; objects.traffic rejected: %s)" % " ".join(msg))
@@ -669,7 +682,8 @@ def main():
     window_ok = None
     window_msg = ""
     methods = ["plain IPM", "bipm ipm", "plain stitcher", "bipm pairs default"] + \
-        ["bipm pairs %s" % p for p in report["policies"]] + ["bipm pairs window-unlimited"] + \
+        ["bipm pairs %s" % p for p in report["policies"]] + ["bipm pairs %s" % n for n, _ in a.extra] + \
+        (["bipm pairs window-unlimited"] if a.window_row else []) + \
         (["bipm pairs no-exposure-comp"] if a.no_exposure_row else [])
     results = {}
     for res in a.resolutions:

@@ -17,7 +17,10 @@
 #   --supersample N                   synth rays per pixel per axis (default 1)
 #   --out DIR                         output directory (default out/label_quality)
 #   --threads N                       bipm --threads (default nproc)
-#   --keep                            keep traversals and runs under DIR/work
+#   --keep                            keep traversals and runs under DIR/work (re-used by a later run)
+#   --policies latest,robust          only these policy rows (default: all in --help)
+#   --extra 'NAME:FLAGS'              an extra bipm pairs row (repeatable), e.g. 'v12:--robust-views 12'
+#   --no-window-row                   skip the unlimited-window row
 #   --no-window-proxy                 window check n/a if "0 = no limit" is rejected (default: widest accepted window)
 #   --no-exposure-row                 also run bipm pairs --no-exposure-compensation (diagnostic)
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3:
