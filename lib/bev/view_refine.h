@@ -1,0 +1,118 @@
+// Photometric refinement of the VO poses of a label's views (issue 16).
+//
+// Stereo VO is off by ~0.5-1 % in scale plus small per-frame noise, so a
+// view 25 m later lands several cells off. Before fusion each view j > i is
+// aligned on the road plane against an anchor that does not drift like a
+// chain of pairwise steps: the running estimate of label i on a coarse grid
+// (cells refine_cell_factor times the label's), made of frame i's own view
+// and the views already refined (nearer in time). The correction is a small
+// rigid motion D of label i's road plane (yaw about the centroid of the
+// cells used, then a shift) with an exposure gain/bias per view:
+//   r(p) = exp(a) * V_j(D p) + b - L_i(p)
+// over the textured cells of L_i (gradient above kMinGradient and the
+// BEV image noise), Huber loss, coarse to fine (pyramid of the coarse
+// grid), Ceres with bicubic interpolation of V_j. V_j is view j sampled at
+// its VO pose; corrected, vehicle_j_from_vehicle_i becomes
+//   T_vo * vehicle_from_road * D * road_from_vehicle.
+// The search is bounded (a share of the VO distance travelled plus a floor);
+// a view keeps its VO pose (and is counted) when the road has too little
+// texture, the estimate sits on the bound, the cost does not drop or the
+// estimate is ill-determined (its standard deviations). Serial over the
+// views of one label, deterministic.
+#pragma once
+
+#include <string>
+#include <vector>
+
+#include "bev/label_builder.h"
+#include "bev/sampling_map.h"
+#include "core/option_fields.h"
+#include "geometry/road_plane.h"
+
+namespace bipm {
+
+struct PoseRefineOptions {
+  // Coarse cell = this many label cells. Default 2.
+  int cell_factor = 2;
+  // Pyramid levels of the coarse grid (1 = coarse grid only). Default 2.
+  int levels = 2;
+  // Bound on the shift: this share of the VO distance from frame i plus
+  // max_shift_floor metres (room for a VO glitch). Defaults 0.02, 0.15.
+  double max_shift_share = 0.02;
+  double max_shift_floor = 0.15;
+  // Bound on the yaw correction: floor plus per metre travelled (deg). Defaults 0.6, 0.01.
+  double max_yaw_floor_deg = 0.6;
+  double max_yaw_per_m_deg = 0.01;
+  // Huber scale, grey levels of [0, 1]. Default 0.04.
+  double loss_scale = 0.04;
+  // Fewer textured cells than this: keep VO. Default 150.
+  int min_cells = 150;
+  // Ill-determined beyond these standard deviations: keep VO. Defaults 0.02 m, 0.05 deg.
+  double max_shift_stddev = 0.02;
+  double max_yaw_stddev_deg = 0.05;
+  void Validate() const;
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("refine_cell_factor", cell_factor, "Pose refinement: coarse cell in label cells")
+              .Range(1, 8));
+    visit(Field("refine_levels", levels, "Pose refinement: pyramid levels").Range(1, 4));
+    visit(Field("refine_max_shift_share", max_shift_share,
+                "Pose refinement: shift bound, share of the distance travelled")
+              .Range(0, 0.2));
+    visit(Field("refine_max_shift_floor", max_shift_floor, "Pose refinement: shift bound floor (m)")
+              .OpenRange(0, 2));
+    visit(Field("refine_max_yaw_floor_deg", max_yaw_floor_deg,
+                "Pose refinement: yaw bound floor (deg)")
+              .OpenRange(0, 5));
+    visit(Field("refine_max_yaw_per_m_deg", max_yaw_per_m_deg,
+                "Pose refinement: yaw bound per metre travelled (deg)")
+              .Range(0, 1));
+    visit(Field("refine_loss_scale", loss_scale, "Pose refinement: Huber scale (grey of [0, 1])")
+              .OpenRange(0, 1));
+    visit(Field("refine_min_cells", min_cells, "Pose refinement: textured cells needed")
+              .Range(10, 100000));
+    visit(Field("refine_max_shift_stddev", max_shift_stddev,
+                "Pose refinement: largest shift std dev accepted (m)")
+              .OpenRange(0, 1));
+    visit(Field("refine_max_yaw_stddev_deg", max_yaw_stddev_deg,
+                "Pose refinement: largest yaw std dev accepted (deg)")
+              .OpenRange(0, 5));
+  }
+};
+
+// The correction of one view (the anchor, frame i, has none).
+struct ViewCorrection {
+  int frame_offset = 0;
+  bool refined = false;  // false: kept its VO pose (fallback non-empty)
+  std::string fallback;
+  double shift = 0.0;                           // |shift| at the centroid of the cells used (m)
+  double yaw = 0.0;                             // radians
+  double max_shift = 0.0, max_yaw = 0.0;        // the bounds it was solved under
+  double initial_cost = 0.0, final_cost = 0.0;  // per cell, finest level
+  int cells = 0;
+};
+
+struct PoseRefineStats {
+  std::vector<ViewCorrection> views;  // views 1.. of the label
+  int refined = 0;
+  int fallbacks = 0;
+  double mean_shift = 0.0, max_shift = 0.0;  // over refined views (m)
+  double max_yaw = 0.0;                      // radians
+  double mean_final_cost = 0.0;              // per cell, over refined views
+};
+
+// The coarse grid of a label grid.
+BevGrid RefineGrid(const BevGrid& label_grid, const PoseRefineOptions& options);
+
+// vehicle_j_from_vehicle_i moved by the road-plane motion p -> R(yaw) p + t
+// (road frame of i).
+Pose ApplyRoadCorrection(const Pose& vehicle_j_from_vehicle_i, const RoadPlane& plane, double yaw,
+                         double tx, double ty);
+
+// Refines candidates[1..] in place; candidates[0] (frame i) is the anchor.
+// coarse: a mapper of RefineGrid(label grid) with the label's camera, plane
+// and sampling options.
+PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandidate>* candidates,
+                                const PoseRefineOptions& options);
+
+}  // namespace bipm

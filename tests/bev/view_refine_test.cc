@@ -1,0 +1,224 @@
+// Pose refinement of a label's views (lib/bev/view_refine.h) on small
+// synthetic traversals rendered in-process: planted pose errors recovered,
+// a textureless road falls back, the bounds hold, thread count irrelevant.
+#include "bev/view_refine.h"
+
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include <cmath>
+
+#include "bev/calibration.h"
+#include "bev/sampler.h"
+#include "robotcar/image.h"
+#include "robotcar/traversal.h"
+#include "synth/synth.h"
+#include "testing/test_util.h"
+
+namespace bipm {
+namespace {
+
+using testing::kDeg;
+const fs::path kSource(BIPM_SOURCE_DIR);
+
+// A rendered traversal with its frames decoded, and the calibration's mappers.
+struct Scene {
+  std::unique_ptr<testing::TempDir> dir;
+  Calibration calib;
+  std::unique_ptr<BevMapper> coarse;
+  std::vector<cv::Mat> bgr;
+  std::vector<RawPyramid> pyramids;
+  std::vector<Pose> true_j_from_0;  // vehicle_j_from_vehicle_0 (exact VO)
+};
+
+Scene Render(bool textured, const std::string& vo_level = "exact") {
+  Scene s;
+  s.dir = std::make_unique<testing::TempDir>("bipm_view_refine");
+  SynthOptions options = SynthPreset("test");
+  options.drive.frames = 18;
+  options.objects.count = 0;
+  // Cruise: the drive's brake and stop squeezed into its last frames.
+  options.drive.brake_start_fraction = 0.95;
+  options.drive.brake_fraction = 0.02;
+  options.drive.stop_fraction = 0.0;
+  options.drive.accelerate_fraction = 0.02;
+  if (!textured) {
+    options.road.texture_contrast = 0.0;
+    options.road.markings = false;
+  }
+  SetVoErrorLevel(vo_level, &options.vo);
+  RunSynth(options, s.dir->path());
+  s.calib = LoadCalibration(kSource / "calib/synth/test.yaml");
+  if (!textured) {  // the ego lane only: kerbs and pavement are texture
+    s.calib.grid.y_min = -1.0;
+    s.calib.grid.y_max = 1.0;
+  }
+  const auto camera = LoadCameraModel(s.calib, s.dir->path(), "");
+  PoseRefineOptions refine;
+  refine.cell_factor = 1;  // the test grid's cells are 0.125 m already
+  s.coarse = std::make_unique<BevMapper>(camera, s.calib.VehicleFromCamera(), s.calib.road_plane,
+                                         RefineGrid(s.calib.grid, refine), BuildEgoMask(s.calib));
+  const Traversal t = OpenTraversal(s.dir->path());
+  const CameraStream& stream = t.RequireCamera("stereo/centre");
+  for (size_t j = 0; j < stream.timestamps.size(); ++j) {
+    s.bgr.push_back(LoadBayerImage(t.ImagePath(stream, stream.timestamps[j]), BayerPattern::kGBRG));
+    const auto i_from_j = t.vo->trajectory.Relative(stream.timestamps[0], stream.timestamps[j]);
+    EXPECT_TRUE(i_from_j.has_value());
+    s.true_j_from_0.push_back(i_from_j->inverse());
+  }
+  for (const cv::Mat& image : s.bgr) s.pyramids.emplace_back(image, 7);
+  return s;
+}
+
+PoseRefineOptions TestOptions() {
+  PoseRefineOptions o;
+  o.cell_factor = 1;
+  return o;
+}
+
+// vehicle_j_from_vehicle_i from the VO poses.
+Pose Relative(const Scene& s, int i, int j) {
+  return s.true_j_from_0[j] * s.true_j_from_0[i].inverse();
+}
+
+// The road-plane motion D with estimate = reference * vehicle_from_road * D * road_from_vehicle.
+Pose RoadMotion(const Scene& s, const Pose& reference, const Pose& estimate) {
+  const Pose road_from_vehicle = s.calib.road_plane.RoadFromVehicle();
+  return road_from_vehicle * reference.inverse() * estimate * road_from_vehicle.inverse();
+}
+
+double Yaw(const Pose& d) { return std::atan2(d.linear()(1, 0), d.linear()(0, 0)); }
+
+// Label frame frames[0] (not frame 0: the first frame of a synth drive does
+// not agree with the next ones to a few cm), its views at their VO poses.
+std::vector<LabelCandidate> Candidates(const Scene& s, const std::vector<int>& frames) {
+  std::vector<LabelCandidate> out;
+  for (int j : frames) {
+    LabelCandidate c;
+    c.frame_offset = j - frames[0];
+    c.time_offset = c.frame_offset / 16.0;
+    c.vehicle_j_from_vehicle_i = Relative(s, frames[0], j);
+    c.pyramid = &s.pyramids[j];
+    out.push_back(c);
+  }
+  return out;
+}
+
+// Position (m) and yaw (rad) difference of frame j in frame i's road frame.
+void PoseError(const Scene& s, const Pose& estimate, const Pose& truth, double* position,
+               double* yaw) {
+  const Pose road_from_vehicle = s.calib.road_plane.RoadFromVehicle();
+  const Pose a = road_from_vehicle * estimate.inverse();
+  const Pose b = road_from_vehicle * truth.inverse();
+  *position = (a.translation() - b.translation()).head<2>().norm();
+  *yaw = std::abs(Yaw(RoadMotion(s, truth, estimate)));
+}
+
+class ViewRefineTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() { scene_ = new Scene(Render(true)); }
+  static void TearDownTestSuite() {
+    delete scene_;
+    scene_ = nullptr;
+  }
+  static Scene* scene_;
+};
+Scene* ViewRefineTest::scene_ = nullptr;
+
+TEST_F(ViewRefineTest, PlantedPoseErrorIsRecovered) {
+  const Scene& s = *scene_;
+  std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8, 10, 12});
+  // A VO-like error on one view: 8 cm along, 5 cm across, 0.3 deg.
+  const int planted = 3;
+  candidates[planted].vehicle_j_from_vehicle_i = ApplyRoadCorrection(
+      candidates[planted].vehicle_j_from_vehicle_i, s.calib.road_plane, 0.3 * kDeg, 0.08, -0.05);
+  double position = 0, yaw = 0;
+  PoseError(s, candidates[planted].vehicle_j_from_vehicle_i, Relative(s, 4, 10), &position, &yaw);
+  ASSERT_GT(position, 0.05);  // the planted error is real
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  ASSERT_EQ(stats.views.size(), 4u);
+  for (const ViewCorrection& v : stats.views) EXPECT_TRUE(v.refined) << v.fallback;
+  // The planted view to 1 cm / 0.05 deg; the others (exact VO) stay within
+  // 2 cm: the views disagree with their true poses by that much (see
+  // docs/pairs.md, pose refinement).
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    PoseError(s, candidates[k].vehicle_j_from_vehicle_i,
+              Relative(s, 4, 4 + candidates[k].frame_offset), &position, &yaw);
+    EXPECT_LT(position, static_cast<int>(k) == planted ? 0.01 : 0.02) << "view " << k;
+    EXPECT_LT(yaw, 0.05 * kDeg) << "view " << k;
+  }
+}
+
+TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
+  const Scene& s = *scene_;
+  std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8});
+  // 0.6 m: far beyond the 0.15 m + 2 % bound of a view 2-3 m on.
+  const Pose vo = ApplyRoadCorrection(candidates[2].vehicle_j_from_vehicle_i, s.calib.road_plane,
+                                      0.0, 0.6, 0.0);
+  candidates[2].vehicle_j_from_vehicle_i = vo;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  ASSERT_EQ(stats.views.size(), 2u);
+  EXPECT_FALSE(stats.views[1].refined);
+  EXPECT_FALSE(stats.views[1].fallback.empty());
+  EXPECT_EQ(stats.fallbacks, 1);
+  EXPECT_TRUE(candidates[2].vehicle_j_from_vehicle_i.isApprox(vo, 1e-12));
+}
+
+TEST_F(ViewRefineTest, SameResultWhateverTheThreadCount) {
+  const Scene& s = *scene_;
+  std::vector<Pose> results[2];
+  for (int threads : {1, 2}) {
+    tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
+    std::vector<LabelCandidate> candidates = Candidates(s, {4, 7, 10, 13});
+    candidates[2].vehicle_j_from_vehicle_i = ApplyRoadCorrection(
+        candidates[2].vehicle_j_from_vehicle_i, s.calib.road_plane, -0.2 * kDeg, 0.05, 0.03);
+    RefineViewPoses(*s.coarse, &candidates, TestOptions());
+    for (const auto& c : candidates) results[threads - 1].push_back(c.vehicle_j_from_vehicle_i);
+  }
+  ASSERT_EQ(results[0].size(), results[1].size());
+  for (size_t k = 0; k < results[0].size(); ++k)
+    EXPECT_TRUE(results[0][k].matrix() == results[1][k].matrix()) << "view " << k;
+}
+
+TEST(ViewRefineChainTest, StrongVoChainStaysWithinItsBounds) {
+  const Scene s = Render(true, "strong");
+  std::vector<int> frames;
+  for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
+  std::vector<LabelCandidate> candidates = Candidates(s, frames);
+  const std::vector<LabelCandidate> vo = candidates;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  ASSERT_EQ(stats.views.size(), frames.size() - 1);
+  EXPECT_GT(stats.refined, 0);
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    const ViewCorrection& v = stats.views[k - 1];
+    EXPECT_LE(v.shift, std::sqrt(2.0) * v.max_shift) << "view " << k;
+    EXPECT_LE(std::abs(v.yaw), v.max_yaw) << "view " << k;
+    // The pose moved by exactly the correction reported, a motion in the
+    // road plane (and not at all on a fallback).
+    const Pose d =
+        RoadMotion(s, vo[k].vehicle_j_from_vehicle_i, candidates[k].vehicle_j_from_vehicle_i);
+    EXPECT_NEAR(Yaw(d), v.yaw, 1e-9) << "view " << k;
+    EXPECT_NEAR(d.translation().z(), 0.0, 1e-9) << "view " << k;
+    if (!v.refined) {
+      EXPECT_TRUE(d.isApprox(Pose::Identity(), 1e-12)) << "view " << k;
+    }
+  }
+}
+
+TEST(ViewRefineTexturelessTest, BareRoadFallsBackAndIsFlagged) {
+  const Scene s = Render(false);
+  std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8, 10});
+  const std::vector<LabelCandidate> vo = candidates;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  ASSERT_EQ(stats.views.size(), 3u);
+  EXPECT_EQ(stats.fallbacks, 3);
+  EXPECT_EQ(stats.refined, 0);
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    EXPECT_EQ(stats.views[k - 1].fallback, "textureless") << stats.views[k - 1].cells;
+    EXPECT_TRUE(candidates[k].vehicle_j_from_vehicle_i.matrix() ==
+                vo[k].vehicle_j_from_vehicle_i.matrix());
+  }
+}
+
+}  // namespace
+}  // namespace bipm
