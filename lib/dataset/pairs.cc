@@ -70,6 +70,18 @@ std::string PairsSummary::ToString() const {
   std::snprintf(time, sizeof(time), "%.2f", seconds);
   out << "\n  frames decoded " << frames_decoded << ", unreadable " << frames_failed
       << ", cache peak " << cache_peak << " frames; " << time << " s";
+  if (refine_views + refine_fallbacks > 0) {
+    std::snprintf(time, sizeof(time), "%.4f", refine_max_shift);
+    out << "\n  pose refinement: " << refine_views << " views refined, " << refine_fallbacks
+        << " kept VO; largest shift " << time << " m";
+  }
+  if (!phase_seconds.empty()) {
+    out << "\n  seconds per step (all workers):";
+    for (const auto& [step, seconds] : phase_seconds) {
+      std::snprintf(time, sizeof(time), "%.3f", seconds);
+      out << " " << step << " " << time << ";";
+    }
+  }
   return out.str();
 }
 
@@ -93,6 +105,7 @@ struct TraversalContext {
   BayerPattern bayer = BayerPattern::kGBRG;
   std::shared_ptr<CameraModel> camera;
   std::unique_ptr<BevMapper> mapper;
+  std::unique_ptr<BevMapper> refine_mapper;  // the coarse grid of pose refinement (--poses refined)
   std::unique_ptr<GroundTruthSource> ground_truth;  // synthetic traversals only
 };
 
@@ -110,9 +123,20 @@ struct Item {
 };
 
 // The steps of PairsSummary::phase_seconds.
-enum Phase { kDecode, kPyramid, kIpmBaseline, kFrontImage, kLabel, kGroundTruth, kWrite, kPhases };
-constexpr const char* kPhaseNames[kPhases] = {
-    "decode", "pyramid", "ipm baseline", "front image", "label", "ground truth", "png + write"};
+enum Phase {
+  kDecode,
+  kPyramid,
+  kIpmBaseline,
+  kFrontImage,
+  kRefine,
+  kLabel,
+  kGroundTruth,
+  kWrite,
+  kPhases
+};
+constexpr const char* kPhaseNames[kPhases] = {"decode",       "pyramid",     "ipm baseline",
+                                              "front image",  "pose refine", "label",
+                                              "ground truth", "png + write"};
 
 // Adds the time from its construction to its destruction to a phase total.
 class PhaseTimer {
@@ -246,7 +270,9 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
     if (t_j - t_i > budget) break;
     if (static_cast<int>(j) - i >= kNoProvenance) break;
     if (!vo.Continuous(t_i, t_j)) break;
-    const std::optional<Pose> i_from_j = vo.trajectory.Relative(t_i, t_j);
+    const std::optional<Pose> i_from_j = options.poses == "ins"
+                                             ? context.traversal.ins->trajectory.Relative(t_i, t_j)
+                                             : vo.trajectory.Relative(t_i, t_j);
     if (!i_from_j) break;
     const Eigen::Vector3d camera_in_road =
         road_from_vehicle * (*i_from_j * vehicle_from_camera).translation();
@@ -381,6 +407,15 @@ void PairsRun::OpenTraversals() {
     context.mapper =
         std::make_unique<BevMapper>(context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
                                     calib_.grid, BuildEgoMask(calib_), options_.sampling);
+    if (options_.poses == "ins") {
+      BIPM_CHECK(context.traversal.ins.has_value() && !context.traversal.ins->trajectory.empty(),
+                 "pairs: --poses ins but traversal ", root.string(), " has no usable gps/ins.csv");
+    }
+    if (options_.poses == "refined") {
+      context.refine_mapper = std::make_unique<BevMapper>(
+          context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
+          RefineGrid(calib_.grid, options_.refine), BuildEgoMask(calib_), options_.sampling);
+    }
     if (options_.write_ground_truth) {
       try {
         context.ground_truth = OpenGroundTruth(root);
@@ -589,6 +624,21 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   {
     PhaseTimer timer(&phase_ns_[kFrontImage]);
     front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
+  }
+  record.poses = options_.poses;
+  if (context.refine_mapper) {
+    PhaseTimer timer(&phase_ns_[kRefine]);
+    const PoseRefineStats refine =
+        RefineViewPoses(*context.refine_mapper, &candidates, options_.refine);
+    record.refine_views = refine.refined;
+    record.refine_fallbacks = refine.fallbacks;
+    record.refine_mean_shift = refine.mean_shift;
+    record.refine_max_shift = refine.max_shift;
+    record.refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
+    record.refine_final_cost = refine.mean_final_cost;
+    for (const ViewCorrection& v : refine.views) {
+      if (!v.refined) LogDebug(item->id, ": view +", v.frame_offset, " kept VO: ", v.fallback);
+    }
   }
   LabelBuildStats build_stats;
   StitchResult result;
@@ -819,6 +869,9 @@ PairsSummary PairsRun::Run() {
   // Written and regenerated count pairs; skipped labels are in `skipped`.
   for (const Item& item : items_) {
     if (item.action == Item::Action::kKeep || item.record.status != "ok") continue;
+    summary_.refine_views += item.record.refine_views;
+    summary_.refine_fallbacks += item.record.refine_fallbacks;
+    summary_.refine_max_shift = std::max(summary_.refine_max_shift, item.record.refine_max_shift);
     ++summary_.written;
     if (item.action == Item::Action::kRegenerate) ++summary_.regenerated;
   }

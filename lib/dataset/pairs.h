@@ -21,6 +21,7 @@
 
 #include "bev/sampling_map.h"
 #include "bev/stitch.h"
+#include "bev/view_refine.h"
 #include "core/option_fields.h"
 #include "core/shard.h"
 #include "dataset/splits.h"
@@ -43,6 +44,14 @@ struct PairsOptions {
 
   StitchOptions stitch;    // fusion policy, exposure compensation and friends
   BevMapOptions sampling;  // anti-aliased sampling of each frame
+
+  // Poses of the candidate views relative to the label frame: "vo" (the VO
+  // chain as it is), "ins" (gps/ins.csv), "refined" (VO, then each view
+  // aligned photometrically on the road plane, lib/bev/view_refine.h).
+  // Default vo until refinement measures better than VO on exact VO too
+  // (docs/pairs.md, "Pose refinement": it does not yet).
+  std::string poses = "vo";
+  PoseRefineOptions refine;
 
   int stride = 1;                             // a label at every stride-th frame
   double min_coverage = 0.3;                  // labels covering less are skipped
@@ -103,6 +112,13 @@ struct PairsOptions {
     visit(Field("out", out, "Dataset directory").Role(kInput));
     stitch.VisitFields(visit);
     sampling.VisitFields(visit);
+    visit(Field("poses", poses,
+                "Poses of the views: vo | ins | refined (VO, photometrically refined)")
+              .Check([](const std::string& p) {
+                BIPM_CHECK(p == "vo" || p == "ins" || p == "refined",
+                           "must be vo, ins or refined, got '", p, "'");
+              }));
+    refine.VisitFields(visit);
     visit(Field("stride", stride, "A label at every N-th frame")
               .Role(FieldRole::kRecord)
               .Range(1, 100000));
@@ -181,6 +197,11 @@ struct PairsSummary {
   // workers ("decode", "pyramid", "ipm baseline", "front image", "label",
   // "ground truth", "png + write"); `bipm bench` sets them against the floor.
   std::map<std::string, double> phase_seconds;
+  // --poses refined, over the pairs written: views refined, views that kept
+  // their VO pose, the largest shift (m).
+  int64_t refine_views = 0;
+  int64_t refine_fallbacks = 0;
+  double refine_max_shift = 0.0;
   // Dry run: one line per item to (re)generate: "generate <id>" or
   // "regenerate <id> (<why>)".
   std::vector<std::string> plan;

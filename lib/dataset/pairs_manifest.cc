@@ -52,16 +52,22 @@ std::string JsonEscape(const std::string& text) {
 std::string FormatRecordJson(const PairRecord& r) {
   std::string files;
   for (const auto& file : r.files) files += (files.empty() ? "" : ",") + Quote(file);
-  return Concat(
-      "{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
-      ",\"timestamp\":", r.timestamp, ",\"frame_index\":", r.frame_index,
-      ",\"split\":", Quote(r.split), ",\"status\":", Quote(r.status),
-      ",\"reason\":", Quote(r.reason), ",\"frames_considered\":", r.frames_considered,
-      ",\"frames_used\":", r.frames_used, ",\"frames_missing\":", r.frames_missing,
-      ",\"coverage\":", Number(r.coverage, 6), ",\"mean_density\":", Number(r.mean_density, 6),
-      ",\"has_position\":", r.has_position ? "true" : "false",
-      ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
-      ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files, "]}");
+  return Concat("{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
+                ",\"timestamp\":", r.timestamp, ",\"frame_index\":", r.frame_index,
+                ",\"split\":", Quote(r.split), ",\"status\":", Quote(r.status),
+                ",\"reason\":", Quote(r.reason), ",\"frames_considered\":", r.frames_considered,
+                ",\"frames_used\":", r.frames_used, ",\"frames_missing\":", r.frames_missing,
+                ",\"coverage\":", Number(r.coverage, 6),
+                ",\"mean_density\":", Number(r.mean_density, 6), ",\"poses\":", Quote(r.poses),
+                ",\"refine_views\":", r.refine_views, ",\"refine_fallbacks\":", r.refine_fallbacks,
+                ",\"refine_mean_shift\":", Number(r.refine_mean_shift, 6),
+                ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
+                ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
+                ",\"refine_final_cost\":", Number(r.refine_final_cost, 9),
+                ",\"has_position\":", r.has_position ? "true" : "false",
+                ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
+                ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files,
+                "]}");
 }
 
 PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
@@ -81,6 +87,16 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
     r.frames_missing = node["frames_missing"].as<int>();
     r.coverage = node["coverage"].as<double>();
     r.mean_density = node["mean_density"].as<double>();
+    // Records written before pose refinement existed have none of these.
+    if (node["poses"]) {
+      r.poses = node["poses"].as<std::string>();
+      r.refine_views = node["refine_views"].as<int>();
+      r.refine_fallbacks = node["refine_fallbacks"].as<int>();
+      r.refine_mean_shift = node["refine_mean_shift"].as<double>();
+      r.refine_max_shift = node["refine_max_shift"].as<double>();
+      r.refine_max_yaw_deg = node["refine_max_yaw_deg"].as<double>();
+      r.refine_final_cost = node["refine_final_cost"].as<double>();
+    }
     r.has_position = node["has_position"].as<bool>();
     r.latitude = node["latitude"].as<double>();
     r.longitude = node["longitude"].as<double>();
@@ -103,6 +119,10 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
   };
   check_range(r.coverage, 0.0, 1.0, "coverage");
   check_range(r.mean_density, 0.0, 1e9, "mean_density");
+  check_range(r.refine_mean_shift, 0.0, 1e3, "refine_mean_shift");
+  check_range(r.refine_max_shift, 0.0, 1e3, "refine_max_shift");
+  check_range(r.refine_max_yaw_deg, 0.0, 180.0, "refine_max_yaw_deg");
+  check_range(r.refine_final_cost, 0.0, 1e3, "refine_final_cost");
   check_range(r.latitude, -90.0, 90.0, "latitude");
   check_range(r.longitude, -180.0, 180.0, "longitude");
   return r;
@@ -111,14 +131,17 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
 std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
   std::string out =
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
-      "coverage,mean_density,latitude,longitude,tile,hash\n";
+      "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
+      "refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost\n";
   for (const auto& r : records) {
     out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
                   r.status, ",", CsvField(r.reason), ",", r.frames_considered, ",", r.frames_used,
                   ",", r.frames_missing, ",", Number(r.coverage, 6), ",", Number(r.mean_density, 6),
                   ",", r.has_position ? Number(r.latitude, 9) : "", ",",
                   r.has_position ? Number(r.longitude, 9) : "", ",", CsvField(r.tile), ",", r.hash,
-                  "\n");
+                  ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",",
+                  Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
+                  Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), "\n");
   }
   return out;
 }

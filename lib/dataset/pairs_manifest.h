@@ -26,6 +26,15 @@ struct PairRecord {
   int frames_missing = 0;     // candidates that could not be read
   double coverage = 0.0;      // covered cells / grid cells
   double mean_density = 0.0;  // raw pixels per BEV pixel over covered cells
+  // Pose source (vo | ins | refined) and, when refined, the photometric
+  // corrections of the views (lib/bev/view_refine.h): views refined, views
+  // that kept their VO pose, mean / max shift (m), max yaw (deg), mean final
+  // cost per cell of the refined views.
+  std::string poses;
+  int refine_views = 0;
+  int refine_fallbacks = 0;
+  double refine_mean_shift = 0.0, refine_max_shift = 0.0, refine_max_yaw_deg = 0.0;
+  double refine_final_cost = 0.0;
   bool has_position = false;  // latitude/longitude from INS
   double latitude = 0.0, longitude = 0.0;
   std::string tile;                // TileKey::ToString()
