@@ -1,0 +1,203 @@
+#!/usr/bin/python3
+"""Labels under visual-odometry error (issue 16): exact VO vs realistic / strong
+VO (and VO glitches) with and without pose refinement, per distance band,
+against the ground truth, with the plain IPM as the floor.
+
+Built on label_quality.py (scenes, true calibration, scoring, plain IPM); the
+scene of a seed is the same at every VO level, only vo/vo.csv differs. Rows:
+  exact vo        bipm pairs --poses vo on exact VO (the reference)
+  exact refined   bipm pairs --poses refined on exact VO (must lose nothing)
+  L vo / refined  the same on VO error level L
+  plain IPM       frame i's own homography IPM
+Deltas are against "exact vo" of the same labels. Refinement statistics come
+from the manifests; times from the summary's seconds per step.
+"""
+import argparse
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import label_quality as lq  # noqa: E402
+import lq_reference as ref  # noqa: E402
+
+# VO error levels of the bench: synth `vo` groups.
+LEVELS = {
+    "exact": {"level": "exact"},
+    "realistic": {"level": "realistic"},
+    "strong": {"level": "strong"},
+    # 5 % of the frames carry a 10 cm / 0.5 deg jump, on top of realistic VO.
+    "glitch": {"level": "realistic", "glitch_probability": 0.05, "glitch_translation": 0.10,
+               "glitch_rotation": math.radians(0.5)},
+}
+
+
+def render(a, seed, level, w, h):
+    work = os.path.join(a.out, "work", "s%d_%dx%d_%s" % (seed, w, h, level))
+    trav = os.path.join(work, "trav")
+    os.makedirs(work, exist_ok=True)
+    opts, meta = lq.plan_scene(seed, "clean", w, h, a.label_seconds, "count")
+    opts["camera"]["supersample"] = 1
+    opts["vo"] = dict(LEVELS[level])
+    cfg = os.path.join(work, "synth_config.yaml")
+    lq.write_yaml(cfg, opts)
+    if not os.path.exists(os.path.join(trav, "synth.yaml")):
+        shutil.rmtree(trav, ignore_errors=True)
+        lq.run([a.bipm, "--threads", str(a.threads), "synth", "--config", cfg, "--out", trav])
+    calib = os.path.join(work, "calib.yaml")
+    lq.write_calibration(calib, trav, w, h)
+    return work, trav, calib, meta
+
+
+def label_frames(trav, labels):
+    T = ref.Traversal(trav)
+    grid = ref.Grid(lq.GRID["x_min"], lq.GRID["x_max"], lq.GRID["y_min"], lq.GRID["y_max"], lq.GRID["res"])
+    eligible = [t for t in T.timestamps if ref.passes_far_edge(T, grid, t)]
+    stride = max(1, int(math.ceil(len(eligible) / float(labels))))
+    return T, grid, stride, [T.timestamps[k] for k in range(0, len(eligible), stride)]
+
+
+def step_seconds(text):
+    """{step: seconds} from the 'seconds per step' line of the pairs summary."""
+    m = re.search(r"seconds per step \(all workers\):(.*)", text)
+    if not m:
+        return {}
+    return {k.strip(): float(v) for k, v in re.findall(r"([a-z +]+?) ([0-9.]+);", m.group(1))}
+
+
+def run_pairs(a, work, trav, calib, stride, poses):
+    d = os.path.join(work, "runs", poses)
+    shutil.rmtree(d, ignore_errors=True)
+    cmd = [a.bipm, "--threads", str(a.threads), "pairs", trav, "--calib", calib, "--out", d, "--stride",
+           str(stride), "--no-progress", "--no-provenance", "--poses", poses] + a.flags.split()
+    p, dt = lq.run(cmd)
+    return d, dt, step_seconds(p.stdout), " ".join(cmd)
+
+
+def score_run(d, label_ts, gt_dir):
+    man, gts = lq.read_manifest(d), lq.read_manifest(gt_dir)
+    out = {}
+    for ti in label_ts:
+        r, g = man.get(ti), gts.get(ti)
+        if r is None or g is None or r.get("status") != "ok":
+            continue
+        lab = lq.imread(os.path.join(d, "%s_B" % r["split"], r["id"] + ".png"))
+        msk = lq.imread(os.path.join(d, "%s_mask" % r["split"], r["id"] + ".png"), lq.cv2.IMREAD_GRAYSCALE)
+        gt = lq.imread(os.path.join(gt_dir, "%s_gt" % g["split"], g["id"] + ".png"))
+        out[ti] = (lq.score(lab, msk > 0, gt), r)
+    return out
+
+
+def refine_stats(scored):
+    rows = [r for _, r in scored.values() if r.get("poses") == "refined"]
+    if not rows:
+        return None
+    f = lambda k: [float(r[k]) for r in rows]  # noqa: E731
+    views, falls = sum(int(r["refine_views"]) for r in rows), sum(int(r["refine_fallbacks"]) for r in rows)
+    return dict(views=views, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
+                max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--bipm", default=os.environ.get("BIPM", os.path.join(lq.REPO, "build", "apps", "bipm")))
+    ap.add_argument("--seed-list", default="1,2")
+    ap.add_argument("--resolutions", default="640x480,1280x960")
+    ap.add_argument("--levels", default="realistic,strong,glitch", help="VO error levels besides exact")
+    ap.add_argument("--labels", type=int, default=4)
+    ap.add_argument("--label-seconds", type=float, default=2.0)
+    ap.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--flags", default="", help="extra bipm pairs flags for every run")
+    ap.add_argument("--out", default=os.path.join(lq.REPO, "out", "vo_refine"))
+    ap.add_argument("--keep", action="store_true", help="keep rendered traversals")
+    a = ap.parse_args()
+    a.bipm = os.path.abspath(a.bipm)
+    seeds = [int(s) for s in a.seed_list.split(",")]
+    levels = a.levels.split(",")
+    t0 = time.time()
+    table = {}  # (res, row) -> list of (seed, ti, psnr list)
+    stats, times, commands = {}, {}, []
+    for res in a.resolutions.split(","):
+        w, h = [int(x) for x in res.split("x")]
+        for seed in seeds:
+            work0, trav0, calib0, _ = render(a, seed, "exact", w, h)
+            T, grid, stride, label_ts = label_frames(trav0, a.labels)
+            base = {}
+            for level in ["exact"] + levels:
+                work, trav, calib, _ = (work0, trav0, calib0, None) if level == "exact" else render(a, seed, level, w, h)
+                for poses in ("vo", "refined"):
+                    d, dt, steps, cmd = run_pairs(a, work, trav, calib, stride, poses)
+                    commands.append(cmd)
+                    scored = score_run(d, label_ts, os.path.join(work0, "runs", "vo"))
+                    row = "%s %s" % (level, poses)
+                    lq.log("%s seed %d %s: %d labels, %.1f s" % (res, seed, row, len(scored), dt))
+                    if level == "exact" and poses == "vo":
+                        base = {ti: s["psnr"] for ti, (s, _) in scored.items()}
+                    for ti, (s, _) in scored.items():
+                        table.setdefault((res, row), []).append((seed, ti, s["psnr"], base.get(ti)))
+                    st = refine_stats(scored)
+                    if st:
+                        acc = stats.setdefault((res, row), dict(views=0, fallbacks=0, mean_shift=[], max_shift=0,
+                                                                max_yaw=0))
+                        acc["views"] += st["views"]
+                        acc["fallbacks"] += st["fallbacks"]
+                        acc["mean_shift"].append(st["mean_shift"])
+                        acc["max_shift"] = max(acc["max_shift"], st["max_shift"])
+                        acc["max_yaw"] = max(acc["max_yaw"], st["max_yaw"])
+                    tt = times.setdefault((res, row), dict(labels=0, refine=0.0, label=0.0))
+                    tt["labels"] += len(scored)
+                    tt["refine"] += steps.get("pose refine", 0.0)
+                    tt["label"] += steps.get("label", 0.0)
+            for ti in label_ts:
+                if ti in base:
+                    img, cov = ref.plain_ipm(T, grid, ti)
+                    gt_dir = os.path.join(work0, "runs", "vo")
+                    g = lq.read_manifest(gt_dir)[ti]
+                    gt = lq.imread(os.path.join(gt_dir, "%s_gt" % g["split"], g["id"] + ".png"))
+                    table.setdefault((res, "plain IPM"), []).append((seed, ti, lq.score(img, cov, gt)["psnr"],
+                                                                    base[ti]))
+            if not a.keep:
+                shutil.rmtree(os.path.join(a.out, "work"), ignore_errors=True)
+    print(report(a, table, stats, times, commands, time.time() - t0))
+    return 0
+
+
+def report(a, table, stats, times, commands, wall):
+    commit = subprocess.run(["git", "-C", lq.REPO, "rev-parse", "--short", "HEAD"], stdout=subprocess.PIPE,
+                            text=True).stdout.strip()
+    bands = ["%d-%d m" % b for b in lq.BANDS]
+    L = ["# VO error and pose refinement (commit %s, %.0f s)" % (commit, wall), "",
+         "`scripts/bench/vo_refine.py %s`" % " ".join(sys.argv[1:]), "",
+         "PSNR per band (dB, mean over labels), and in brackets the mean / worst difference "
+         "to `exact vo` of the same labels.", "",
+         "| res | row | labels | " + " | ".join(bands) + " | refined / kept VO | mean / max shift (m) | max yaw (deg) "
+         "| refine / label s per label |", "|" + "---|" * (7 + len(bands))]
+    for (res, row), entries in table.items():
+        P = np.array([e[2] for e in entries], float)
+        D = np.array([np.array(e[2], float) - np.array(e[3], float) for e in entries if e[3] is not None], float)
+        cells = []
+        for b in range(len(bands)):
+            m = np.nanmean(P[:, b])
+            if row in ("exact vo",) or D.size == 0:
+                cells.append("%.2f" % m)
+            else:
+                cells.append("%.2f (%+.2f / %+.2f)" % (m, np.nanmean(D[:, b]), np.nanmin(D[:, b])))
+        st = stats.get((res, row))
+        tt = times.get((res, row))
+        sc = ("%d / %d" % (st["views"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
+              "%.3f" % st["max_yaw"]) if st else ("", "", "")
+        tm = ("%.3f / %.3f" % (tt["refine"] / tt["labels"], tt["label"] / tt["labels"])) if tt and tt["labels"] else ""
+        L.append("| %s | %s | %d | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells), sc[0], sc[1],
+                                                               sc[2], tm))
+    L += ["", "Commands (first traversal):", "", "```"] + commands[:2] + ["```", ""]
+    return "\n".join(L)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
