@@ -223,7 +223,8 @@ void Mutate(const OptionField<T>& f) {
       candidate = static_cast<T>(hi);
     v = candidate;
   } else if constexpr (std::is_same_v<T, std::string>) {
-    v = "train=0.5,test=0.5";  // the only string field: splits
+    // The string fields: poses (a name) and splits.
+    v = std::string(f.key) == "poses" ? (v == "vo" ? "refined" : "vo") : "train=0.5,test=0.5";
   } else if constexpr (std::is_same_v<T, fs::path>) {
     v = "elsewhere";
   } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {
