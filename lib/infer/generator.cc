@@ -3,6 +3,7 @@
 #include <yaml-cpp/yaml.h>
 
 #include <cmath>
+#include <limits>
 #include <opencv2/core/utils/logger.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -59,25 +60,33 @@ void CheckSize(int value, const std::string& what, const std::string& file) {
   }
 }
 
-bool SameHomography(const std::array<double, 9>& a, const std::array<double, 9>& b) {
-  // Homographies are equal up to scale: compare after normalising by the norm.
-  double na = 0, nb = 0, dot = 0;
-  for (int i = 0; i < 9; ++i) {
-    na += a[i] * a[i];
-    nb += b[i] * b[i];
-    dot += a[i] * b[i];
-  }
-  if (na == 0 || nb == 0) return false;
-  const double sign = dot < 0 ? -1.0 : 1.0;
-  double diff = 0;
-  for (int i = 0; i < 9; ++i) {
-    const double d = a[i] / std::sqrt(na) - sign * b[i] / std::sqrt(nb);
-    diff += d * d;
-  }
-  return std::sqrt(diff) < 1e-4;
-}
-
 }  // namespace
+
+double HomographyReprojectionError(const std::array<double, 9>& a, const std::array<double, 9>& b,
+                                   int bev_cols, int bev_rows) {
+  const cv::Matx33d ha(a.data()), hb(b.data());
+  if (!(std::abs(cv::determinant(ha)) > 0.0) || !(std::abs(cv::determinant(hb)) > 0.0)) {
+    return std::numeric_limits<double>::infinity();
+  }
+  // Each direction: a BEV point taken into the front image by one
+  // homography's inverse and back by the other. The entries differ in
+  // scale by orders of magnitude, so only distances in pixels are fair.
+  auto one_way = [&](const cv::Matx33d& from, const cv::Matx33d& to) {
+    const cv::Matx33d round_trip = to * from.inv();
+    const double w = bev_cols - 1.0, h = bev_rows - 1.0;
+    const cv::Vec3d points[5] = {{0, 0, 1}, {w, 0, 1}, {0, h, 1}, {w, h, 1}, {w / 2, h / 2, 1}};
+    double worst = 0.0;
+    for (const cv::Vec3d& p : points) {
+      const cv::Vec3d q = round_trip * p;
+      if (!(std::abs(q[2]) > 1e-12)) return std::numeric_limits<double>::infinity();
+      const double error = std::hypot(q[0] / q[2] - p[0], q[1] / q[2] - p[1]);
+      if (!std::isfinite(error)) return std::numeric_limits<double>::infinity();
+      worst = std::max(worst, error);
+    }
+    return worst;
+  };
+  return std::max(one_way(ha, hb), one_way(hb, ha));
+}
 
 GeneratorDatasetSpec ReadGeneratorDatasetSpec(const std::filesystem::path& dataset_yaml) {
   const std::string file = dataset_yaml.string();
@@ -164,8 +173,12 @@ void BevGenerator::ValidateAgainst(const GeneratorDatasetSpec& dataset) const {
   BIPM_CHECK(spec_.output_cols == dataset.bev_cols && spec_.output_rows == dataset.bev_rows, path_,
              ": model output ", spec_.output_cols, "x", spec_.output_rows,
              " but the dataset's BEV is ", dataset.bev_cols, "x", dataset.bev_rows);
-  BIPM_CHECK(SameHomography(spec_.bev_from_front, dataset.bev_from_front), path_,
-             ": model was trained for another bev_from_front than the dataset's");
+  const double error = HomographyReprojectionError(spec_.bev_from_front, dataset.bev_from_front,
+                                                   dataset.bev_cols, dataset.bev_rows);
+  BIPM_CHECK(error <= kMaxHomographyErrorPx, path_,
+             ": model was trained for another bev_from_front than the dataset's: the BEV grid's "
+             "corners and centre land up to ",
+             error, " BEV px apart (limit ", kMaxHomographyErrorPx, ")");
 }
 
 cv::Mat BevGenerator::RunBlob(const cv::Mat& blob) {

@@ -31,14 +31,24 @@ struct GeneratorModelSpec {
   std::array<double, 9> bev_from_front{};
 };
 
+// How far apart two bev_from_front homographies put the BEV grid: its four
+// corners and centre, mapped into the front image by one and back by the
+// other (both ways), in BEV pixels; infinity when either is singular or maps
+// a point to infinity.
+double HomographyReprojectionError(const std::array<double, 9>& a, const std::array<double, 9>& b,
+                                   int bev_cols, int bev_rows);
+// ValidateAgainst refuses a model whose homography is farther than this.
+constexpr double kMaxHomographyErrorPx = 0.5;
+
 class BevGenerator {
  public:
   // Loads MODEL.onnx and MODEL.onnx.yaml, registers the custom layers, and
   // runs one dummy image to check the network's output shape. Throws Error.
   static BevGenerator Load(const std::filesystem::path& onnx_path);
 
-  // Throws Error when the model was exported for other image sizes or
-  // another bev_from_front (relative tolerance 1e-4) than the dataset's.
+  // Throws Error when the model was exported for other image sizes or a
+  // bev_from_front that puts the BEV grid more than kMaxHomographyErrorPx
+  // away from the dataset's (HomographyReprojectionError).
   void ValidateAgainst(const GeneratorDatasetSpec& dataset) const;
 
   // front_bgr: CV_8UC3 of the model's input size. Returns the CV_8UC3 BEV.

@@ -2,9 +2,13 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 #include <iostream>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <utility>
+#include <vector>
 
 #include "core/error.h"
 #include "infer/torch_fixtures.h"
@@ -56,9 +60,80 @@ TEST(BevGenerator, TrainedGeneratorMatchesPyTorchAndValidates) {
   other.bev_rows += 16;
   EXPECT_THROW(gen.ValidateAgainst(other), Error);
   other = spec;
-  other.bev_from_front[2] += 5.0;
+  other.bev_from_front[2] += 5.0;  // the grid 5 BEV px to the side
   EXPECT_THROW(gen.ValidateAgainst(other), Error);
+  other = spec;
+  other.bev_from_front[7] *= 1.5;  // the horizon term
+  try {
+    gen.ValidateAgainst(other);
+    ADD_FAILURE() << "a 1.5x horizon term was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("BEV px apart"), std::string::npos) << e.what();
+  }
   EXPECT_THROW(gen.Run(cv::Mat(8, 8, CV_8UC3)), Error);
+}
+
+// A typical IPM homography: the road trapezoid of a 256x128 front image onto
+// a 64x128 BEV grid.
+std::array<double, 9> IpmHomography() {
+  const std::vector<cv::Point2f> front = {{100, 40}, {156, 40}, {250, 127}, {6, 127}};
+  const std::vector<cv::Point2f> bev = {{0, 0}, {63, 0}, {63, 127}, {0, 127}};
+  const cv::Mat h = cv::getPerspectiveTransform(front, bev);
+  std::array<double, 9> out{};
+  for (int i = 0; i < 9; ++i) out[i] = h.at<double>(i / 3, i % 3);
+  return out;
+}
+
+// The same measure from OpenCV's perspectiveTransform: the five grid points
+// into the front image through inv(a), back through b, and the other way.
+double OpenCvReprojection(const std::array<double, 9>& a, const std::array<double, 9>& b) {
+  const cv::Matx33d ha(a.data()), hb(b.data());
+  const std::vector<cv::Point2d> grid = {{0, 0}, {63, 0}, {0, 127}, {63, 127}, {31.5, 63.5}};
+  double worst = 0;
+  for (const auto& [from, to] : {std::pair(ha, hb), std::pair(hb, ha)}) {
+    std::vector<cv::Point2d> front, back;
+    cv::perspectiveTransform(grid, front, cv::Matx33d(from.inv()));
+    cv::perspectiveTransform(front, back, to);
+    for (size_t k = 0; k < grid.size(); ++k) worst = std::max(worst, cv::norm(back[k] - grid[k]));
+  }
+  return worst;
+}
+
+TEST(HomographyReprojection, MeasuresGridMotionOfEveryEntryInPixels) {
+  const std::array<double, 9> h = IpmHomography();
+  EXPECT_NEAR(HomographyReprojectionError(h, h, 64, 128), 0.0, 1e-9);
+  std::array<double, 9> scaled = h;
+  for (double& v : scaled) v *= -2.5;  // the same homography up to scale
+  EXPECT_NEAR(HomographyReprojectionError(h, scaled, 64, 128), 0.0, 1e-9);
+  for (int k = 0; k < 9; ++k) {
+    // Grow a perturbation of entry k until the grid moves by more than 1 px
+    // (OpenCV's measure); the check must then refuse, and accept a twentieth.
+    double largest = 0;
+    for (double v : h) largest = std::max(largest, std::abs(v));
+    const double step = std::max(std::abs(h[k]), 1e-4 * largest);  // entries that are ~0 too
+    double eps = 1e-9;
+    std::array<double, 9> moved = h;
+    for (; eps < 10; eps *= 1.5) {
+      moved = h;
+      moved[k] += eps * step;
+      if (OpenCvReprojection(h, moved) > 1.0) break;
+    }
+    ASSERT_LT(eps, 10) << "entry " << k;
+    const double error = HomographyReprojectionError(h, moved, 64, 128);
+    EXPECT_NEAR(error, OpenCvReprojection(h, moved), 1e-6 * error) << "entry " << k;
+    EXPECT_GT(error, kMaxHomographyErrorPx) << "entry " << k;
+    std::array<double, 9> slight = h;
+    slight[k] += eps * step / 20;
+    EXPECT_LT(HomographyReprojectionError(h, slight, 64, 128), kMaxHomographyErrorPx)
+        << "entry " << k;
+  }
+  // The case a normalised-matrix comparison let through: the horizon term
+  // h21 scaled by 1.5 barely changes the matrix norm but moves the grid.
+  std::array<double, 9> horizon = h;
+  horizon[7] *= 1.5;
+  EXPECT_GT(HomographyReprojectionError(h, horizon, 64, 128), 10.0);
+  std::array<double, 9> singular{};
+  EXPECT_TRUE(std::isinf(HomographyReprojectionError(h, singular, 64, 128)));
 }
 
 TEST(BevGenerator, BadFilesAreReported) {
