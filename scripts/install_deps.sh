@@ -8,6 +8,9 @@ PACKAGES=(
   libopencv-dev zlib1g-dev libeigen3-dev libceres-dev libgeographiclib-dev libtbb-dev
   libgtest-dev libgmock-dev libcli11-dev libyaml-cpp-dev
   python3 python3-numpy python3-yaml python3-torch python3-onnx python3-pil
+  # the eval report's real-browser test (Eval.ReportRendersInHeadlessChromium;
+  # about 20 s to install, 3 s to run)
+  chromium
   # the single-node Slurm cluster of the slurm test
   slurm-wlm munge
   # scripts/test.sh's sanitizer and fuzz stages: clang, its sanitizer and
