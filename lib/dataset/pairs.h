@@ -143,6 +143,9 @@ struct PairsOptions {
                 "Skip candidates that moved less than this (m) since the last one")
               .Range(0, 100));
     visit(Field("min_rotation", min_rotation, "... and turned less than this (rad)").Range(0, 3.2));
+    visit(Field("min_interval", min_interval,
+                "... unless this long (s) has passed: standstill views for robust (0 = never)")
+              .Range(0, 3600));
     visit(Field("crop", crop, "Crop of the undistorted front image: X Y W H")
               .Check([](const std::array<int, 4>& c) {
                 BIPM_CHECK(c[0] >= 0 && c[1] >= 0 && c[2] >= 0 && c[3] >= 0,
