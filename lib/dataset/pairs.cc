@@ -75,6 +75,13 @@ std::string PairsSummary::ToString() const {
     out << "\n  pose refinement: " << refine_views << " views refined, " << refine_fallbacks
         << " kept VO; largest shift " << time << " m";
   }
+  if (source_compared > 0) {
+    char figures[128];
+    std::snprintf(figures, sizeof(figures), "up to %.3f m apart, path length ratio %.4f..%.4f",
+                  source_gap_max_m, source_scale_min, source_scale_max);
+    out << "\n  the other pose source (INS for VO, VO for INS) over " << source_compared
+        << " label windows: " << figures;
+  }
   if (!phase_seconds.empty()) {
     out << "\n  seconds per step (all workers):";
     for (const auto& [step, seconds] : phase_seconds) {
@@ -293,6 +300,32 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
   return candidates;
 }
 
+// How the pose source not used (INS for vo/refined, VO for ins) disagrees
+// with the used one over a label's candidates (PairRecord::source_gap_m).
+void ComparePoseSources(const TraversalContext& context, int64_t t_i,
+                        const std::vector<Candidate>& candidates, const std::string& poses,
+                        PairRecord* record) {
+  const Trajectory* other = nullptr;
+  if (poses == "ins") {
+    if (context.traversal.vo) other = &context.traversal.vo->trajectory;
+  } else if (context.traversal.ins && !context.traversal.ins->trajectory.empty()) {
+    other = &context.traversal.ins->trajectory;
+  }
+  if (other == nullptr || candidates.size() < 2) return;
+  double gap = 0.0, used_length = 0.0, other_length = 0.0;
+  for (const Candidate& c : candidates) {
+    const std::optional<Pose> i_from_j =
+        other->Relative(t_i, context.stream->timestamps[c.frame_index]);
+    if (!i_from_j) return;  // the other source does not cover the window
+    const Eigen::Vector3d used = c.vehicle_j_from_vehicle_i.inverse().translation();
+    gap = std::max(gap, (used - i_from_j->translation()).norm());
+    used_length = used.norm();
+    other_length = i_from_j->translation().norm();
+  }
+  record->source_gap_m = gap;
+  record->source_scale = used_length > 1e-6 ? other_length / used_length : 0.0;
+}
+
 std::string PoseText(const Pose& pose) {
   std::string text;
   const auto xyzrpy = XyzRpyFromPose(pose);
@@ -395,7 +428,14 @@ void PairsRun::OpenTraversals() {
     context.name = TraversalName(root);
     BIPM_CHECK(names.insert(context.name).second, "pairs: two traversals are named '", context.name,
                "'; item ids would collide");
-    context.traversal = OpenTraversal(root);
+    // INS rows are the INS's poses; the vehicle's need its extrinsics.
+    OpenTraversalOptions open_options;
+    open_options.extrinsics_dir = options_.extrinsics_dir;
+    std::error_code ec;
+    if (open_options.extrinsics_dir.empty() &&
+        fs::is_regular_file(root / "extrinsics" / "ins.txt", ec))
+      open_options.extrinsics_dir = root / "extrinsics";
+    context.traversal = OpenTraversal(root, open_options);
     for (const auto& problem : context.traversal.problems)
       LogWarning(context.name, ": ", problem.ToString());
     context.stream = &context.traversal.RequireCamera(calib_.camera_dir);
@@ -626,6 +666,7 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
   }
   record.poses = options_.poses;
+  ComparePoseSources(context, item->timestamp, item->candidates, options_.poses, &record);
   if (context.refine_mapper) {
     PhaseTimer timer(&phase_ns_[kRefine]);
     const PoseRefineStats refine =
@@ -872,6 +913,13 @@ PairsSummary PairsRun::Run() {
     summary_.refine_views += item.record.refine_views;
     summary_.refine_fallbacks += item.record.refine_fallbacks;
     summary_.refine_max_shift = std::max(summary_.refine_max_shift, item.record.refine_max_shift);
+    if (item.record.source_gap_m >= 0.0) {
+      const double scale = item.record.source_scale;
+      const bool first = summary_.source_compared++ == 0;
+      summary_.source_gap_max_m = std::max(summary_.source_gap_max_m, item.record.source_gap_m);
+      summary_.source_scale_min = first ? scale : std::min(summary_.source_scale_min, scale);
+      summary_.source_scale_max = first ? scale : std::max(summary_.source_scale_max, scale);
+    }
     ++summary_.written;
     if (item.action == Item::Action::kRegenerate) ++summary_.regenerated;
   }

@@ -40,6 +40,10 @@ struct PairsOptions {
   fs::path root;
   fs::path calibration;
   fs::path models_dir;
+  // Directory with ins.txt (the INS's pose in the vehicle frame); empty =
+  // <traversal>/extrinsics when it holds one, else the INS poses are taken as
+  // the vehicle's.
+  fs::path extrinsics_dir;
   fs::path out;
 
   StitchOptions stitch;    // fusion policy, exposure compensation and friends
@@ -109,6 +113,9 @@ struct PairsOptions {
               .Flag("--calib")
               .Role(kInput));
     visit(Field("models_dir", models_dir, "Camera models directory override").Role(kInput));
+    visit(Field("extrinsics_dir", extrinsics_dir,
+                "Directory with ins.txt (default: <traversal>/extrinsics when present)")
+              .Role(kInput));
     visit(Field("out", out, "Dataset directory").Role(kInput));
     stitch.VisitFields(visit);
     sampling.VisitFields(visit);
@@ -205,6 +212,12 @@ struct PairsSummary {
   int64_t refine_views = 0;
   int64_t refine_fallbacks = 0;
   double refine_max_shift = 0.0;
+  // Where a second pose source exists (PairRecord::source_gap_m), over the
+  // pairs written: labels compared, the largest gap (m) and the range of the
+  // path-length ratios.
+  int64_t source_compared = 0;
+  double source_gap_max_m = 0.0;
+  double source_scale_min = 0.0, source_scale_max = 0.0;
   // Dry run: one line per item to (re)generate: "generate <id>" or
   // "regenerate <id> (<why>)".
   std::vector<std::string> plan;

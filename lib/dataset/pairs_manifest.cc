@@ -64,6 +64,8 @@ std::string FormatRecordJson(const PairRecord& r) {
                 ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
                 ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
                 ",\"refine_final_cost\":", Number(r.refine_final_cost, 9),
+                ",\"source_gap_m\":", Number(r.source_gap_m, 6),
+                ",\"source_scale\":", Number(r.source_scale, 6),
                 ",\"has_position\":", r.has_position ? "true" : "false",
                 ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
                 ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files,
@@ -97,6 +99,11 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
       r.refine_max_yaw_deg = node["refine_max_yaw_deg"].as<double>();
       r.refine_final_cost = node["refine_final_cost"].as<double>();
     }
+    // ... and records written before the pose-source comparison none of these.
+    if (node["source_gap_m"]) {
+      r.source_gap_m = node["source_gap_m"].as<double>();
+      r.source_scale = node["source_scale"].as<double>();
+    }
     r.has_position = node["has_position"].as<bool>();
     r.latitude = node["latitude"].as<double>();
     r.longitude = node["longitude"].as<double>();
@@ -123,6 +130,8 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
   check_range(r.refine_max_shift, 0.0, 1e3, "refine_max_shift");
   check_range(r.refine_max_yaw_deg, 0.0, 180.0, "refine_max_yaw_deg");
   check_range(r.refine_final_cost, 0.0, 1e3, "refine_final_cost");
+  check_range(r.source_gap_m, -1.0, 1e6, "source_gap_m");
+  check_range(r.source_scale, 0.0, 1e6, "source_scale");
   check_range(r.latitude, -90.0, 90.0, "latitude");
   check_range(r.longitude, -180.0, 180.0, "longitude");
   return r;
@@ -132,7 +141,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
   std::string out =
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
       "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
-      "refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost\n";
+      "refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,source_gap_m,"
+      "source_scale\n";
   for (const auto& r : records) {
     out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
                   r.status, ",", CsvField(r.reason), ",", r.frames_considered, ",", r.frames_used,
@@ -141,7 +151,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
                   r.has_position ? Number(r.longitude, 9) : "", ",", CsvField(r.tile), ",", r.hash,
                   ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",",
                   Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
-                  Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), "\n");
+                  Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), ",",
+                  Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), "\n");
   }
   return out;
 }

@@ -35,6 +35,13 @@ struct PairRecord {
   int refine_fallbacks = 0;
   double refine_mean_shift = 0.0, refine_max_shift = 0.0, refine_max_yaw_deg = 0.0;
   double refine_final_cost = 0.0;
+  // Where gps/ins.csv and VO both cover the window: how the other pose
+  // source disagrees with the one used, over the candidates (origin's frame):
+  // the largest distance between a candidate's two positions (m), and the
+  // other source's path length over the used one's at the last candidate.
+  // -1 / 0 where there is no second source.
+  double source_gap_m = -1.0;
+  double source_scale = 0.0;
   bool has_position = false;  // latitude/longitude from INS
   double latitude = 0.0, longitude = 0.0;
   std::string tile;                // TileKey::ToString()

@@ -16,6 +16,7 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 #include <thread>
+#include <utility>
 
 #include "bev/calibration.h"
 #include "bev/sampling_map.h"
@@ -286,6 +287,52 @@ TEST_F(PairsSynthTest, RandomTrafficRobustMeetsTheObjectTargets) {
   // 320x240 clip with a stop: 0.56x, and 0.55x from 10 m on. This bound
   // catches a regression; the gap is open work (docs/pairs.md).
   EXPECT_LE(robust_objects, latest_objects * 3 / 5);
+}
+
+// With the synthetic INS (true poses, through its lever arm and tilt in
+// extrinsics/ins.txt) beside VO, every item records how the two disagree: not
+// at all with exact VO, by VO's scale bias with a biased one.
+TEST_F(PairsSynthTest, PoseSourcesAreComparedOverEachLabelWindow) {
+  const fs::path scaled = Rendered("vo_scaled", [] {
+    SynthOptions o = CleanOptions(36);
+    o.vo.level = "custom";
+    o.vo.scale_drift = 0.01;
+    return o;
+  });
+  for (const auto& [traversal, vo_scale] : {std::pair(Clean(), 1.0), std::pair(scaled, 1.01)}) {
+    PairsOptions options = Options(traversal, Out("sources_" + traversal.filename().string()));
+    options.stride = 6;
+    const PairsSummary summary = RunPairs(options);
+    ASSERT_GT(summary.source_compared, 0) << traversal;
+    int compared = 0;
+    for (const PairRecord& r : ReadManifest(options.out)) {
+      if (r.status != "ok") continue;
+      ASSERT_GE(r.source_gap_m, 0.0) << r.id;
+      // INS path length over VO's: 1 / (1 + bias).
+      // INS is interpolated at 50 Hz: a few mm over a window even when exact.
+      EXPECT_NEAR(r.source_scale, 1.0 / vo_scale, 5e-4) << r.id;
+      if (vo_scale == 1.0) EXPECT_LT(r.source_gap_m, 0.01) << r.id;
+      if (vo_scale != 1.0) EXPECT_GT(r.source_gap_m, 0.02) << r.id;
+      ++compared;
+    }
+    EXPECT_EQ(compared, summary.source_compared);
+  }
+  // --poses ins builds the same labels as exact VO (before the fix the INS's
+  // own poses, 2.3 deg pitched and 1.7 m behind, were used as the vehicle's).
+  PairsOptions vo = Options(Clean(), Out("sources_vo"));
+  PairsOptions ins = Options(Clean(), Out("sources_ins"));
+  vo.stride = ins.stride = 12;
+  ins.poses = "ins";
+  RunPairs(vo);
+  RunPairs(ins);
+  for (const PairRecord& r : ReadManifest(vo.out)) {
+    if (r.status != "ok") continue;
+    const cv::Mat gt = Read(vo.out, r, "gt"), mask = Read(vo.out, r, "mask", cv::IMREAD_GRAYSCALE);
+    cv::Mat error_vo, error_ins;
+    cv::absdiff(Read(vo.out, r, "B"), gt, error_vo);
+    cv::absdiff(Read(ins.out, r, "B"), gt, error_ins);
+    EXPECT_NEAR(cv::mean(error_ins, mask)[0], cv::mean(error_vo, mask)[0], 0.5) << r.id;
+  }
 }
 
 TEST_F(PairsSynthTest, StitchedLabelBeatsIpmInTheFarHalf) {
