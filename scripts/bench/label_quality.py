@@ -556,12 +556,14 @@ def build_report(a, report, results, methods):
                            "near %+.2f dB" % dn))
         de, un = agg.get("bipm pairs default"), agg.get("bipm pairs window-unlimited")
         if un is None or de is None:
-            checks.append(("n/a", tag, "default window within 0.1 dB of unlimited in every band",
+            checks.append(("n/a", tag, "default window within 0.1 dB of unlimited in every band (not below)",
                            "unlimited window not accepted by the binary" if not report["window_ok"] else "no result"))
         else:
             dd = [de["psnr"][k] - un["psnr"][k] for k in range(len(BANDS))]
-            checks.append(("PASS" if all(abs(x) <= 0.1 for x in dd) else "FAIL", tag,
-                           "default window within 0.1 dB of unlimited in every band" +
+            # One-sided: the window's limits must not cost quality; where the
+            # default is better (min_motion leaves out queued standstill views), fine.
+            checks.append(("PASS" if all(x >= -0.1 for x in dd) else "FAIL", tag,
+                           "default window within 0.1 dB of unlimited in every band (not below)" +
                            ("" if report["window_ok"] else " (PROXY: 1000 frames, 600 s, min-motion 0)"),
                            "default - unlimited: " + ", ".join("%+.2f" % x for x in dd) +
                            "; coverage %.1f vs %.1f %%" % (100 * de["coverage"], 100 * un["coverage"])))
