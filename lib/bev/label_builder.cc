@@ -126,7 +126,21 @@ class LabelBuild {
   }
   // Lattice row k of view view_index: its observations for the joint fit and
   // its cells of the lattice view lv (the pairwise rule's input).
-  void LatticeRow(size_t view_index, int k, int stride, BevView* lv,
+  // Scratch positions (row r, the row a stride away, one more): NaN except
+  // while a cell is being mapped; one set per TBB range, not per row.
+  struct LatticeScratch {
+    explicit LatticeScratch(int cols)
+        : xr(cols, kNan),
+          yr(cols, kNan),
+          xo(cols, kNan),
+          yo(cols, kNan),
+          xs(cols, kNan),
+          ys(cols, kNan) {}
+    static constexpr float kNan = std::numeric_limits<float>::quiet_NaN();
+    std::vector<float> xr, yr, xo, yo, xs, ys;
+  };
+  void LatticeRow(size_t view_index, const PyramidSampler& sampler, int k, int stride,
+                  LatticeScratch* scratch, BevView* lv,
                   std::vector<ExposureObservation>* observations, int64_t* mapped,
                   int64_t* sampled) const;
   template <typename Wanted, typename Take>
@@ -170,11 +184,11 @@ void LabelBuild::MapViews(const std::vector<LabelCandidate>& candidates) {
   BIPM_CHECK(views_.size() < kNoProvenance, "BuildLabel: too many candidates");
 }
 
-void LabelBuild::LatticeRow(size_t view_index, int k, int stride, BevView* lv,
+void LabelBuild::LatticeRow(size_t view_index, const PyramidSampler& sampler, int k, int stride,
+                            LatticeScratch* scratch, BevView* lv,
                             std::vector<ExposureObservation>* observations, int64_t* mapped,
                             int64_t* sampled) const {
   const ViewMap& v = views_[view_index];
-  const PyramidSampler sampler(*v.pyramid);
   const int lattice_cols = cols_ / stride;
   const int offset = stride / 2;
   // Each lattice sample averages the stride x stride cells around it: the
@@ -182,11 +196,13 @@ void LabelBuild::LatticeRow(size_t view_index, int k, int stride, BevView* lv,
   // footprint (and the mip level) covers the lattice cell. Local means
   // compare far better across views than single cells, whose texture and
   // blur differ from view to view.
-  const float nan = std::numeric_limits<float>::quiet_NaN();
-  // Row r, the row a stride away, and scratch; NaN except while a cell is
-  // being mapped.
-  std::vector<float> xr(cols_, nan), yr(cols_, nan), xo(cols_, nan), yo(cols_, nan);
-  std::vector<float> xs(cols_, nan), ys(cols_, nan);
+  const float nan = LatticeScratch::kNan;
+  std::vector<float>& xr = scratch->xr;
+  std::vector<float>& yr = scratch->yr;
+  std::vector<float>& xo = scratch->xo;
+  std::vector<float>& yo = scratch->yo;
+  std::vector<float>& xs = scratch->xs;
+  std::vector<float>& ys = scratch->ys;
   const int r = k * stride + offset;
   int a = 0, b = 0;
   if (!mapper_.RowColumnRange(v.image_from_bev, v.above, r, &a, &b)) return;
@@ -265,15 +281,18 @@ void LabelBuild::FitGains(LabelBuildStats* stats) {
     lv.bgr = cv::Mat(lattice_rows, lattice_cols, CV_32FC3, cv::Scalar::all(0));
     lv.valid = cv::Mat(lattice_rows, lattice_cols, CV_8UC1, cv::Scalar::all(0));
     lv.density = cv::Mat(lattice_rows, lattice_cols, CV_32FC1, cv::Scalar::all(0));
-    tbb::parallel_for(
-        tbb::blocked_range<int>(0, lattice_rows, 4), [&](const tbb::blocked_range<int>& range) {
-          int64_t mapped = 0, sampled = 0;
-          for (int k = range.begin(); k < range.end(); ++k) {
-            LatticeRow(view_index, k, stride, &lv, &row_observations[k], &mapped, &sampled);
-          }
-          mapped_total_ += mapped;
-          samples_total_ += sampled;
-        });
+    const PyramidSampler sampler(*v.pyramid);
+    tbb::parallel_for(tbb::blocked_range<int>(0, lattice_rows, 4),
+                      [&](const tbb::blocked_range<int>& range) {
+                        int64_t mapped = 0, sampled = 0;
+                        LatticeScratch scratch(cols_);
+                        for (int k = range.begin(); k < range.end(); ++k) {
+                          LatticeRow(view_index, sampler, k, stride, &scratch, &lv,
+                                     &row_observations[k], &mapped, &sampled);
+                        }
+                        mapped_total_ += mapped;
+                        samples_total_ += sampled;
+                      });
     if (options_.photometric_fit) {
       for (const auto& row : row_observations)
         observations.insert(observations.end(), row.begin(), row.end());
