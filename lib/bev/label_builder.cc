@@ -88,6 +88,7 @@ struct Choice {
   uint16_t view;
   float x, y;
   cv::Vec4f footprint;
+  cv::Vec4f vote_footprint;  // StitchOptions::vote_scale > 1 only
 };
 
 // The stages of one BuildLabel call over shared state: the candidates' maps,
@@ -144,7 +145,12 @@ class LabelBuild {
                   std::vector<ExposureObservation>* observations, int64_t* mapped,
                   int64_t* sampled) const;
   template <typename Wanted, typename Take>
-  void VisitCells(const ViewMap& v, Wanted wanted, Take take);
+  void VisitCells(const ViewMap& v, bool vote, Wanted wanted, Take take);
+  // Vote samples: only robust and fused vote.
+  bool Voting() const {
+    return options_.vote_scale > 1.0 &&
+           (options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused);
+  }
   void FuseLatest(LabelStitcher* stitcher);
   void FuseRanked(LabelStitcher* stitcher);
 
@@ -323,50 +329,53 @@ void LabelBuild::FitGains(LabelBuildStats* stats) {
 }
 
 // Visits the cells of view v that `wanted` accepts, row by row, with their
-// footprints; `take` gets the usable ones. Rows run in parallel.
+// footprints (and vote footprints when `vote`); `take` gets the usable ones.
+// Rows run in parallel.
 template <typename Wanted, typename Take>
-void LabelBuild::VisitCells(const ViewMap& v, Wanted wanted, Take take) {
-  tbb::parallel_for(tbb::blocked_range<int>(0, rows_, 8),
-                    [&](const tbb::blocked_range<int>& range) {
-                      RowWindow window(mapper_, v, cols_);
-                      int64_t mapped = 0;
-                      for (int r = range.begin(); r < range.end(); ++r) {
-                        int a = 0, b = 0;
-                        if (!mapper_.RowColumnRange(v.image_from_bev, v.above, r, &a, &b)) continue;
-                        // Runs of wanted cells: mapping a run's hull would map every cell
-                        // between scattered leftovers (corners no view sees) again and again.
-                        for (int lo = a; lo < b;) {
-                          if (!wanted(r, lo)) {
-                            ++lo;
-                            continue;
-                          }
-                          int hi = lo + 1;
-                          while (hi < b && wanted(r, hi)) ++hi;
-                          window.Ensure(r, lo - 1, hi + 1, &mapped);
-                          if (r > 0) window.Ensure(r - 1, lo, hi, &mapped);
-                          if (r + 1 < rows_) window.Ensure(r + 1, lo, hi, &mapped);
-                          const float* px = window.X(r);
-                          const float* py = window.Y(r);
-                          const float* px_up = r > 0 ? window.X(r - 1) : nullptr;
-                          const float* py_up = r > 0 ? window.Y(r - 1) : nullptr;
-                          const float* px_down = r + 1 < rows_ ? window.X(r + 1) : nullptr;
-                          const float* py_down = r + 1 < rows_ ? window.Y(r + 1) : nullptr;
-                          for (int c = lo; c < hi; ++c) {
-                            if (!(px[c] == px[c])) continue;
-                            float density;
-                            cv::Vec4f footprint;
-                            if (mapper_.FinishCell(px, py, px_up, py_up, px_down, py_down, c,
-                                                   &density, &footprint) != CellStatus::kValid ||
-                                !Usable(density)) {
-                              continue;
-                            }
-                            take(r, c, px[c], py[c], density, footprint);
-                          }
-                          lo = hi;
-                        }
-                      }
-                      mapped_total_ += mapped;
-                    });
+void LabelBuild::VisitCells(const ViewMap& v, bool vote, Wanted wanted, Take take) {
+  const float vote_scale = static_cast<float>(options_.vote_scale);
+  tbb::parallel_for(
+      tbb::blocked_range<int>(0, rows_, 8), [&](const tbb::blocked_range<int>& range) {
+        RowWindow window(mapper_, v, cols_);
+        int64_t mapped = 0;
+        for (int r = range.begin(); r < range.end(); ++r) {
+          int a = 0, b = 0;
+          if (!mapper_.RowColumnRange(v.image_from_bev, v.above, r, &a, &b)) continue;
+          // Runs of wanted cells: mapping a run's hull would map every cell
+          // between scattered leftovers (corners no view sees) again and again.
+          for (int lo = a; lo < b;) {
+            if (!wanted(r, lo)) {
+              ++lo;
+              continue;
+            }
+            int hi = lo + 1;
+            while (hi < b && wanted(r, hi)) ++hi;
+            window.Ensure(r, lo - 1, hi + 1, &mapped);
+            if (r > 0) window.Ensure(r - 1, lo, hi, &mapped);
+            if (r + 1 < rows_) window.Ensure(r + 1, lo, hi, &mapped);
+            const float* px = window.X(r);
+            const float* py = window.Y(r);
+            const float* px_up = r > 0 ? window.X(r - 1) : nullptr;
+            const float* py_up = r > 0 ? window.Y(r - 1) : nullptr;
+            const float* px_down = r + 1 < rows_ ? window.X(r + 1) : nullptr;
+            const float* py_down = r + 1 < rows_ ? window.Y(r + 1) : nullptr;
+            for (int c = lo; c < hi; ++c) {
+              if (!(px[c] == px[c])) continue;
+              float density;
+              cv::Vec4f footprint, vote_footprint;
+              if (mapper_.FinishCell(px, py, px_up, py_up, px_down, py_down, c, &density,
+                                     &footprint, vote_scale,
+                                     vote ? &vote_footprint : nullptr) != CellStatus::kValid ||
+                  !Usable(density)) {
+                continue;
+              }
+              take(r, c, px[c], py[c], density, footprint, vote_footprint);
+            }
+            lo = hi;
+          }
+        }
+        mapped_total_ += mapped;
+      });
 }
 
 // From the last view back: a cell's first usable view is its latest.
@@ -377,8 +386,9 @@ void LabelBuild::FuseLatest(LabelStitcher* stitcher) {
     const PyramidSampler sampler(*v.pyramid);
     std::atomic<int64_t> sampled{0};
     VisitCells(
-        v, [&](int r, int c) { return decided[static_cast<size_t>(r) * cols_ + c] == 0; },
-        [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint) {
+        v, false, [&](int r, int c) { return decided[static_cast<size_t>(r) * cols_ + c] == 0; },
+        [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint,
+            const cv::Vec4f&) {
           float acc[3] = {0.f, 0.f, 0.f};
           sampler.Sample(x, y, footprint, acc);
           stitcher->InsertSample(r, c, Corrected(v, x, y, acc), density, v.frame_offset,
@@ -399,12 +409,13 @@ void LabelBuild::FuseRanked(LabelStitcher* stitcher) {
     const ViewMap& v = views_[i];
     const int32_t bin = stitcher->TimeBin(v.frame_offset, v.time_offset);
     VisitCells(
-        v, [](int, int) { return true; },
-        [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint) {
+        v, Voting(), [](int, int) { return true; },
+        [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint,
+            const cv::Vec4f& vote_footprint) {
           const size_t index = static_cast<size_t>(r) * cols_ + c;
           stitch_detail::InsertRanked(
               options_.policy, slots, &kept[index * slots], &counts[index],
-              Choice{density, bin, static_cast<uint16_t>(i), x, y, footprint});
+              Choice{density, bin, static_cast<uint16_t>(i), x, y, footprint, vote_footprint});
         });
   }
   std::vector<PyramidSampler> samplers;
@@ -425,11 +436,21 @@ void LabelBuild::FuseRanked(LabelStitcher* stitcher) {
                       [](const Choice& a, const Choice& b) { return a.view < b.view; });
             for (int k = 0; k < count; ++k) {
               const ViewMap& v = views_[cell[k].view];
+              const PyramidSampler& sampler = samplers[cell[k].view];
               float acc[3] = {0.f, 0.f, 0.f};
-              samplers[cell[k].view].Sample(cell[k].x, cell[k].y, cell[k].footprint, acc);
+              sampler.Sample(cell[k].x, cell[k].y, cell[k].footprint, acc);
               ++sampled;
-              stitcher->InsertSample(r, c, Corrected(v, cell[k].x, cell[k].y, acc), cell[k].density,
-                                     v.frame_offset, v.time_offset);
+              const cv::Vec3f value = Corrected(v, cell[k].x, cell[k].y, acc);
+              if (!Voting()) {
+                stitcher->InsertSample(r, c, value, cell[k].density, v.frame_offset, v.time_offset);
+                continue;
+              }
+              float vote_acc[3] = {0.f, 0.f, 0.f};
+              sampler.Sample(cell[k].x, cell[k].y, cell[k].vote_footprint, vote_acc);
+              ++sampled;
+              const cv::Vec3f vote = Corrected(v, cell[k].x, cell[k].y, vote_acc);
+              stitcher->InsertSample(r, c, value, cell[k].density, v.frame_offset, v.time_offset,
+                                     &vote);
             }
           }
         }

@@ -191,7 +191,8 @@ CellStatus BevMapper::RawPointStatus(float x, float y) const {
 
 CellStatus BevMapper::FinishCell(const float* px, const float* py, const float* px_up,
                                  const float* py_up, const float* px_down, const float* py_down,
-                                 int c, float* density, cv::Vec4f* footprint) const {
+                                 int c, float* density, cv::Vec4f* footprint, float vote_scale,
+                                 cv::Vec4f* vote_footprint) const {
   const int cols = grid_.cols();
   auto has = [](float value) { return value == value; };
   const float x = px[c], y = py[c];
@@ -233,6 +234,11 @@ CellStatus BevMapper::FinishCell(const float* px, const float* py, const float* 
   const Footprint f = FootprintFromJacobian(ax, ay, bx, by, options_);
   *density = f.density;
   *footprint = cv::Vec4f(f.level, f.step_x, f.step_y, f.taps);
+  if (vote_footprint) {
+    const Footprint v = FootprintFromJacobian(vote_scale * ax, vote_scale * ay, vote_scale * bx,
+                                              vote_scale * by, options_);
+    *vote_footprint = cv::Vec4f(v.level, v.step_x, v.step_y, v.taps);
+  }
   return CellStatus::kValid;
 }
 

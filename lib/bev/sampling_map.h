@@ -156,10 +156,13 @@ class BevMapper {
   // Pass 2 for cell c of a row whose pass-1 positions are px/py (indexed by
   // column, NaN where none), with the rows above and below (null at the grid
   // edge). For a cell with a position: kValid with *density and *footprint
-  // set, or kOutsideImage / kEgoVehicle.
+  // set, or kOutsideImage / kEgoVehicle. With vote_footprint, also the
+  // footprint of a vote_scale x vote_scale block of cells around it (the
+  // robust policy's vote samples, stitch.h).
   CellStatus FinishCell(const float* px, const float* py, const float* px_up, const float* py_up,
                         const float* px_down, const float* py_down, int c, float* density,
-                        cv::Vec4f* footprint) const;
+                        cv::Vec4f* footprint, float vote_scale = 1.f,
+                        cv::Vec4f* vote_footprint = nullptr) const;
 
   // kValid when a raw position (NaN = none) lies in the image and off the
   // ego mask, else kOutsideImage or kEgoVehicle (FinishCell's first test).

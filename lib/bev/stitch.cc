@@ -108,11 +108,11 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
   counts_.assign(static_cast<size_t>(rows) * cols, 0);
 }
 
-void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset,
-                           int32_t bin) {
+void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, const cv::Vec3f& vote, float density,
+                           uint16_t offset, int32_t bin) {
   stitch_detail::InsertRanked(options_.policy, slots_,
                               &samples_[static_cast<size_t>(index) * slots_], &counts_[index],
-                              Sample{bgr, density, offset, bin});
+                              Sample{bgr, vote, density, offset, bin});
 }
 
 int32_t LabelStitcher::TimeBin(int frame_offset, double time_offset) const {
@@ -154,6 +154,9 @@ void LabelStitcher::Add(const BevView& view) {
   BIPM_CHECK(view.density.empty() ||
                  (view.density.type() == CV_32FC1 && view.density.size() == view.bgr.size()),
              "LabelStitcher::Add: density must be CV_32FC1 of the grid size");
+  BIPM_CHECK(
+      view.vote.empty() || (view.vote.type() == CV_32FC3 && view.vote.size() == view.bgr.size()),
+      "LabelStitcher::Add: vote must be CV_32FC3 of the grid size");
   BIPM_CHECK(view.frame_offset >= 0 && view.frame_offset < kNoProvenance,
              "LabelStitcher::Add: frame offset out of range: ", view.frame_offset);
   BIPM_CHECK(offsets_.empty() || view.frame_offset > offsets_.back(),
@@ -184,12 +187,14 @@ void LabelStitcher::Add(const BevView& view) {
     const cv::Vec3f* in = bgr.ptr<cv::Vec3f>(r);
     const uint8_t* ok = view.valid.ptr<uint8_t>(r);
     const float* density = view.density.empty() ? nullptr : view.density.ptr<float>(r);
+    const cv::Vec3f* vote = view.vote.empty() ? in : view.vote.ptr<cv::Vec3f>(r);
     for (int c = 0; c < cols_; ++c) {
       if (!ok[c]) continue;
       const float d = density ? density[c] : 1.0f;
       if (!(d > 0.0f) || d < min_density) continue;
       const cv::Vec3f value(in[c][0] * gain[0], in[c][1] * gain[1], in[c][2] * gain[2]);
-      Insert(r * cols_ + c, value, d, offset, bin);
+      const cv::Vec3f voted(vote[c][0] * gain[0], vote[c][1] * gain[1], vote[c][2] * gain[2]);
+      Insert(r * cols_ + c, value, voted, d, offset, bin);
     }
   }
   offsets_.push_back(view.frame_offset);
@@ -220,7 +225,7 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
     double best_cost = 0.0;
     for (int a = 0; a < count; ++a) {
       double cost = 0.0;
-      for (int b = 0; b < count; ++b) cost += weight[b] * distance(cell[a].bgr, cell[b].bgr);
+      for (int b = 0; b < count; ++b) cost += weight[b] * distance(cell[a].vote, cell[b].vote);
       if (a == 0 || cost < best_cost) {
         best_cost = cost;
         out.reference = a;
@@ -229,11 +234,11 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
   }
   const float limit = static_cast<float>(3.0 * options_.consistency_levels);
   // Consistent with the reference: within consistency_levels (mean abs).
-  const cv::Vec3f ref = cell[out.reference].bgr;
+  const cv::Vec3f ref = cell[out.reference].vote;
   uint32_t consistent = 0;
   float densest = 0.f;
   for (int k = 0; k < count; ++k) {
-    if (distance(cell[k].bgr, ref) > limit) continue;
+    if (distance(cell[k].vote, ref) > limit) continue;
     consistent |= 1u << k;
     densest = std::max(densest, cell[k].density);
   }

@@ -59,6 +59,12 @@ struct StitchOptions {
   // A view is consistent when its mean absolute difference from the
   // reference, over the three channels, is at most this many 8-bit levels.
   double consistency_levels = 12.0;
+  // robust/fused vote (medoid and consistency test) on a second sample of
+  // each view whose footprint covers vote_scale x vote_scale cells, and
+  // average the cell-sized samples: sharp near views and blurred far views
+  // then agree on road texture and on edges misregistered by a cell, while a
+  // mover still changes the coarse value. 1 = vote on the samples themselves.
+  double vote_scale = 1.0;
   bool exposure_compensation = true;  // per-frame gains from overlaps
   // Gains from the joint fit of exposure, vignetting and haze
   // (lib/bev/exposure_fit.h), vignetting removed from the samples; false:
@@ -87,6 +93,9 @@ struct StitchOptions {
     visit(Field("consistency_levels", consistency_levels,
                 "robust/fused: a view farther than this (mean abs, 8-bit levels) is an outlier")
               .OpenRange(0, 255));
+    visit(Field("vote_scale", vote_scale,
+                "robust/fused vote on samples this many cells wide (1 = the cells themselves)")
+              .Range(1, 16));
     visit(Field("exposure_compensation", exposure_compensation,
                 "Equalise the frames' brightness before stitching")
               .Flag("--no-exposure-compensation"));
@@ -109,6 +118,7 @@ struct BevView {
   cv::Mat bgr;               // CV_8UC3 or CV_32FC3 (0..255)
   cv::Mat valid;             // CV_8UC1, nonzero where the frame sees the cell
   cv::Mat density;           // CV_32FC1, raw pixels per cell; empty = 1 everywhere
+  cv::Mat vote;              // CV_32FC3: what robust/fused vote on (vote_scale); empty = bgr
 };
 
 // Marks a cell with no sample in the provenance map.
@@ -201,9 +211,10 @@ class LabelStitcher {
   // gain-applied samples cell by cell (distinct cells may be inserted from
   // different threads).
   void DeclareView(int frame_offset, const double gains[3]);
+  // vote: what robust/fused vote on (gain-applied too); null = bgr.
   void InsertSample(int row, int col, const cv::Vec3f& bgr, float density, int frame_offset,
-                    double time_offset) {
-    Insert(row * cols_ + col, bgr, density, static_cast<uint16_t>(frame_offset),
+                    double time_offset, const cv::Vec3f* vote = nullptr) {
+    Insert(row * cols_ + col, bgr, vote ? *vote : bgr, density, static_cast<uint16_t>(frame_offset),
            TimeBin(frame_offset, time_offset));
   }
   // The time bin of kRobust (kFused: the frame) for a view.
@@ -215,11 +226,13 @@ class LabelStitcher {
  private:
   struct Sample {
     cv::Vec3f bgr;
+    cv::Vec3f vote;
     float density;
     uint16_t offset;
     int32_t bin;
   };
-  void Insert(int index, const cv::Vec3f& bgr, float density, uint16_t offset, int32_t bin);
+  void Insert(int index, const cv::Vec3f& bgr, const cv::Vec3f& vote, float density,
+              uint16_t offset, int32_t bin);
   // The value of a cell from its kept samples (sorted by decreasing density).
   struct FusedCell {
     cv::Vec3f bgr;

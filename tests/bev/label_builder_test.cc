@@ -63,6 +63,38 @@ std::vector<LabelCandidate> Candidates(const Drive& d, int missing = -1) {
   return out;
 }
 
+// Vote samples (StitchOptions::vote_scale) of one candidate over the whole
+// grid: every row mapped, every cell's vote footprint sampled.
+cv::Mat VoteImage(const BevMapper& mapper, const LabelCandidate& c, float vote_scale) {
+  const BevGrid& grid = mapper.grid();
+  const Eigen::Matrix3d h = ImageJFromBevI(mapper.camera(), mapper.vehicle_from_camera(),
+                                           mapper.plane(), grid, c.vehicle_j_from_vehicle_i);
+  const bool above =
+      CameraAbovePlane(mapper.vehicle_from_camera(), mapper.plane(), c.vehicle_j_from_vehicle_i);
+  std::vector<std::vector<float>> xs(grid.rows(), std::vector<float>(grid.cols()));
+  std::vector<std::vector<float>> ys = xs;
+  for (int r = 0; r < grid.rows(); ++r)
+    mapper.MapRow(h, above, r, 0, grid.cols(), xs[r].data(), ys[r].data(), nullptr);
+  const PyramidSampler sampler(*c.pyramid);
+  cv::Mat vote(grid.rows(), grid.cols(), CV_32FC3, cv::Scalar::all(0));
+  for (int r = 0; r < grid.rows(); ++r) {
+    const bool up = r > 0, down = r + 1 < grid.rows();
+    for (int c0 = 0; c0 < grid.cols(); ++c0) {
+      float density;
+      cv::Vec4f footprint, vote_footprint;
+      if (mapper.FinishCell(xs[r].data(), ys[r].data(), up ? xs[r - 1].data() : nullptr,
+                            up ? ys[r - 1].data() : nullptr, down ? xs[r + 1].data() : nullptr,
+                            down ? ys[r + 1].data() : nullptr, c0, &density, &footprint, vote_scale,
+                            &vote_footprint) != CellStatus::kValid)
+        continue;
+      float acc[3] = {0.f, 0.f, 0.f};
+      sampler.Sample(xs[r][c0], ys[r][c0], vote_footprint, acc);
+      vote.at<cv::Vec3f>(r, c0) = cv::Vec3f(acc[0], acc[1], acc[2]);
+    }
+  }
+  return vote;
+}
+
 // The reference: every candidate mapped and sampled over the whole grid, fused by LabelStitcher.
 StitchResult Reference(const BevMapper& mapper, const std::vector<LabelCandidate>& candidates,
                        const StitchOptions& options) {
@@ -81,6 +113,8 @@ StitchResult Reference(const BevMapper& mapper, const std::vector<LabelCandidate
     view.bgr = bev;
     view.valid = map.valid;
     view.density = map.density;
+    if (options.vote_scale > 1.0)
+      view.vote = VoteImage(mapper, c, static_cast<float>(options.vote_scale));
     stitcher.Add(view);
   }
   return stitcher.Finish();
@@ -144,30 +178,36 @@ TEST_P(BuildLabelPolicies, BitIdenticalToFullGridReferenceWithoutCompensation) {
   options.policy = GetParam();
   options.exposure_compensation = false;
   options.robust_bin_seconds = 0.2;
-  for (int missing : {-1, 7}) {
-    const auto candidates = Candidates(d, missing);
-    const StitchResult expected = Reference(mapper, candidates, options);
-    LabelBuildStats stats;
-    const StitchResult actual = BuildLabel(mapper, candidates, options, &stats);
-    EXPECT_EQ(CountDifferent(actual.label, expected.label), 0) << "missing " << missing;
-    EXPECT_EQ(CountDifferent(actual.coverage, expected.coverage), 0);
-    EXPECT_EQ(CountDifferent(actual.provenance, expected.provenance), 0);
-    EXPECT_EQ(CountDifferent(actual.density, expected.density), 0);
-    EXPECT_EQ(actual.frames_used, expected.frames_used);
-    EXPECT_EQ(actual.offsets, expected.offsets);
-    EXPECT_DOUBLE_EQ(actual.coverage_fraction, expected.coverage_fraction);
-    EXPECT_GT(actual.coverage_fraction, 0.5);
-    EXPECT_GT(actual.frames_used, 10);
-    const int64_t full =
-        static_cast<int64_t>(candidates.size()) * mapper.grid().rows() * mapper.grid().cols();
-    if (GetParam() == FusionPolicy::kLatest) {
-      // The point of the builder: latest maps each cell about once.
-      EXPECT_LT(stats.cells_mapped, full / 5) << stats.cells_mapped << " of " << full;
-      EXPECT_EQ(stats.samples, cv::countNonZero(expected.coverage));
-    } else {
-      EXPECT_LT(stats.cells_mapped, full);
-      EXPECT_LE(stats.samples,
-                static_cast<int64_t>(cv::countNonZero(expected.coverage)) * options.robust_views);
+  for (const double vote_scale : {1.0, 4.0}) {
+    options.vote_scale = vote_scale;
+    for (int missing : {-1, 7}) {
+      SCOPED_TRACE(::testing::Message() << "vote_scale " << vote_scale << " missing " << missing);
+      const auto candidates = Candidates(d, missing);
+      const StitchResult expected = Reference(mapper, candidates, options);
+      LabelBuildStats stats;
+      const StitchResult actual = BuildLabel(mapper, candidates, options, &stats);
+      EXPECT_EQ(CountDifferent(actual.label, expected.label), 0);
+      EXPECT_EQ(CountDifferent(actual.coverage, expected.coverage), 0);
+      EXPECT_EQ(CountDifferent(actual.provenance, expected.provenance), 0);
+      EXPECT_EQ(CountDifferent(actual.density, expected.density), 0);
+      EXPECT_EQ(actual.frames_used, expected.frames_used);
+      EXPECT_EQ(actual.offsets, expected.offsets);
+      EXPECT_DOUBLE_EQ(actual.coverage_fraction, expected.coverage_fraction);
+      EXPECT_GT(actual.coverage_fraction, 0.5);
+      EXPECT_GT(actual.frames_used, 10);
+      const int64_t full =
+          static_cast<int64_t>(candidates.size()) * mapper.grid().rows() * mapper.grid().cols();
+      const int64_t covered = cv::countNonZero(expected.coverage);
+      if (GetParam() == FusionPolicy::kLatest) {
+        // The point of the builder: latest maps each cell about once.
+        EXPECT_LT(stats.cells_mapped, full / 5) << stats.cells_mapped << " of " << full;
+        EXPECT_EQ(stats.samples, covered);
+      } else {
+        EXPECT_LT(stats.cells_mapped, full);
+        // A vote sample besides each kept sample (ranked policies, vote_scale > 1).
+        const int per_kept = vote_scale > 1.0 && GetParam() != FusionPolicy::kBest ? 2 : 1;
+        EXPECT_LE(stats.samples, covered * options.robust_views * per_kept);
+      }
     }
   }
 }

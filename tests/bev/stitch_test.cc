@@ -200,6 +200,32 @@ TEST(LabelStitcher, RobustKeepsOnlyTheDensestViews) {
   EXPECT_EQ(result.label.at<cv::Vec3b>(3, 3), cv::Vec3b(150, 150, 150));
 }
 
+// Views whose cell-sized samples disagree by a misregistered edge (+-20
+// levels) but whose coarse vote samples agree are all averaged; a mover, which
+// changes the vote sample too, stays out. Voting on the samples themselves
+// keeps only the half of the views that match the medoid.
+TEST(LabelStitcher, RobustVotesOnTheVoteSamples) {
+  auto fuse = [](bool with_vote) {
+    StitchOptions options;
+    options.policy = FusionPolicy::kRobust;
+    options.robust_views = 5;
+    options.exposure_compensation = false;
+    LabelStitcher stitcher(kRows, kCols, options);
+    const double fine[5] = {80, 120, 80, 120, 250};
+    const double vote[5] = {100, 100, 100, 100, 250};
+    for (int k = 0; k < 5; ++k) {
+      BevView view = MakeView(k, cv::Mat(kRows, kCols, CV_32FC3, cv::Scalar::all(fine[k])), 2.f,
+                              cv::Rect(0, 0, kCols, kRows));
+      if (with_vote) view.vote = cv::Mat(kRows, kCols, CV_32FC3, cv::Scalar::all(vote[k]));
+      stitcher.Add(view);
+    }
+    return stitcher.Finish().label.at<cv::Vec3b>(5, 5)[1];
+  };
+  EXPECT_EQ(fuse(true), 100);
+  const int alone = fuse(false);
+  EXPECT_TRUE(alone == 80 || alone == 120) << alone;
+}
+
 TEST(ExposureGain, RecoversGainDespiteOutliers) {
   const cv::Mat reference = Texture(1);
   cv::Mat view = reference * 0.6;
