@@ -83,6 +83,14 @@ float Headlights(const Eigen::Vector3f& p, const Eigen::Vector3f& n, float inten
   return total;
 }
 
+// The ego bonnet: glossy dark paint reflecting the sky by day (dir_z: the
+// world ray's z, ray_x: the camera ray's x), lit by the ambient at night.
+Eigen::Vector3f BonnetColour(float dir_z, float ray_x, bool night, float ambient) {
+  const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
+  if (night) return paint * ambient;
+  return paint + 0.30f * SkyColour(-std::abs(dir_z), false) * (0.5f + 0.5f * ray_x);
+}
+
 }  // namespace
 
 SynthScene::SynthScene(const SynthOptions& options) : options_(options) {
@@ -630,11 +638,7 @@ void SynthScene::BuildLevelTable(RayTable* table) const {
           const Eigen::Vector3d d = road_from_camera * ray.cast<double>();
           const float dz = static_cast<float>(d.z());
           if (table->bonnet[pixel * per_pixel + k]) {
-            const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
-            lp.fixed_bgr += night
-                                ? Eigen::Vector3f(paint * ambient)
-                                : Eigen::Vector3f(paint + 0.30f * SkyColour(-std::abs(dz), false) *
-                                                              (0.5f + 0.5f * ray.x()));
+            lp.fixed_bgr += BonnetColour(dz, ray.x(), night, ambient);
             continue;
           }
           const double t = d.z() > 1e-7 ? height / d.z() : 1e30;
@@ -694,41 +698,27 @@ cv::Mat SynthScene::BonnetMask() const {
   return mask;
 }
 
-void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
-                             bool with_clean_bgr) const {
-  BIPM_CHECK(frame < timestamps_.size(), "synth: frame ", frame, " out of range");
-  const RayTable& table = Rays();
-  const int w = camera_->width(), h = camera_->height(), S = options_.camera.supersample;
-  const int per_pixel = S * S;
-  const double t_frame = TimeOf(timestamps_[frame]);
-  const Pose world_from_vehicle = WorldFromVehicle(t_frame);
-  const Eigen::Matrix3f R = world_from_vehicle.linear().cast<float>();
-  const Eigen::Vector3d origin_d = world_from_vehicle.translation();
-  const Eigen::Vector3f origin = origin_d.cast<float>();
-  const bool night = options_.lighting.night;
-  const float ambient = night ? static_cast<float>(options_.lighting.night_ambient) : 1.0f;
-  const float headlight = static_cast<float>(options_.lighting.headlight_intensity);
-  const float fog = static_cast<float>(options_.lighting.fog_distance);
-  const float brightness = static_cast<float>(brightness_[frame]);
-  const float pixel_angle = static_cast<float>(1.0 / (camera_->K()(0, 0) * S));
-  const float read2 = static_cast<float>(options_.sensor.read_noise * options_.sensor.read_noise);
-  const float shot2 = static_cast<float>(options_.sensor.shot_noise * options_.sensor.shot_noise);
-  const float vignetting = static_cast<float>(options_.sensor.vignetting);
-  const float cx = static_cast<float>(camera_->K()(0, 2)),
-              cy = static_cast<float>(camera_->K()(1, 2));
-  const float r2_corner = std::max({cx * cx + cy * cy, (w - 1 - cx) * (w - 1 - cx) + cy * cy,
-                                    cx * cx + (h - 1 - cy) * (h - 1 - cy),
-                                    (w - 1 - cx) * (w - 1 - cx) + (h - 1 - cy) * (h - 1 - cy)});
-  const Eigen::Vector3f light_dir_world = Eigen::Vector3f(-0.3f, -0.4f, -1.0f).normalized();
-  const RoadCentreline& road = world_->road();
-  const Eigen::Vector3f haze = SkyColour(0.0f, false);
-  const bool slope = road.has_slope();
-  const float z_min = static_cast<float>(road.min_elevation()),
-              z_max = static_cast<float>(road.max_elevation());
-  const Pose vehicle_from_world = world_from_vehicle.inverse();
-  const Eigen::Matrix3f Rvw = vehicle_from_world.linear().cast<float>();
+// RenderFrame's work for one frame: the frame's pose, light and sensor
+// constants and its objects, computed once, then per row, pixel and ray.
+// Level pixels (flat road, no object near) take the ray table's precomputed
+// road hits; the others trace every ray.
+class SynthScene::FrameRenderer {
+ public:
+  FrameRenderer(const SynthScene& scene, size_t frame);
 
-  // Objects in this frame, each with the raw-image rectangle that can contain it.
+  void Render(RenderedFrame* out, bool with_bgr, bool with_clean_bgr) const {
+    out->mosaic.create(h_, w_, CV_8UC1);
+    out->object_mask.create(h_, w_, CV_8UC1);
+    if (with_bgr) out->bgr.create(h_, w_, CV_8UC3);
+    if (with_clean_bgr) out->clean_bgr.create(h_, w_, CV_8UC3);
+    tbb::parallel_for(tbb::blocked_range<int>(0, h_, 2), [&](const tbb::blocked_range<int>& range) {
+      RenderRows(range, out, with_bgr, with_clean_bgr);
+    });
+  }
+
+ private:
+  // A moving object in this frame: its box seen from the camera centre, and
+  // the raw-image rectangle that can contain it (other pixels skip it).
   struct FrameObject {
     Eigen::Matrix3f object_from_world;
     Eigen::Vector3f origin_in_object;  // camera centre in the object frame
@@ -736,13 +726,36 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
     int u0, u1, v0, v1;
     const SynthObject* object;
   };
-  std::vector<FrameObject> objects;
-  for (const ObjectBox& box : ObjectsAt(t_frame)) {
-    FrameObject fo;
-    fo.object_from_world = box.world_from_object.linear().transpose().cast<float>();
-    fo.origin_in_object = (box.world_from_object.inverse() * origin_d).cast<float>();
-    fo.half = box.half_size.cast<float>();
-    fo.object = box.object;
+  // A ray's road hit, shaded once the pixel's texture is known.
+  struct GroundHit {
+    Eigen::Vector2f xy;
+    float light, fog;
+  };
+  // Row v of the outputs; bgr and clean are null when not requested.
+  struct RowOut {
+    uint8_t* mosaic;
+    uint8_t* mask;
+    uint8_t* bgr;
+    uint8_t* clean;
+  };
+  // A pixel's road hits, shaded together once its rays are traced.
+  struct GroundSamples {
+    GroundHit* hits;
+    int count = 0;
+    Eigen::Vector2f xy_sum = Eigen::Vector2f::Zero();
+    float footprint_sum = 0;
+  };
+
+  // The box as seen from the camera at origin; false when it is entirely
+  // behind the camera or outside the image.
+  static bool ProjectObject(const ObjectBox& box, const Eigen::Vector3d& origin,
+                            const Pose& vehicle_from_world, const OpencvCameraModel& camera,
+                            FrameObject* fo) {
+    const int w = camera.width(), h = camera.height();
+    fo->object_from_world = box.world_from_object.linear().transpose().cast<float>();
+    fo->origin_in_object = (box.world_from_object.inverse() * origin).cast<float>();
+    fo->half = box.half_size.cast<float>();
+    fo->object = box.object;
     const Pose vehicle_from_object = vehicle_from_world * box.world_from_object;
     double umin = 1e30, umax = -1e30, vmin = 1e30, vmax = -1e30;
     bool whole = false;
@@ -754,7 +767,7 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
       const Eigen::Vector3d p = vehicle_from_object * corner;
       if (p.x() > 0) ++in_front;
       // Near or behind the camera plane the projected corners bound nothing.
-      const auto raw = p.x() > 0.2 ? camera_->ProjectToRaw(p) : std::nullopt;
+      const auto raw = p.x() > 0.2 ? camera.ProjectToRaw(p) : std::nullopt;
       if (!raw) {
         whole = true;
         continue;
@@ -764,60 +777,237 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
       vmin = std::min(vmin, raw->y());
       vmax = std::max(vmax, raw->y());
     }
-    if (in_front == 0) continue;  // entirely behind the camera
+    if (in_front == 0) return false;  // entirely behind the camera
     if (whole) {
-      fo.u0 = 0;
-      fo.u1 = w - 1;
-      fo.v0 = 0;
-      fo.v1 = h - 1;
-    } else {
-      // Edges bow under distortion: pad the corner rectangle.
-      const double pad = 4 + 0.04 * std::max(w, h);
-      fo.u0 = static_cast<int>(std::max(0.0, std::floor(umin - pad)));
-      fo.u1 = static_cast<int>(std::min(w - 1.0, std::ceil(umax + pad)));
-      fo.v0 = static_cast<int>(std::max(0.0, std::floor(vmin - pad)));
-      fo.v1 = static_cast<int>(std::min(h - 1.0, std::ceil(vmax + pad)));
-      if (fo.u0 > fo.u1 || fo.v0 > fo.v1) continue;
+      fo->u0 = 0;
+      fo->u1 = w - 1;
+      fo->v0 = 0;
+      fo->v1 = h - 1;
+      return true;
     }
-    objects.push_back(fo);
+    // Edges bow under distortion: pad the corner rectangle.
+    const double pad = 4 + 0.04 * std::max(w, h);
+    fo->u0 = static_cast<int>(std::max(0.0, std::floor(umin - pad)));
+    fo->u1 = static_cast<int>(std::min(w - 1.0, std::ceil(umax + pad)));
+    fo->v0 = static_cast<int>(std::max(0.0, std::floor(vmin - pad)));
+    fo->v1 = static_cast<int>(std::min(h - 1.0, std::ceil(vmax + pad)));
+    return fo->u0 <= fo->u1 && fo->v0 <= fo->v1;
   }
 
-  const float max_grade = static_cast<float>(1.5 * std::abs(options_.road.slope_grade));
-  auto ground_t = [&](const Eigen::Vector3f& d) -> float {
-    if (!slope) return d.z() > 1e-7f ? -origin.z() / d.z() : kInf;
-    // Non-planar road: march through the elevation slab, then bisect.
+  void RenderRows(const tbb::blocked_range<int>& range, RenderedFrame* out, bool with_bgr,
+                  bool with_clean_bgr) const {
+    std::vector<const FrameObject*> row_objects;
+    std::vector<GroundHit> ground(per_pixel_);
+    for (int v = range.begin(); v < range.end(); ++v) {
+      row_objects.clear();
+      for (const auto& fo : objects_) {
+        if (v >= fo.v0 && v <= fo.v1) row_objects.push_back(&fo);
+      }
+      const RowOut row{out->mosaic.ptr<uint8_t>(v), out->object_mask.ptr<uint8_t>(v),
+                       with_bgr ? out->bgr.ptr<uint8_t>(v) : nullptr,
+                       with_clean_bgr ? out->clean_bgr.ptr<uint8_t>(v) : nullptr};
+      for (int u = 0; u < w_; ++u) {
+        bool object_hit = false;
+        const Eigen::Vector3f sum = ShadePixel(v, u, row_objects, ground.data(), &object_hit);
+        row.mask[u] = object_hit ? 255 : 0;
+        WritePixel(v, u, sum, row);
+      }
+    }
+  }
+
+  // The sum over the pixel's rays of the light they bring (before exposure).
+  Eigen::Vector3f ShadePixel(int v, int u, const std::vector<const FrameObject*>& row_objects,
+                             GroundHit* ground, bool* object_hit) const {
+    bool generic = !level_;
+    for (const FrameObject* fo : row_objects) generic |= u >= fo->u0 && u <= fo->u1;
+    if (!generic) return LevelPixel(v, u);
+    Eigen::Vector3f sum = Eigen::Vector3f::Zero();
+    GroundSamples samples{ground};
+    const size_t base = (static_cast<size_t>(v) * w_ + u) * per_pixel_;
+    for (int k = 0; k < per_pixel_; ++k) {
+      TraceRay(base + k, u, row_objects, &sum, object_hit, &samples);
+    }
+    if (samples.count > 0) ShadeGround(samples, &sum);
+    return sum;
+  }
+
+  // A level pixel: the table's fixed light plus the road under its rays,
+  // the table's road-frame hits rotated and shifted to this frame's pose.
+  Eigen::Vector3f LevelPixel(int v, int u) const {
+    const RayTable::LevelPixel& lp = table_.level[static_cast<size_t>(v) * w_ + u];
+    Eigen::Vector3f sum = lp.fixed_bgr;
+    if (lp.ground_count == 0) return sum;
+    const Eigen::Vector2d xy = origin_xy_ + level_xy_ * lp.mean_offset.cast<double>();
+    Eigen::Matrix2d jacobian;
+    const Eigen::Vector2d sd_centre = road_.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+    const Eigen::Matrix2f M = (jacobian * level_xy_).cast<float>();
+    const Eigen::Vector2f texture = world_.Texture(xy.x(), xy.y(), lp.footprint);
+    Eigen::Vector2d sd[64];
+    Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
+    float weight = 0;
+    for (int k = 0; k < lp.ground_count; ++k) {
+      const RayTable::LevelRay& lr = table_.level_rays[lp.first + k];
+      sd[k] = sd_centre + (M * lr.offset).cast<double>();
+      lo = lo.cwiseMin(sd[k]);
+      hi = hi.cwiseMax(sd[k]);
+      weight += lr.weight;
+    }
+    // One material lookup when the footprint lies inside one material.
+    SurfaceMaterial material;
+    if (world_.UniformMaterial(lo.x(), hi.x(), lo.y(), hi.y(), &material)) {
+      sum += SynthWorld::Compose(material, texture).albedo_bgr * weight;
+    } else {
+      for (int k = 0; k < lp.ground_count; ++k) {
+        material = world_.Material(sd[k].x(), sd[k].y());
+        sum += SynthWorld::Compose(material, texture).albedo_bgr *
+               table_.level_rays[lp.first + k].weight;
+      }
+    }
+    return sum;
+  }
+
+  // One ray of a traced pixel: the bonnet, the nearest object, the road
+  // (kept in samples for ShadeGround) or the sky, through the haze.
+  void TraceRay(size_t index, int u, const std::vector<const FrameObject*>& row_objects,
+                Eigen::Vector3f* sum, bool* object_hit, GroundSamples* samples) const {
+    const Eigen::Vector3f& ray = table_.rays[index];
+    const Eigen::Vector3f d = R_ * ray;
+    if (table_.bonnet[index]) {
+      *sum += BonnetColour(d.z(), ray.x(), night_, ambient_);
+      return;
+    }
+    float t_hit = GroundT(d);
+    const FrameObject* hit_object = nullptr;
+    SlabHit hit;
+    for (const FrameObject* fo : row_objects) {
+      if (u < fo->u0 || u > fo->u1) continue;
+      SlabHit candidate;
+      const Eigen::Vector3f dl = fo->object_from_world * d;
+      if (IntersectBox(fo->origin_in_object, dl, fo->half, &candidate) && candidate.t < t_hit) {
+        t_hit = candidate.t;
+        hit = candidate;
+        hit_object = fo;
+      }
+    }
+    float fog_weight = 0;
+    if (!night_ && fog_ > 0 && t_hit < 3000.0f) fog_weight = 1.0f - std::exp(-t_hit / fog_);
+    Eigen::Vector3f colour;
+    if (hit_object) {
+      *object_hit = true;
+      colour = ShadeObject(*hit_object, hit, t_hit, d);
+    } else if (t_hit < 3000.0f) {
+      AddGroundHit(t_hit, d, fog_weight, samples);
+      return;
+    } else {
+      colour = SkyColour(d.z(), night_);
+      fog_weight = 0;
+    }
+    *sum += colour * (1 - fog_weight) + haze_ * fog_weight;
+  }
+
+  // Object surface: its colour (dark windows and lower body on vehicles),
+  // lit by the headlights at night, by the sun (with ambient) by day.
+  Eigen::Vector3f ShadeObject(const FrameObject& fo, const SlabHit& hit, float t_hit,
+                              const Eigen::Vector3f& d) const {
+    const SynthObject& o = *fo.object;
+    Eigen::Vector3f albedo = o.colour_bgr;
+    const float zl = hit.point_local.z(), height = 2 * fo.half.z();
+    const bool vehicle = o.kind == SynthObject::Kind::kCar || o.kind == SynthObject::Kind::kVan ||
+                         o.kind == SynthObject::Kind::kBus;
+    if (vehicle && hit.normal_local.z() == 0 && zl < -0.6f * height && zl > -0.92f * height) {
+      albedo = Eigen::Vector3f(0.07f, 0.06f, 0.06f);  // windows
+    }
+    if (vehicle && hit.normal_local.z() == 0 && zl > -0.3f * height) albedo *= 0.45f;
+    const Eigen::Vector3f normal_world = fo.object_from_world.transpose() * hit.normal_local;
+    float light;
+    if (night_) {
+      const Eigen::Vector3f p_vehicle = Rvw_ * (t_hit * d);
+      light = ambient_ + Headlights(p_vehicle, Rvw_ * normal_world, headlight_);
+    } else {
+      light = 0.45f + 0.55f * std::max(0.0f, normal_world.dot(light_dir_world_));
+    }
+    return albedo * light;
+  }
+
+  // A road hit: where, its light (headlights at night) and haze, and its
+  // share of the pixel's texture footprint.
+  void AddGroundHit(float t_hit, const Eigen::Vector3f& d, float fog_weight,
+                    GroundSamples* samples) const {
+    const Eigen::Vector3f p = origin_ + t_hit * d;
+    GroundHit& g = samples->hits[samples->count++];
+    g.xy = p.head<2>();
+    g.light = 1.0f;
+    if (night_) {
+      const Eigen::Vector3f p_vehicle = Rvw_ * (t_hit * d);
+      g.light = ambient_ + Headlights(p_vehicle, Rvw_ * Eigen::Vector3f(0, 0, -1), headlight_);
+    }
+    g.fog = fog_weight;
+    samples->xy_sum += g.xy;
+    samples->footprint_sum += t_hit * pixel_angle_ / std::sqrt(std::max(std::abs(d.z()), 0.02f));
+  }
+
+  // One exact road projection and texture lookup per pixel (filtered over
+  // its footprint); the sub-samples' (s, d) follow from the projection's
+  // Jacobian, and their geometry (marking edges) is evaluated exactly there.
+  void ShadeGround(const GroundSamples& samples, Eigen::Vector3f* sum) const {
+    const Eigen::Vector2f xy = samples.xy_sum / static_cast<float>(samples.count);
+    Eigen::Matrix2d jacobian;
+    const Eigen::Vector2d sd_centre = road_.ToCurvilinear(xy.x(), xy.y(), &jacobian);
+    const Eigen::Matrix2f J = jacobian.cast<float>();
+    const Eigen::Vector2f texture = world_.Texture(
+        xy.x(), xy.y(), samples.footprint_sum / samples.count * static_cast<float>(S_));
+    for (int k = 0; k < samples.count; ++k) {
+      const GroundHit& g = samples.hits[k];
+      const Eigen::Vector2f offset = J * (g.xy - xy);
+      const SurfaceMaterial material =
+          world_.Material(sd_centre.x() + offset.x(), sd_centre.y() + offset.y());
+      const Eigen::Vector3f colour = SynthWorld::Compose(material, texture).albedo_bgr * g.light;
+      *sum += colour * (1 - g.fog) + haze_ * g.fog;
+    }
+  }
+
+  // Distance along the world ray d from the camera to the road (kInf: none).
+  float GroundT(const Eigen::Vector3f& d) const {
+    if (!slope_) return d.z() > 1e-7f ? -origin_.z() / d.z() : kInf;
+    return SlopedGroundT(d);
+  }
+
+  // Non-planar road: march through the elevation slab, then bisect.
+  float SlopedGroundT(const Eigen::Vector3f& d) const {
     float t_in = 0, t_out = 3000.0f;
     if (d.z() > 1e-7f) {
-      t_in = std::max(0.0f, (z_min - origin.z()) / d.z());
-      t_out = std::min(t_out, (z_max - origin.z()) / d.z() + 1e-3f);
+      t_in = std::max(0.0f, (z_min_ - origin_.z()) / d.z());
+      t_out = std::min(t_out, (z_max_ - origin_.z()) / d.z() + 1e-3f);
     } else if (d.z() < -1e-7f) {
-      if (origin.z() < z_min) return kInf;
-      t_out = std::min(t_out, (z_min - origin.z()) / d.z());
+      if (origin_.z() < z_min_) return kInf;
+      t_out = std::min(t_out, (z_min_ - origin_.z()) / d.z());
     }
-    auto below = [&](float t) {
-      const Eigen::Vector3f p = origin + t * d;
-      return p.z() >= static_cast<float>(world_->SurfaceZ(p.x(), p.y()));
-    };
-    if (below(t_in)) return t_in;
+    if (Below(t_in, d)) return t_in;
     // Safe steps first: the gap above the surface closes at most at `rate`
     // per unit of t (the ray's descent plus the steepest grade, with margin
     // for the lateral stretch on curves), so no step passes the first hit.
-    const float rate = d.z() + max_grade * std::hypot(d.x(), d.y());
+    const float rate = d.z() + max_grade_ * std::hypot(d.x(), d.y());
     if (rate <= 0) return kInf;
     for (int it = 0; it < 32 && t_in < t_out; ++it) {
-      const Eigen::Vector3f p = origin + t_in * d;
-      const float step = (static_cast<float>(world_->SurfaceZ(p.x(), p.y())) - p.z()) / rate;
+      const Eigen::Vector3f p = origin_ + t_in * d;
+      const float step = (static_cast<float>(world_.SurfaceZ(p.x(), p.y())) - p.z()) / rate;
       if (step < 0.05f) break;
       t_in += step;
     }
     if (t_in >= t_out) return kInf;
+    return MarchToGround(d, t_in, t_out);
+  }
+
+  // Steps of a quarter metre (2% of the range beyond) to the first point
+  // below the surface, then bisection to the hit.
+  float MarchToGround(const Eigen::Vector3f& d, float t_in, float t_out) const {
     for (float t = t_in; t < t_out;) {
       const float next = std::min(t_out, t + std::max(0.25f, 0.02f * t));
-      if (below(next)) {
+      if (Below(next, d)) {
         float a = t, b = next;
         for (int it = 0; it < 24; ++it) {
           const float m = 0.5f * (a + b);
-          (below(m) ? b : a) = m;
+          (Below(m, d) ? b : a) = m;
         }
         return b;
       }
@@ -825,198 +1015,124 @@ void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
       t = next;
     }
     return kInf;
-  };
+  }
 
-  out->mosaic.create(h, w, CV_8UC1);
-  out->object_mask.create(h, w, CV_8UC1);
-  if (with_bgr) out->bgr.create(h, w, CV_8UC3);
-  if (with_clean_bgr) out->clean_bgr.create(h, w, CV_8UC3);
+  // Whether the point at t along d is at or below the road surface (z down).
+  bool Below(float t, const Eigen::Vector3f& d) const {
+    const Eigen::Vector3f p = origin_ + t * d;
+    return p.z() >= static_cast<float>(world_.SurfaceZ(p.x(), p.y()));
+  }
+
+  // The sensor: exposure and vignetting, then (unless the clean image is
+  // asked for) read and shot noise, quantisation and the Bayer mosaic.
+  void WritePixel(int v, int u, const Eigen::Vector3f& sum, const RowOut& row) const {
+    const float du = u - cx_, dv = v - cy_;
+    const float gain = 255.0f * brightness_ *
+                       (1.0f - vignetting_ * (du * du + dv * dv) / r2_corner_) /
+                       static_cast<float>(per_pixel_);
+    // Bayer GBRG: even rows G B G B ..., odd rows R G R G ... (BGR channel indices).
+    const int mosaic_channel = (v % 2 == 0) ? (u % 2 == 0 ? 1 : 0) : (u % 2 == 0 ? 2 : 1);
+    const size_t pixel = static_cast<size_t>(v) * w_ + u;
+    for (int c = 0; c < 3; ++c) {
+      if (!row.bgr && !row.clean && c != mosaic_channel) continue;
+      float value = sum[c] * gain;
+      if (row.clean) {
+        row.clean[3 * u + c] =
+            static_cast<uint8_t>(static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f)));
+      }
+      if (read2_ > 0 || shot2_ > 0) {
+        const float sigma = std::sqrt(read2_ + shot2_ * std::max(value, 0.0f));
+        value += sigma * HashNoise(noise_key_, 3 * pixel + c);
+      }
+      const int level = static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f));
+      if (c == mosaic_channel) row.mosaic[u] = static_cast<uint8_t>(level);
+      if (row.bgr) row.bgr[3 * u + c] = static_cast<uint8_t>(level);
+    }
+  }
+
+  const SynthWorld& world_;
+  const RoadCentreline& road_;
+  const RayTable& table_;
+  int w_, h_, S_, per_pixel_;
+  // Pose: the camera centre and rotations of the world rays.
+  Eigen::Vector3f origin_;
+  Eigen::Matrix3f R_;    // world_from_vehicle rotation
+  Eigen::Matrix3f Rvw_;  // vehicle_from_world rotation
+  // Flat road in the level table's pose (level_): its rotation and shift.
+  bool level_ = false;
+  Eigen::Matrix2d level_xy_;
+  Eigen::Vector2d origin_xy_;
+  // Road relief.
+  bool slope_ = false;
+  float z_min_ = 0, z_max_ = 0, max_grade_ = 0;
+  // Light.
+  bool night_ = false;
+  float ambient_ = 1, headlight_ = 0, fog_ = 0;
+  Eigen::Vector3f light_dir_world_, haze_;
+  float pixel_angle_ = 0;  // texture footprint of a sub-sample per metre of range
+  // Sensor.
+  float brightness_ = 1, read2_ = 0, shot2_ = 0, vignetting_ = 0, cx_ = 0, cy_ = 0, r2_corner_ = 1;
+  uint64_t noise_key_ = 0;
+  std::vector<FrameObject> objects_;
+};
+
+SynthScene::FrameRenderer::FrameRenderer(const SynthScene& scene, size_t frame)
+    : world_(*scene.world_), road_(scene.world_->road()), table_(scene.Rays()) {
+  const SynthOptions& options = scene.options_;
+  const OpencvCameraModel& camera = *scene.camera_;
+  w_ = camera.width();
+  h_ = camera.height();
+  S_ = options.camera.supersample;
+  per_pixel_ = S_ * S_;
+  const double t_frame = scene.TimeOf(scene.timestamps_[frame]);
+  const Pose world_from_vehicle = scene.WorldFromVehicle(t_frame);
+  R_ = world_from_vehicle.linear().cast<float>();
+  const Eigen::Vector3d origin_d = world_from_vehicle.translation();
+  origin_ = origin_d.cast<float>();
+  const Pose vehicle_from_world = world_from_vehicle.inverse();
+  Rvw_ = vehicle_from_world.linear().cast<float>();
   // Flat road: world_from_vehicle is a rotation about the vertical and a shift
   // of the level table's road frame, so the table's precomputed hits apply.
   const Eigen::Matrix3d level_rotation =
-      world_from_vehicle.linear() * road_plane().RoadFromVehicle().linear().transpose();
-  const bool level = !table.level.empty() && std::abs(level_rotation(2, 2) - 1.0) < 1e-9 &&
-                     std::abs(origin_d.z() + options_.mount.height) < 1e-9;
-  const Eigen::Matrix2d level_xy = level_rotation.topLeftCorner<2, 2>();
-  const Eigen::Vector2d origin_xy = origin_d.head<2>();
+      world_from_vehicle.linear() * scene.road_plane().RoadFromVehicle().linear().transpose();
+  level_ = !table_.level.empty() && std::abs(level_rotation(2, 2) - 1.0) < 1e-9 &&
+           std::abs(origin_d.z() + options.mount.height) < 1e-9;
+  level_xy_ = level_rotation.topLeftCorner<2, 2>();
+  origin_xy_ = origin_d.head<2>();
+  slope_ = road_.has_slope();
+  z_min_ = static_cast<float>(road_.min_elevation());
+  z_max_ = static_cast<float>(road_.max_elevation());
+  max_grade_ = static_cast<float>(1.5 * std::abs(options.road.slope_grade));
+  night_ = options.lighting.night;
+  ambient_ = night_ ? static_cast<float>(options.lighting.night_ambient) : 1.0f;
+  headlight_ = static_cast<float>(options.lighting.headlight_intensity);
+  fog_ = static_cast<float>(options.lighting.fog_distance);
+  light_dir_world_ = Eigen::Vector3f(-0.3f, -0.4f, -1.0f).normalized();
+  haze_ = SkyColour(0.0f, false);
+  pixel_angle_ = static_cast<float>(1.0 / (camera.K()(0, 0) * S_));
+  brightness_ = static_cast<float>(scene.brightness_[frame]);
+  read2_ = static_cast<float>(options.sensor.read_noise * options.sensor.read_noise);
+  shot2_ = static_cast<float>(options.sensor.shot_noise * options.sensor.shot_noise);
+  vignetting_ = static_cast<float>(options.sensor.vignetting);
+  cx_ = static_cast<float>(camera.K()(0, 2));
+  cy_ = static_cast<float>(camera.K()(1, 2));
+  const float cx = cx_, cy = cy_;
+  const int w = w_, h = h_;
+  r2_corner_ = std::max({cx * cx + cy * cy, (w - 1 - cx) * (w - 1 - cx) + cy * cy,
+                         cx * cx + (h - 1 - cy) * (h - 1 - cy),
+                         (w - 1 - cx) * (w - 1 - cx) + (h - 1 - cy) * (h - 1 - cy)});
   // One well-mixed key per frame; the noise of a pixel is a pure function of (key, pixel).
-  const uint64_t noise_key = Hash3(options_.seed, 1000 + frame, 0);
+  noise_key_ = Hash3(options.seed, 1000 + frame, 0);
+  for (const ObjectBox& box : scene.ObjectsAt(t_frame)) {
+    FrameObject fo;
+    if (ProjectObject(box, origin_d, vehicle_from_world, camera, &fo)) objects_.push_back(fo);
+  }
+}
 
-  tbb::parallel_for(tbb::blocked_range<int>(0, h, 2), [&](const tbb::blocked_range<int>& range) {
-    std::vector<const FrameObject*> row_objects;
-    struct GroundHit {
-      Eigen::Vector2f xy;
-      float light, fog;
-    };
-    std::vector<GroundHit> ground(per_pixel);
-    for (int v = range.begin(); v < range.end(); ++v) {
-      row_objects.clear();
-      for (const auto& fo : objects) {
-        if (v >= fo.v0 && v <= fo.v1) row_objects.push_back(&fo);
-      }
-      uint8_t* mosaic_row = out->mosaic.ptr<uint8_t>(v);
-      uint8_t* mask_row = out->object_mask.ptr<uint8_t>(v);
-      uint8_t* bgr_row = with_bgr ? out->bgr.ptr<uint8_t>(v) : nullptr;
-      uint8_t* clean_row = with_clean_bgr ? out->clean_bgr.ptr<uint8_t>(v) : nullptr;
-      for (int u = 0; u < w; ++u) {
-        Eigen::Vector3f sum = Eigen::Vector3f::Zero();
-        bool object_hit = false;
-        int ground_count = 0;
-        Eigen::Vector2f ground_xy = Eigen::Vector2f::Zero();
-        float ground_footprint = 0;
-        const size_t base = (static_cast<size_t>(v) * w + u) * per_pixel;
-        bool generic = !level;
-        for (const FrameObject* fo : row_objects) generic |= u >= fo->u0 && u <= fo->u1;
-        if (!generic) {
-          const RayTable::LevelPixel& lp = table.level[static_cast<size_t>(v) * w + u];
-          sum = lp.fixed_bgr;
-          if (lp.ground_count > 0) {
-            const Eigen::Vector2d xy = origin_xy + level_xy * lp.mean_offset.cast<double>();
-            Eigen::Matrix2d jacobian;
-            const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
-            const Eigen::Matrix2f M = (jacobian * level_xy).cast<float>();
-            const Eigen::Vector2f texture = world_->Texture(xy.x(), xy.y(), lp.footprint);
-            Eigen::Vector2d sd[64];
-            Eigen::Vector2d lo(1e30, 1e30), hi(-1e30, -1e30);
-            float weight = 0;
-            for (int k = 0; k < lp.ground_count; ++k) {
-              const RayTable::LevelRay& lr = table.level_rays[lp.first + k];
-              sd[k] = sd_centre + (M * lr.offset).cast<double>();
-              lo = lo.cwiseMin(sd[k]);
-              hi = hi.cwiseMax(sd[k]);
-              weight += lr.weight;
-            }
-            SurfaceMaterial material;
-            if (world_->UniformMaterial(lo.x(), hi.x(), lo.y(), hi.y(), &material)) {
-              sum += SynthWorld::Compose(material, texture).albedo_bgr * weight;
-            } else {
-              for (int k = 0; k < lp.ground_count; ++k) {
-                material = world_->Material(sd[k].x(), sd[k].y());
-                sum += SynthWorld::Compose(material, texture).albedo_bgr *
-                       table.level_rays[lp.first + k].weight;
-              }
-            }
-          }
-        }
-        for (int k = 0; generic && k < per_pixel; ++k) {
-          const Eigen::Vector3f& ray = table.rays[base + k];
-          const Eigen::Vector3f d = R * ray;
-          Eigen::Vector3f colour;
-          if (table.bonnet[base + k]) {
-            // Glossy dark paint reflecting the sky.
-            const Eigen::Vector3f paint(0.10f, 0.06f, 0.05f);
-            if (night) {
-              colour = paint * ambient;
-            } else {
-              colour = paint + 0.30f * SkyColour(-std::abs(d.z()), false) * (0.5f + 0.5f * ray.x());
-            }
-            sum += colour;
-            continue;
-          }
-          float t_hit = ground_t(d);
-          const FrameObject* hit_object = nullptr;
-          SlabHit hit;
-          for (const FrameObject* fo : row_objects) {
-            if (u < fo->u0 || u > fo->u1) continue;
-            SlabHit candidate;
-            const Eigen::Vector3f dl = fo->object_from_world * d;
-            if (IntersectBox(fo->origin_in_object, dl, fo->half, &candidate) &&
-                candidate.t < t_hit) {
-              t_hit = candidate.t;
-              hit = candidate;
-              hit_object = fo;
-            }
-          }
-          float fog_weight = 0;
-          if (!night && fog > 0 && t_hit < 3000.0f) fog_weight = 1.0f - std::exp(-t_hit / fog);
-          if (hit_object) {
-            object_hit = true;
-            const SynthObject& o = *hit_object->object;
-            Eigen::Vector3f albedo = o.colour_bgr;
-            const float zl = hit.point_local.z(), height = 2 * hit_object->half.z();
-            const bool vehicle = o.kind == SynthObject::Kind::kCar ||
-                                 o.kind == SynthObject::Kind::kVan ||
-                                 o.kind == SynthObject::Kind::kBus;
-            if (vehicle && hit.normal_local.z() == 0 && zl < -0.6f * height &&
-                zl > -0.92f * height) {
-              albedo = Eigen::Vector3f(0.07f, 0.06f, 0.06f);  // windows
-            }
-            if (vehicle && hit.normal_local.z() == 0 && zl > -0.3f * height) albedo *= 0.45f;
-            const Eigen::Vector3f normal_world =
-                hit_object->object_from_world.transpose() * hit.normal_local;
-            float light;
-            if (night) {
-              const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
-              light = ambient + Headlights(p_vehicle, Rvw * normal_world, headlight);
-            } else {
-              light = 0.45f + 0.55f * std::max(0.0f, normal_world.dot(light_dir_world));
-            }
-            colour = albedo * light;
-          } else if (t_hit < 3000.0f) {
-            const Eigen::Vector3f p = origin + t_hit * d;
-            GroundHit& g = ground[ground_count++];
-            g.xy = p.head<2>();
-            g.light = 1.0f;
-            if (night) {
-              const Eigen::Vector3f p_vehicle = Rvw * (t_hit * d);
-              g.light = ambient + Headlights(p_vehicle, Rvw * Eigen::Vector3f(0, 0, -1), headlight);
-            }
-            g.fog = fog_weight;
-            ground_xy += g.xy;
-            ground_footprint += t_hit * pixel_angle / std::sqrt(std::max(std::abs(d.z()), 0.02f));
-            continue;
-          } else {
-            colour = SkyColour(d.z(), night);
-            fog_weight = 0;
-          }
-          sum += colour * (1 - fog_weight) + haze * fog_weight;
-        }
-        if (ground_count > 0) {
-          // One exact road projection and texture lookup per pixel (filtered over
-          // its footprint); the sub-samples' (s, d) follow from the projection's
-          // Jacobian, and their geometry (marking edges) is evaluated exactly there.
-          const Eigen::Vector2f xy = ground_xy / static_cast<float>(ground_count);
-          Eigen::Matrix2d jacobian;
-          const Eigen::Vector2d sd_centre = road.ToCurvilinear(xy.x(), xy.y(), &jacobian);
-          const Eigen::Matrix2f J = jacobian.cast<float>();
-          const Eigen::Vector2f texture = world_->Texture(
-              xy.x(), xy.y(), ground_footprint / ground_count * static_cast<float>(S));
-          for (int k = 0; k < ground_count; ++k) {
-            const GroundHit& g = ground[k];
-            const Eigen::Vector2f offset = J * (g.xy - xy);
-            const SurfaceMaterial material =
-                world_->Material(sd_centre.x() + offset.x(), sd_centre.y() + offset.y());
-            const Eigen::Vector3f colour =
-                SynthWorld::Compose(material, texture).albedo_bgr * g.light;
-            sum += colour * (1 - g.fog) + haze * g.fog;
-          }
-        }
-        mask_row[u] = object_hit ? 255 : 0;
-        const float du = u - cx, dv = v - cy;
-        const float gain = 255.0f * brightness *
-                           (1.0f - vignetting * (du * du + dv * dv) / r2_corner) /
-                           static_cast<float>(per_pixel);
-        // Bayer GBRG: even rows G B G B ..., odd rows R G R G ... (BGR channel indices).
-        const int mosaic_channel = (v % 2 == 0) ? (u % 2 == 0 ? 1 : 0) : (u % 2 == 0 ? 2 : 1);
-        const size_t pixel = static_cast<size_t>(v) * w + u;
-        for (int c = 0; c < 3; ++c) {
-          if (!with_bgr && !clean_row && c != mosaic_channel) continue;
-          float value = sum[c] * gain;
-          if (clean_row) {
-            clean_row[3 * u + c] =
-                static_cast<uint8_t>(static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f)));
-          }
-          if (read2 > 0 || shot2 > 0) {
-            const float sigma = std::sqrt(read2 + shot2 * std::max(value, 0.0f));
-            value += sigma * HashNoise(noise_key, 3 * pixel + c);
-          }
-          const int level = static_cast<int>(std::clamp(value + 0.5f, 0.0f, 255.0f));
-          if (c == mosaic_channel) mosaic_row[u] = static_cast<uint8_t>(level);
-          if (with_bgr) bgr_row[3 * u + c] = static_cast<uint8_t>(level);
-        }
-      }
-    }
-  });
+void SynthScene::RenderFrame(size_t frame, RenderedFrame* out, bool with_bgr,
+                             bool with_clean_bgr) const {
+  BIPM_CHECK(frame < timestamps_.size(), "synth: frame ", frame, " out of range");
+  FrameRenderer(*this, frame).Render(out, with_bgr, with_clean_bgr);
 }
 
 }  // namespace bipm

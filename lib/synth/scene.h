@@ -114,6 +114,8 @@ class SynthScene {
     std::vector<LevelRay> level_rays;
   };
   const RayTable& Rays() const;
+  // RenderFrame's work for one frame (scene.cc).
+  class FrameRenderer;
   void BuildLevelTable(RayTable* table) const;
   void BuildObjects();
   void BuildRandomTraffic();
