@@ -261,6 +261,366 @@ PhotometricResult Finished(PhotometricResult result, std::chrono::steady_clock::
   return result;
 }
 
+// Argument errors (throws Error): the options, the initial plane, the image
+// sizes, the pair indices.
+void CheckAlignmentInputs(const std::vector<AlignmentFrame>& frames,
+                          const std::vector<FramePair>& pairs, const AlignmentCamera& camera,
+                          const PlaneParameters& initial, const PhotometricOptions& options) {
+  options.Validate();
+  initial.plane.Validate();
+  BIPM_CHECK(camera.width > 0 && camera.height > 0, "calibrate: bad camera size");
+  BIPM_CHECK(camera.usable_mask.empty() ||
+                 (camera.usable_mask.type() == CV_8UC1 && camera.usable_mask.cols == camera.width &&
+                  camera.usable_mask.rows == camera.height),
+             "calibrate: usable mask must be CV_8UC1 of the camera size");
+  for (const auto& frame : frames) {
+    BIPM_CHECK(frame.grey.type() == CV_32FC1 && frame.grey.cols == camera.width &&
+                   frame.grey.rows == camera.height,
+               "calibrate: frame ", frame.timestamp, " is not a CV_32FC1 ", camera.width, "x",
+               camera.height, " image");
+  }
+  for (const auto& pair : pairs) {
+    BIPM_CHECK(pair.reference >= 0 && pair.target >= 0 &&
+                   pair.reference < static_cast<int>(frames.size()) &&
+                   pair.target < static_cast<int>(frames.size()) && pair.reference != pair.target,
+               "calibrate: bad frame pair (", pair.reference, ", ", pair.target, ")");
+  }
+}
+
+// The search region around the initial values: solver bounds of height,
+// pitch, roll and yaw offset (in this order), where the plane model makes
+// sense; an estimate on a bound is a failure.
+struct SearchBounds {
+  double lower[4];
+  double upper[4];
+};
+
+SearchBounds MakeSearchBounds(const PlaneParameters& initial, const PhotometricOptions& options) {
+  const double max_angle_change = options.max_angle_change_deg * M_PI / 180.0;
+  return {{std::max(0.1, initial.plane.height - options.max_height_change),
+           initial.plane.pitch - max_angle_change, initial.plane.roll - max_angle_change,
+           initial.yaw_offset - max_angle_change},
+          {initial.plane.height + options.max_height_change, initial.plane.pitch + max_angle_change,
+           initial.plane.roll + max_angle_change, initial.yaw_offset + max_angle_change}};
+}
+
+// Why a plane that aligns the frames no better than leaving them unmoved
+// cannot be trusted.
+std::string StaticExplanation(const PhotometricResult& result) {
+  return Concat("the frames agree better unmoved, rms grey ", result.static_rms,
+                ", than through the best plane, ", result.final_rms,
+                ": the image structure moves with the camera, not with the road: a headlight "
+                "pattern at night, lens dirt, or too little road texture");
+}
+
+// The coarse-to-fine solve. Owns the parameter blocks Ceres optimises in
+// place: every level's problem points into them, and the finest level's
+// problem is kept for the covariance.
+class PlaneAligner {
+ public:
+  PlaneAligner(const std::vector<AlignmentFrame>& frames, const std::vector<FramePair>& pairs,
+               const AlignmentCamera& camera, const PlaneParameters& initial,
+               const PhotometricOptions& options)
+      : frames_(frames),
+        pairs_(pairs),
+        camera_(camera),
+        initial_(initial),
+        options_(options),
+        bounds_(MakeSearchBounds(initial, options)),
+        pyramid_(BuildPyramid(frames, camera, options.pyramid_levels)),
+        estimate_(initial),
+        plane_block_{initial.plane.height, initial.plane.pitch, initial.plane.roll},
+        yaw_block_{initial.yaw_offset},
+        exposure_(pairs.size(), {0.0, 0.0}) {}
+
+  // Fills *result; returns why the data cannot determine the plane, or "".
+  std::string Run(PhotometricResult* result) {
+    for (int l = options_.pyramid_levels - 1; l >= options_.finest_level; --l) {
+      const std::string failure = SolveLevel(l, result);
+      if (!failure.empty()) return failure;
+    }
+    result->final = estimate_;
+    BIPM_CHECK(finest_ != nullptr, "calibrate: internal error: no finest level");
+    std::string failure = BoundFailure(*result);
+    if (!failure.empty()) return failure;
+    // Inside the bounds too: a plane that aligns the frames no better than
+    // leaving them unmoved was fitted to structure that moves with the camera
+    // (with the sharper Malvar demosaicing a textureless night no longer runs
+    // into the bound, it settles on a wrong plane).
+    if (result->static_rms <= result->final_rms) {
+      return "the data cannot determine the plane: " + StaticExplanation(*result);
+    }
+    failure = EstimateStddev(result);
+    if (!failure.empty()) return failure;
+    try {
+      result->final.plane.Validate();
+    } catch (const Error& e) {
+      return Concat("the estimate is implausible: ", e.what());
+    }
+    return "";
+  }
+
+ private:
+  // Selects the pixels of every pair at pyramid level l, builds and solves
+  // its problem from the current estimate. A level without usable pixels is
+  // skipped, except the finest, which must have enough.
+  std::string SolveLevel(int l, PhotometricResult* result) {
+    const Level& level = pyramid_[l];
+    const bool is_finest = l == options_.finest_level;
+    auto lp = std::make_unique<LevelProblem>();
+    const std::vector<std::vector<Sample>> samples = SelectSamples(level, lp.get());
+    if (is_finest) result->static_rms = StaticRms(level, samples);
+    BuildProblem(l, level, samples, lp.get());
+    if (is_finest &&
+        (lp->num_residuals < options_.min_total_pixels || lp->num_pairs < options_.min_pairs)) {
+      return Concat("too few textured road pixels: ", lp->num_residuals, " in ", lp->num_pairs,
+                    " usable pairs (need ", options_.min_total_pixels, " in ", options_.min_pairs,
+                    "); the data cannot determine the plane (untextured road, night, "
+                    "or too little of the road in view?)");
+    }
+    if (lp->num_pairs == 0) {
+      LogInfo("calibrate: level ", l, ": no usable pixels, skipped");
+      return "";
+    }
+    if (is_finest) MeasureInitialCost(lp.get(), result);
+    ceres::Solver::Summary ceres_summary;
+    Solve(lp.get(), &ceres_summary);
+    if (!ceres_summary.IsSolutionUsable()) {
+      return Concat("Ceres failed at pyramid level ", l, ": ", ceres_summary.message);
+    }
+    RecordLevel(l, level, *lp, ceres_summary, result);
+    if (is_finest) {
+      result->final_cost = ceres_summary.final_cost;
+      result->final_rms = RawRms(lp->problem.get());
+      result->num_residuals = lp->num_residuals;
+      result->num_pairs_used = lp->num_pairs;
+      finest_ = std::move(lp);
+    }
+    return "";
+  }
+
+  // Each pair's geometry at this level (into lp) and its pixels, selected
+  // with the current estimate.
+  std::vector<std::vector<Sample>> SelectSamples(const Level& level, LevelProblem* lp) const {
+    lp->geometry.resize(pairs_.size());
+    std::vector<std::vector<Sample>> samples(pairs_.size());
+    tbb::parallel_for(size_t{0}, pairs_.size(), [&](size_t p) {
+      const Pose target_from_reference = frames_[pairs_[p].target].world_from_vehicle.inverse() *
+                                         frames_[pairs_[p].reference].world_from_vehicle;
+      lp->geometry[p] = MakeGeometry(camera_, level, target_from_reference);
+      samples[p] =
+          SelectPixels(level, pairs_[p].reference, lp->geometry[p], camera_, estimate_, options_);
+    });
+    return samples;
+  }
+
+  // The residual if nothing moved between the frames: texture that moves
+  // with the camera (a headlight pattern at night, lens dirt) matches
+  // better this way than through any road plane.
+  double StaticRms(const Level& level, const std::vector<std::vector<Sample>>& samples) const {
+    double sum = 0.0;
+    int64_t count = 0;
+    for (size_t p = 0; p < pairs_.size(); ++p) {
+      const cv::Mat& target = level.grey[pairs_[p].target];
+      for (const Sample& s : samples[p]) {
+        const double d = target.at<float>(s.index / level.width, s.index % level.width) - s.value;
+        sum += d * d;
+        ++count;
+      }
+    }
+    return count > 0 ? std::sqrt(sum / count) : 0.0;
+  }
+
+  // The level's problem: the plane and yaw blocks within the search region,
+  // and every pair with enough pixels (fewer are needed at coarse levels).
+  void BuildProblem(int l, const Level& level, const std::vector<std::vector<Sample>>& samples,
+                    LevelProblem* lp) {
+    lp->grids.resize(frames_.size());
+    lp->interpolators.resize(frames_.size());
+    lp->loss = MakeRobustLoss(options_.loss, options_.loss_scale);
+    ceres::Problem::Options problem_options;
+    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+    lp->problem = std::make_unique<ceres::Problem>(problem_options);
+    lp->problem->AddParameterBlock(plane_block_, 3);
+    lp->problem->AddParameterBlock(yaw_block_, 1);
+    if (!options_.estimate_yaw) lp->problem->SetParameterBlockConstant(yaw_block_);
+    // Keep the solver inside the region where the plane model makes sense.
+    for (int i = 0; i < 3; ++i) {
+      lp->problem->SetParameterLowerBound(plane_block_, i, bounds_.lower[i]);
+      lp->problem->SetParameterUpperBound(plane_block_, i, bounds_.upper[i]);
+    }
+    lp->problem->SetParameterLowerBound(yaw_block_, 0, bounds_.lower[3]);
+    lp->problem->SetParameterUpperBound(yaw_block_, 0, bounds_.upper[3]);
+    const int min_pixels =
+        l == options_.finest_level
+            ? options_.min_pixels_per_pair
+            : std::max(10, options_.min_pixels_per_pair >> (2 * (l - options_.finest_level)));
+    lp->pair_residuals.assign(pairs_.size(), 0);
+    for (size_t p = 0; p < pairs_.size(); ++p) {
+      if (static_cast<int>(samples[p].size()) < min_pixels) continue;
+      AddPair(p, level, samples[p], lp);
+    }
+  }
+
+  // Pair p's exposure block and one residual block per pixel, against the
+  // interpolated target frame.
+  void AddPair(size_t p, const Level& level, const std::vector<Sample>& samples, LevelProblem* lp) {
+    const int target = pairs_[p].target;
+    if (!lp->interpolators[target]) {
+      const cv::Mat& image = level.grey[target];
+      lp->grids[target] = std::make_unique<ceres::Grid2D<float, 1>>(image.ptr<float>(), 0,
+                                                                    image.rows, 0, image.cols);
+      lp->interpolators[target] = std::make_unique<Interpolator>(*lp->grids[target]);
+    }
+    double* exposure = exposure_[p].data();
+    lp->problem->AddParameterBlock(exposure, 2);
+    if (!options_.estimate_exposure) {
+      lp->problem->SetParameterBlockConstant(exposure);
+    } else {
+      // Log gain within [1/e, e], bias within half the grey range: keeps a
+      // pair seen mostly through outliers from "explaining" them by exposure.
+      lp->problem->SetParameterLowerBound(exposure, 0, -1.0);
+      lp->problem->SetParameterUpperBound(exposure, 0, 1.0);
+      lp->problem->SetParameterLowerBound(exposure, 1, -0.5);
+      lp->problem->SetParameterUpperBound(exposure, 1, 0.5);
+    }
+    for (const Sample& s : samples) {
+      auto* cost =
+          new ceres::AutoDiffCostFunction<PhotometricResidual, 1, 3, 1, 2>(new PhotometricResidual{
+              &lp->geometry[p], lp->interpolators[target].get(), s.ray, s.value});
+      lp->problem->AddResidualBlock(cost, lp->loss.get(), plane_block_, yaw_block_, exposure);
+    }
+    lp->pair_residuals[p] = static_cast<int>(samples.size());
+    lp->num_residuals += static_cast<int>(samples.size());
+    ++lp->num_pairs;
+  }
+
+  // The "before" cost: the initial plane, same residuals, with the exposure
+  // of the coarse solution (so only geometry differs).
+  void MeasureInitialCost(LevelProblem* lp, PhotometricResult* result) {
+    const double keep[4] = {plane_block_[0], plane_block_[1], plane_block_[2], yaw_block_[0]};
+    plane_block_[0] = initial_.plane.height;
+    plane_block_[1] = initial_.plane.pitch;
+    plane_block_[2] = initial_.plane.roll;
+    yaw_block_[0] = initial_.yaw_offset;
+    result->initial_cost = RobustCost(lp->problem.get());
+    result->initial_rms = RawRms(lp->problem.get());
+    plane_block_[0] = keep[0];
+    plane_block_[1] = keep[1];
+    plane_block_[2] = keep[2];
+    yaw_block_[0] = keep[3];
+  }
+
+  void Solve(LevelProblem* lp, ceres::Solver::Summary* summary) const {
+    ceres::Solver::Options solver_options;
+    solver_options.linear_solver_type = ceres::DENSE_QR;
+    solver_options.max_num_iterations = options_.max_iterations;
+    solver_options.num_threads = options_.threads;
+    solver_options.function_tolerance = 1e-8;
+    solver_options.parameter_tolerance = 1e-10;
+    solver_options.logging_type = ceres::SILENT;
+    ceres::Solve(solver_options, lp->problem.get(), summary);
+  }
+
+  // Takes the level's solution as the estimate and reports it.
+  void RecordLevel(int l, const Level& level, const LevelProblem& lp,
+                   const ceres::Solver::Summary& ceres_summary, PhotometricResult* result) {
+    estimate_.plane.height = plane_block_[0];
+    estimate_.plane.pitch = plane_block_[1];
+    estimate_.plane.roll = plane_block_[2];
+    estimate_.yaw_offset = yaw_block_[0];
+    LevelSummary summary;
+    summary.level = l;
+    summary.num_pairs = lp.num_pairs;
+    summary.num_residuals = lp.num_residuals;
+    summary.initial_cost = ceres_summary.initial_cost;
+    summary.final_cost = ceres_summary.final_cost;
+    summary.iterations = static_cast<int>(ceres_summary.iterations.size());
+    summary.estimate = estimate_;
+    result->levels.push_back(summary);
+    LogInfo("calibrate: level ", l, " (", level.width, "x", level.height, "): ", lp.num_residuals,
+            " pixels in ", lp.num_pairs, " pairs, cost ", ceres_summary.initial_cost, " -> ",
+            ceres_summary.final_cost, ", height ", estimate_.plane.height, " m, pitch ",
+            estimate_.plane.pitch * 180 / M_PI, " deg, roll ", estimate_.plane.roll * 180 / M_PI,
+            " deg, yaw offset ", estimate_.yaw_offset * 180 / M_PI, " deg");
+  }
+
+  // An estimate on the search bound: the data cannot determine it, or the
+  // initial calibration is too far off.
+  std::string BoundFailure(const PhotometricResult& result) const {
+    const double values[4] = {estimate_.plane.height, estimate_.plane.pitch, estimate_.plane.roll,
+                              estimate_.yaw_offset};
+    const char* names[4] = {"height", "pitch", "roll", "yaw offset"};
+    for (int i = 0; i < (options_.estimate_yaw ? 4 : 3); ++i) {
+      const double tolerance = 1e-6 * (bounds_.upper[i] - bounds_.lower[i]);
+      if (values[i] <= bounds_.lower[i] + tolerance || values[i] >= bounds_.upper[i] - tolerance) {
+        return Concat("the ", names[i], " estimate ran into the search bound (initial value +- ",
+                      i == 0 ? options_.max_height_change : options_.max_angle_change_deg,
+                      i == 0 ? " m" : " deg",
+                      "): the data cannot determine the plane, or the initial calibration is "
+                      "too far off",
+                      result.static_rms <= result.final_rms
+                          ? Concat(" (", StaticExplanation(result), ")")
+                          : std::string());
+      }
+    }
+    return "";
+  }
+
+  // Standard deviations of the plane (and yaw) from the finest problem's
+  // covariance, scaled by the residual variance; too large is a failure.
+  std::string EstimateStddev(PhotometricResult* result) {
+    ceres::Covariance::Options covariance_options;
+    covariance_options.algorithm_type = ceres::DENSE_SVD;
+    covariance_options.num_threads = options_.threads;
+    ceres::Covariance covariance(covariance_options);
+    std::vector<std::pair<const double*, const double*>> blocks = {{plane_block_, plane_block_}};
+    if (options_.estimate_yaw) blocks.emplace_back(yaw_block_, yaw_block_);
+    if (!covariance.Compute(blocks, finest_->problem.get())) {
+      return "the covariance of the plane parameters is rank-deficient: the data cannot "
+             "determine the plane (too little motion or texture)";
+    }
+    const int num_parameters = 3 + (options_.estimate_yaw ? 1 : 0) +
+                               (options_.estimate_exposure ? 2 * finest_->num_pairs : 0);
+    const double dof = std::max(1, finest_->num_residuals - num_parameters);
+    const double variance = 2.0 * result->final_cost / dof;
+    double plane_cov[9];
+    covariance.GetCovarianceBlock(plane_block_, plane_block_, plane_cov);
+    for (int i = 0; i < 3; ++i)
+      result->stddev[i] = std::sqrt(std::max(0.0, plane_cov[4 * i] * variance));
+    if (options_.estimate_yaw) {
+      double yaw_cov = 0;
+      covariance.GetCovarianceBlock(yaw_block_, yaw_block_, &yaw_cov);
+      result->stddev[3] = std::sqrt(std::max(0.0, yaw_cov * variance));
+    }
+    const auto& s = result->stddev;
+    const double max_angle = options_.max_angle_stddev_deg * M_PI / 180.0;
+    if (!(s[0] <= options_.max_height_stddev) || !(s[1] <= max_angle) || !(s[2] <= max_angle) ||
+        !(s[3] <= max_angle)) {
+      return Concat("the data cannot determine the plane well enough (std dev height ", s[0],
+                    " m, pitch ", s[1] * 180 / M_PI, " deg, roll ", s[2] * 180 / M_PI, " deg, yaw ",
+                    s[3] * 180 / M_PI, " deg; limits ", options_.max_height_stddev, " m, ",
+                    options_.max_angle_stddev_deg, " deg)");
+    }
+    return "";
+  }
+
+  const std::vector<AlignmentFrame>& frames_;
+  const std::vector<FramePair>& pairs_;
+  const AlignmentCamera& camera_;
+  const PlaneParameters& initial_;
+  const PhotometricOptions& options_;
+  const SearchBounds bounds_;
+  const std::vector<Level> pyramid_;
+  PlaneParameters estimate_;
+  // Ceres parameter blocks (height, pitch, roll), (yaw offset), per pair
+  // (log gain, bias).
+  double plane_block_[3];
+  double yaw_block_[1];
+  std::vector<std::array<double, 2>> exposure_;
+  std::unique_ptr<LevelProblem> finest_;
+};
+
 }  // namespace
 
 void PhotometricOptions::Validate() const {
@@ -331,26 +691,7 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
                                  const PlaneParameters& initial,
                                  const PhotometricOptions& options) {
   const auto start = std::chrono::steady_clock::now();
-  options.Validate();
-  initial.plane.Validate();
-  BIPM_CHECK(camera.width > 0 && camera.height > 0, "calibrate: bad camera size");
-  BIPM_CHECK(camera.usable_mask.empty() ||
-                 (camera.usable_mask.type() == CV_8UC1 && camera.usable_mask.cols == camera.width &&
-                  camera.usable_mask.rows == camera.height),
-             "calibrate: usable mask must be CV_8UC1 of the camera size");
-  for (const auto& frame : frames) {
-    BIPM_CHECK(frame.grey.type() == CV_32FC1 && frame.grey.cols == camera.width &&
-                   frame.grey.rows == camera.height,
-               "calibrate: frame ", frame.timestamp, " is not a CV_32FC1 ", camera.width, "x",
-               camera.height, " image");
-  }
-  for (const auto& pair : pairs) {
-    BIPM_CHECK(pair.reference >= 0 && pair.target >= 0 &&
-                   pair.reference < static_cast<int>(frames.size()) &&
-                   pair.target < static_cast<int>(frames.size()) && pair.reference != pair.target,
-               "calibrate: bad frame pair (", pair.reference, ", ", pair.target, ")");
-  }
-
+  CheckAlignmentInputs(frames, pairs, camera, initial, options);
   PhotometricResult result;
   result.initial = initial;
   result.final = initial;
@@ -358,255 +699,9 @@ PhotometricResult AlignRoadPlane(const std::vector<AlignmentFrame>& frames,
     result.failure = "no frame pairs with enough motion: the data cannot determine the plane";
     return Finished(std::move(result), start);
   }
-
-  const std::vector<Level> pyramid = BuildPyramid(frames, camera, options.pyramid_levels);
-  PlaneParameters estimate = initial;
-  double plane_block[3] = {initial.plane.height, initial.plane.pitch, initial.plane.roll};
-  double yaw_block[1] = {initial.yaw_offset};
-  std::vector<std::array<double, 2>> exposure(pairs.size(), {0.0, 0.0});
-  std::unique_ptr<LevelProblem> finest;
-  // Search region around the initial values.
-  const double max_angle_change = options.max_angle_change_deg * M_PI / 180.0;
-  const double lower[4] = {std::max(0.1, initial.plane.height - options.max_height_change),
-                           initial.plane.pitch - max_angle_change,
-                           initial.plane.roll - max_angle_change,
-                           initial.yaw_offset - max_angle_change};
-  const double upper[4] = {
-      initial.plane.height + options.max_height_change, initial.plane.pitch + max_angle_change,
-      initial.plane.roll + max_angle_change, initial.yaw_offset + max_angle_change};
-
-  for (int l = options.pyramid_levels - 1; l >= options.finest_level; --l) {
-    const Level& level = pyramid[l];
-    auto lp = std::make_unique<LevelProblem>();
-    lp->geometry.resize(pairs.size());
-    std::vector<std::vector<Sample>> samples(pairs.size());
-    tbb::parallel_for(size_t{0}, pairs.size(), [&](size_t p) {
-      const Pose target_from_reference = frames[pairs[p].target].world_from_vehicle.inverse() *
-                                         frames[pairs[p].reference].world_from_vehicle;
-      lp->geometry[p] = MakeGeometry(camera, level, target_from_reference);
-      samples[p] =
-          SelectPixels(level, pairs[p].reference, lp->geometry[p], camera, estimate, options);
-    });
-    if (l == options.finest_level) {
-      // The residual if nothing moved between the frames: texture that moves
-      // with the camera (a headlight pattern at night, lens dirt) matches
-      // better this way than through any road plane.
-      double sum = 0.0;
-      int64_t count = 0;
-      for (size_t p = 0; p < pairs.size(); ++p) {
-        const cv::Mat& target = level.grey[pairs[p].target];
-        for (const Sample& s : samples[p]) {
-          const double d = target.at<float>(s.index / level.width, s.index % level.width) - s.value;
-          sum += d * d;
-          ++count;
-        }
-      }
-      result.static_rms = count > 0 ? std::sqrt(sum / count) : 0.0;
-    }
-    lp->grids.resize(frames.size());
-    lp->interpolators.resize(frames.size());
-    lp->loss = MakeRobustLoss(options.loss, options.loss_scale);
-    ceres::Problem::Options problem_options;
-    problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
-    lp->problem = std::make_unique<ceres::Problem>(problem_options);
-    lp->problem->AddParameterBlock(plane_block, 3);
-    lp->problem->AddParameterBlock(yaw_block, 1);
-    if (!options.estimate_yaw) lp->problem->SetParameterBlockConstant(yaw_block);
-    // Keep the solver inside the region where the plane model makes sense.
-    for (int i = 0; i < 3; ++i) {
-      lp->problem->SetParameterLowerBound(plane_block, i, lower[i]);
-      lp->problem->SetParameterUpperBound(plane_block, i, upper[i]);
-    }
-    lp->problem->SetParameterLowerBound(yaw_block, 0, lower[3]);
-    lp->problem->SetParameterUpperBound(yaw_block, 0, upper[3]);
-    const int min_pixels =
-        l == options.finest_level
-            ? options.min_pixels_per_pair
-            : std::max(10, options.min_pixels_per_pair >> (2 * (l - options.finest_level)));
-    lp->pair_residuals.assign(pairs.size(), 0);
-    for (size_t p = 0; p < pairs.size(); ++p) {
-      if (static_cast<int>(samples[p].size()) < min_pixels) continue;
-      const int target = pairs[p].target;
-      if (!lp->interpolators[target]) {
-        const cv::Mat& image = level.grey[target];
-        lp->grids[target] = std::make_unique<ceres::Grid2D<float, 1>>(image.ptr<float>(), 0,
-                                                                      image.rows, 0, image.cols);
-        lp->interpolators[target] = std::make_unique<Interpolator>(*lp->grids[target]);
-      }
-      lp->problem->AddParameterBlock(exposure[p].data(), 2);
-      if (!options.estimate_exposure) {
-        lp->problem->SetParameterBlockConstant(exposure[p].data());
-      } else {
-        // Log gain within [1/e, e], bias within half the grey range: keeps a
-        // pair seen mostly through outliers from "explaining" them by exposure.
-        lp->problem->SetParameterLowerBound(exposure[p].data(), 0, -1.0);
-        lp->problem->SetParameterUpperBound(exposure[p].data(), 0, 1.0);
-        lp->problem->SetParameterLowerBound(exposure[p].data(), 1, -0.5);
-        lp->problem->SetParameterUpperBound(exposure[p].data(), 1, 0.5);
-      }
-      for (const Sample& s : samples[p]) {
-        auto* cost = new ceres::AutoDiffCostFunction<PhotometricResidual, 1, 3, 1, 2>(
-            new PhotometricResidual{&lp->geometry[p], lp->interpolators[target].get(), s.ray,
-                                    s.value});
-        lp->problem->AddResidualBlock(cost, lp->loss.get(), plane_block, yaw_block,
-                                      exposure[p].data());
-      }
-      lp->pair_residuals[p] = static_cast<int>(samples[p].size());
-      lp->num_residuals += static_cast<int>(samples[p].size());
-      ++lp->num_pairs;
-    }
-
-    LevelSummary summary;
-    summary.level = l;
-    summary.num_pairs = lp->num_pairs;
-    summary.num_residuals = lp->num_residuals;
-    const bool is_finest = l == options.finest_level;
-    if (is_finest &&
-        (lp->num_residuals < options.min_total_pixels || lp->num_pairs < options.min_pairs)) {
-      result.failure =
-          Concat("too few textured road pixels: ", lp->num_residuals, " in ", lp->num_pairs,
-                 " usable pairs (need ", options.min_total_pixels, " in ", options.min_pairs,
-                 "); the data cannot determine the plane (untextured road, night, "
-                 "or too little of the road in view?)");
-      return Finished(std::move(result), start);
-    }
-    if (lp->num_pairs == 0) {
-      LogInfo("calibrate: level ", l, ": no usable pixels, skipped");
-      continue;
-    }
-
-    if (is_finest) {
-      // The "before" cost: the initial plane, same residuals, with the
-      // exposure of the coarse solution (so only geometry differs).
-      const double keep[4] = {plane_block[0], plane_block[1], plane_block[2], yaw_block[0]};
-      plane_block[0] = initial.plane.height;
-      plane_block[1] = initial.plane.pitch;
-      plane_block[2] = initial.plane.roll;
-      yaw_block[0] = initial.yaw_offset;
-      result.initial_cost = RobustCost(lp->problem.get());
-      result.initial_rms = RawRms(lp->problem.get());
-      plane_block[0] = keep[0];
-      plane_block[1] = keep[1];
-      plane_block[2] = keep[2];
-      yaw_block[0] = keep[3];
-    }
-
-    ceres::Solver::Options solver_options;
-    solver_options.linear_solver_type = ceres::DENSE_QR;
-    solver_options.max_num_iterations = options.max_iterations;
-    solver_options.num_threads = options.threads;
-    solver_options.function_tolerance = 1e-8;
-    solver_options.parameter_tolerance = 1e-10;
-    solver_options.logging_type = ceres::SILENT;
-    ceres::Solver::Summary ceres_summary;
-    ceres::Solve(solver_options, lp->problem.get(), &ceres_summary);
-    if (!ceres_summary.IsSolutionUsable()) {
-      result.failure = Concat("Ceres failed at pyramid level ", l, ": ", ceres_summary.message);
-      return Finished(std::move(result), start);
-    }
-    estimate.plane.height = plane_block[0];
-    estimate.plane.pitch = plane_block[1];
-    estimate.plane.roll = plane_block[2];
-    estimate.yaw_offset = yaw_block[0];
-    summary.initial_cost = ceres_summary.initial_cost;
-    summary.final_cost = ceres_summary.final_cost;
-    summary.iterations = static_cast<int>(ceres_summary.iterations.size());
-    summary.estimate = estimate;
-    result.levels.push_back(summary);
-    LogInfo("calibrate: level ", l, " (", level.width, "x", level.height, "): ", lp->num_residuals,
-            " pixels in ", lp->num_pairs, " pairs, cost ", ceres_summary.initial_cost, " -> ",
-            ceres_summary.final_cost, ", height ", estimate.plane.height, " m, pitch ",
-            estimate.plane.pitch * 180 / M_PI, " deg, roll ", estimate.plane.roll * 180 / M_PI,
-            " deg, yaw offset ", estimate.yaw_offset * 180 / M_PI, " deg");
-    if (is_finest) {
-      result.final_cost = ceres_summary.final_cost;
-      result.final_rms = RawRms(lp->problem.get());
-      result.num_residuals = lp->num_residuals;
-      result.num_pairs_used = lp->num_pairs;
-      finest = std::move(lp);
-    }
-  }
-  result.final = estimate;
-  BIPM_CHECK(finest != nullptr, "calibrate: internal error: no finest level");
-  {
-    const double values[4] = {estimate.plane.height, estimate.plane.pitch, estimate.plane.roll,
-                              estimate.yaw_offset};
-    const char* names[4] = {"height", "pitch", "roll", "yaw offset"};
-    for (int i = 0; i < (options.estimate_yaw ? 4 : 3); ++i) {
-      const double tolerance = 1e-6 * (upper[i] - lower[i]);
-      if (values[i] <= lower[i] + tolerance || values[i] >= upper[i] - tolerance) {
-        result.failure =
-            Concat("the ", names[i], " estimate ran into the search bound (initial value +- ",
-                   i == 0 ? options.max_height_change : options.max_angle_change_deg,
-                   i == 0 ? " m" : " deg",
-                   "): the data cannot determine the plane, or the initial calibration is "
-                   "too far off",
-                   result.static_rms <= result.final_rms
-                       ? Concat(" (the frames agree better unmoved, rms grey ", result.static_rms,
-                                ", than through the best plane, ", result.final_rms,
-                                ": the image structure moves with the camera, not with the road: "
-                                "a headlight pattern at night, lens dirt, or too little road "
-                                "texture)")
-                       : std::string());
-        return Finished(std::move(result), start);
-      }
-    }
-  }
-  // Inside the bounds too: a plane that aligns the frames no better than
-  // leaving them unmoved was fitted to structure that moves with the camera
-  // (with the sharper Malvar demosaicing a textureless night no longer runs
-  // into the bound, it settles on a wrong plane).
-  if (result.static_rms <= result.final_rms) {
-    result.failure = Concat(
-        "the data cannot determine the plane: the frames agree better unmoved, rms grey ",
-        result.static_rms, ", than through the best plane, ", result.final_rms,
-        ": the image structure moves with the camera, not with the road: a headlight pattern at "
-        "night, lens dirt, or too little road texture");
-    return Finished(std::move(result), start);
-  }
-
-  ceres::Covariance::Options covariance_options;
-  covariance_options.algorithm_type = ceres::DENSE_SVD;
-  covariance_options.num_threads = options.threads;
-  ceres::Covariance covariance(covariance_options);
-  std::vector<std::pair<const double*, const double*>> blocks = {{plane_block, plane_block}};
-  if (options.estimate_yaw) blocks.emplace_back(yaw_block, yaw_block);
-  if (!covariance.Compute(blocks, finest->problem.get())) {
-    result.failure =
-        "the covariance of the plane parameters is rank-deficient: the data cannot determine the "
-        "plane (too little motion or texture)";
-    return Finished(std::move(result), start);
-  }
-  const int num_parameters =
-      3 + (options.estimate_yaw ? 1 : 0) + (options.estimate_exposure ? 2 * finest->num_pairs : 0);
-  const double dof = std::max(1, finest->num_residuals - num_parameters);
-  const double variance = 2.0 * result.final_cost / dof;
-  double plane_cov[9];
-  covariance.GetCovarianceBlock(plane_block, plane_block, plane_cov);
-  for (int i = 0; i < 3; ++i)
-    result.stddev[i] = std::sqrt(std::max(0.0, plane_cov[4 * i] * variance));
-  if (options.estimate_yaw) {
-    double yaw_cov = 0;
-    covariance.GetCovarianceBlock(yaw_block, yaw_block, &yaw_cov);
-    result.stddev[3] = std::sqrt(std::max(0.0, yaw_cov * variance));
-  }
-  const double max_angle = options.max_angle_stddev_deg * M_PI / 180.0;
-  if (!(result.stddev[0] <= options.max_height_stddev) || !(result.stddev[1] <= max_angle) ||
-      !(result.stddev[2] <= max_angle) || !(result.stddev[3] <= max_angle)) {
-    result.failure = Concat(
-        "the data cannot determine the plane well enough (std dev height ", result.stddev[0],
-        " m, pitch ", result.stddev[1] * 180 / M_PI, " deg, roll ", result.stddev[2] * 180 / M_PI,
-        " deg, yaw ", result.stddev[3] * 180 / M_PI, " deg; limits ", options.max_height_stddev,
-        " m, ", options.max_angle_stddev_deg, " deg)");
-    return Finished(std::move(result), start);
-  }
-  try {
-    result.final.plane.Validate();
-  } catch (const Error& e) {
-    result.failure = Concat("the estimate is implausible: ", e.what());
-    return Finished(std::move(result), start);
-  }
-  result.success = true;
+  PlaneAligner aligner(frames, pairs, camera, initial, options);
+  result.failure = aligner.Run(&result);
+  result.success = result.failure.empty();
   return Finished(std::move(result), start);
 }
 
