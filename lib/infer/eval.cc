@@ -18,6 +18,7 @@
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
+#include "infer/eval_metrics.h"
 #include "infer/generator.h"
 
 namespace bipm {
@@ -26,145 +27,17 @@ namespace {
 namespace fs = std::filesystem;
 using Clock = std::chrono::steady_clock;
 
-const char* const kKinds[] = {"ipm", "generated", "label"};
-constexpr int kNumKinds = 3;
-
 double Seconds(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double>(b - a).count();
 }
 
-// ---------------------------------------------------------------------------
-// Metrics. Images are CV_8UC3, masks CV_8U (non-zero = inside).
-
-double MeanL1(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
-  cv::Mat diff;
-  cv::absdiff(a, b, diff);
-  const int n = cv::countNonZero(mask);
-  if (n == 0) return NAN;
-  const cv::Scalar sum = cv::sum(diff.setTo(0, mask == 0));
-  return (sum[0] + sum[1] + sum[2]) / (3.0 * n);
-}
-
-double Psnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
-  const int n = cv::countNonZero(mask);
-  if (n == 0) return NAN;
-  cv::Mat fa, fb;
-  a.convertTo(fa, CV_64F);
-  b.convertTo(fb, CV_64F);
-  cv::Mat d = fa - fb;
-  d = d.mul(d);
-  d.setTo(0, mask == 0);
-  const cv::Scalar s = cv::sum(d);
-  const double mse = (s[0] + s[1] + s[2]) / (3.0 * n);
-  return mse <= 1e-10 ? 100.0 : 10.0 * std::log10(255.0 * 255.0 / mse);
-}
-
-cv::Mat Grey(const cv::Mat& bgr) {
-  cv::Mat g, f;
-  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
-  g.convertTo(f, CV_64F);
-  return f;
-}
-
-// SSIM of the grey images (11x11 Gaussian window, sigma 1.5, Wang et al.),
-// averaged over the mask.
-double Ssim(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
-  const int n = cv::countNonZero(mask);
-  if (n == 0) return NAN;
-  const cv::Mat x = Grey(a), y = Grey(b);
-  const double c1 = std::pow(0.01 * 255, 2), c2 = std::pow(0.03 * 255, 2);
-  auto blur = [](const cv::Mat& m) {
-    cv::Mat o;
-    cv::GaussianBlur(m, o, cv::Size(11, 11), 1.5, 1.5, cv::BORDER_REFLECT);
-    return o;
-  };
-  const cv::Mat mx = blur(x), my = blur(y);
-  const cv::Mat sxx = blur(x.mul(x)) - mx.mul(mx);
-  const cv::Mat syy = blur(y.mul(y)) - my.mul(my);
-  const cv::Mat sxy = blur(x.mul(y)) - mx.mul(my);
-  cv::Mat num = (2 * mx.mul(my) + c1).mul(2 * sxy + c2);
-  cv::Mat den = (mx.mul(mx) + my.mul(my) + c1).mul(sxx + syy + c2);
-  cv::Mat map;
-  cv::divide(num, den, map);
-  return cv::mean(map, mask)[0];
-}
-
-// Bands of rows, nearest first: band b covers rows [row_begin, row_end).
-struct Band {
-  int row_begin, row_end;
-};
-std::vector<Band> MakeBands(int rows, int count) {
-  std::vector<Band> bands;
-  for (int b = 0; b < count; ++b) {
-    // Band 0 is the bottom (nearest) group of rows.
-    const int end = rows - (b * rows) / count;
-    const int begin = rows - ((b + 1) * rows) / count;
-    bands.push_back({begin, end});
-  }
-  return bands;
-}
-
-// Mean squared Sobel gradient magnitude of the grey image over the mask.
-std::vector<double> SharpnessByBand(const cv::Mat& bgr, const cv::Mat& mask,
-                                    const std::vector<Band>& bands) {
-  const cv::Mat g = Grey(bgr);
-  cv::Mat gx, gy;
-  cv::Sobel(g, gx, CV_64F, 1, 0, 3, 1, 0, cv::BORDER_REPLICATE);
-  cv::Sobel(g, gy, CV_64F, 0, 1, 3, 1, 0, cv::BORDER_REPLICATE);
-  const cv::Mat energy = gx.mul(gx) + gy.mul(gy);
-  std::vector<double> out;
-  for (const Band& b : bands) {
-    const cv::Range rows(b.row_begin, b.row_end);
-    const cv::Mat m = mask.rowRange(rows);
-    out.push_back(cv::countNonZero(m) ? cv::mean(energy.rowRange(rows), m)[0] : NAN);
-  }
-  return out;
-}
-
-// The fixed bright-paint detector: grey >= threshold and >= contrast above
-// the 31x31 local mean.
-cv::Mat DetectPaint(const cv::Mat& bgr, int threshold, int contrast) {
-  cv::Mat g, local;
-  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
-  g.convertTo(g, CV_32F);
-  cv::boxFilter(g, local, CV_32F, cv::Size(31, 31), cv::Point(-1, -1), true, cv::BORDER_REFLECT);
-  cv::Mat bright = g >= threshold;
-  cv::Mat contrasted = (g - local) >= contrast;
-  return bright & contrasted;
-}
-
-// Coefficient of variation of the low-passed luminance over the road surface
-// (the mask without detected paint): lower = more homogeneous illumination.
-double IlluminationCv(const cv::Mat& bgr, const cv::Mat& mask, const cv::Mat& paint) {
-  cv::Mat paint_wide;
-  cv::dilate(paint, paint_wide, cv::Mat::ones(5, 5, CV_8U));
-  const cv::Mat road = mask & (paint_wide == 0);
-  if (cv::countNonZero(road) < 16) return NAN;
-  cv::Mat low;
-  const double sigma = std::max(2.0, bgr.cols / 16.0);
-  cv::GaussianBlur(Grey(bgr), low, cv::Size(0, 0), sigma, sigma, cv::BORDER_REFLECT);
-  cv::Scalar mean, stddev;
-  cv::meanStdDev(low, mean, stddev, road);
-  return mean[0] > 1e-9 ? stddev[0] / mean[0] : NAN;
-}
-
-struct Counts {
-  int64_t tp = 0, fp = 0, fn = 0;
-};
-
-// ---------------------------------------------------------------------------
-// The per-pair work item flowing through the pipeline.
-
-struct Item {
-  int index = 0;
-  std::string id;
+// A pair flowing through the pipeline: its images until they are written,
+// and the record it leaves for the result files.
+struct Item : EvalRecord {
+  int index = 0;  // position in the sorted ids
   bool skip = false;
   std::string error;
-  cv::Mat front, ipm, label, mask, gt, gtmark, generated;
-  std::map<std::string, double> values;
-  std::map<std::string, std::vector<double>> band_values;
-  std::vector<std::vector<Counts>> marks;  // [kind][band]
-  std::vector<uint8_t> paired_png;
+  EvalImages images;
 };
 
 cv::Mat ReadImage(const fs::path& path, int flags, int rows, int cols) {
@@ -311,69 +184,16 @@ namespace {
 // metrics.csv, bands.csv, summary.json and report.html from the evaluated
 // pairs, in order: the end of an unsharded run and of a merge of eval shards.
 EvalSummary WriteEvalResults(const EvalOptions& options, const GeneratorDatasetSpec& spec,
-                             const std::vector<std::shared_ptr<Item>>& done, int skipped,
+                             const std::vector<std::shared_ptr<EvalRecord>>& done, int skipped,
                              bool has_gt, bool has_gtmark, double wall, double network_seconds) {
-  const std::vector<Band> bands = MakeBands(spec.bev_rows, options.bands);
   const int nb = options.bands;
-  EvalSummary summary;
-  summary.pairs = static_cast<int>(done.size());
-  summary.has_gt = has_gt;
+  EvalSummary summary = AggregateEvalRecords(done, spec, nb, has_gt, has_gtmark);
   summary.wall_seconds = wall;
   summary.network_seconds = network_seconds;
   summary.images_per_second = wall > 0 ? done.size() / wall : 0;
   summary.share_outside_network = wall > 0 ? std::max(0.0, 1.0 - network_seconds / wall) : 0;
-  // Means over pairs (NaN values, e.g. an empty mask, are left out).
   std::vector<std::string> keys;
   for (const auto& [key, value] : done.front()->values) keys.push_back(key);
-  for (const std::string& key : keys) {
-    double sum = 0;
-    int n = 0;
-    for (const auto& item : done) {
-      const double v = item->values.at(key);
-      if (std::isfinite(v)) sum += v, ++n;
-    }
-    summary.aggregate[key] = n ? sum / n : NAN;
-  }
-  for (const auto& [key, values] : done.front()->band_values) {
-    std::vector<double> mean(nb, 0.0);
-    for (int b = 0; b < nb; ++b) {
-      double sum = 0;
-      int n = 0;
-      for (const auto& item : done) {
-        const double v = item->band_values.at(key)[b];
-        if (std::isfinite(v)) sum += v, ++n;
-      }
-      mean[b] = n ? sum / n : NAN;
-    }
-    summary.per_band[key] = mean;
-  }
-  if (has_gtmark) {
-    for (int k = 0; k < kNumKinds; ++k) {
-      std::vector<double> recall(nb), precision(nb);
-      Counts total;
-      for (int b = 0; b < nb; ++b) {
-        Counts c;
-        for (const auto& item : done) {
-          c.tp += item->marks[k][b].tp;
-          c.fp += item->marks[k][b].fp;
-          c.fn += item->marks[k][b].fn;
-        }
-        recall[b] = c.tp + c.fn ? double(c.tp) / (c.tp + c.fn) : NAN;
-        precision[b] = c.tp + c.fp ? double(c.tp) / (c.tp + c.fp) : NAN;
-        total.tp += c.tp, total.fp += c.fp, total.fn += c.fn;
-      }
-      summary.per_band[Concat(kKinds[k], ".marking_recall")] = recall;
-      summary.per_band[Concat(kKinds[k], ".marking_precision")] = precision;
-      summary.aggregate[Concat(kKinds[k], ".marking_recall")] =
-          total.tp + total.fn ? double(total.tp) / (total.tp + total.fn) : NAN;
-      summary.aggregate[Concat(kKinds[k], ".marking_precision")] =
-          total.tp + total.fp ? double(total.tp) / (total.tp + total.fp) : NAN;
-    }
-  }
-  for (const Band& b : bands) {
-    summary.band_near_m.push_back(spec.x_max - b.row_end * spec.resolution);
-    summary.band_far_m.push_back(spec.x_max - b.row_begin * spec.resolution);
-  }
 
   // metrics.csv: one row per pair.
   {
@@ -454,7 +274,7 @@ EvalSummary WriteEvalResults(const EvalOptions& options, const GeneratorDatasetS
     }
     auto series = [&](const std::string& suffix) {
       std::map<std::string, std::vector<double>> out;
-      for (const char* kind : kKinds) {
+      for (const char* kind : kEvalKinds) {
         const auto it = summary.per_band.find(Concat(kind, ".", suffix));
         if (it != summary.per_band.end()) out[kind] = it->second;
       }
@@ -552,8 +372,8 @@ std::string OptionsDigest(const EvalOptions& o, const std::vector<std::string>& 
 
 // Line based: header lines, one "pair" line per evaluated pair, "end".
 void WriteEvalShardRecord(const EvalOptions& o, const std::vector<std::string>& ids,
-                          const std::vector<std::shared_ptr<Item>>& done, int skipped, double wall,
-                          double network_seconds) {
+                          const std::vector<std::shared_ptr<EvalRecord>>& done, int skipped,
+                          double wall, double network_seconds) {
   const auto [begin, end] = o.shard.Range(ids.size());
   std::string out =
       Concat(kEvalShardFormat, "\nshard ", o.shard.index, " ", o.shard.count, "\nrange ", begin,
@@ -573,7 +393,7 @@ void WriteEvalShardRecord(const EvalOptions& o, const std::vector<std::string>& 
     out += Concat(" marks ", item->marks.size());
     for (const auto& kind : item->marks) {
       out += Concat(" ", kind.size());
-      for (const Counts& c : kind) out += Concat(" ", c.tp, " ", c.fp, " ", c.fn);
+      for (const MarkingCounts& c : kind) out += Concat(" ", c.tp, " ", c.fp, " ", c.fn);
     }
     out += "\n";
   }
@@ -587,7 +407,7 @@ struct EvalShardRecord {
   int64_t begin = 0, end = 0, total = 0, skipped = 0;
   std::string digest;
   double wall = 0, network = 0;
-  std::vector<std::shared_ptr<Item>> items;
+  std::vector<std::shared_ptr<EvalRecord>> items;
 };
 
 EvalShardRecord ParseEvalShardRecord(const std::string& text, const std::string& source) {
@@ -654,7 +474,7 @@ EvalShardRecord ParseEvalShardRecord(const std::string& text, const std::string&
       }
       return n;
     };
-    auto item = std::make_shared<Item>();
+    auto item = std::make_shared<EvalRecord>();
     item->id = field();
     if (field() != "values") throw InputError(source, static_cast<int64_t>(at), "expected values");
     for (int64_t n = count(), k = 0; k < n; ++k) {
@@ -669,9 +489,9 @@ EvalShardRecord ParseEvalShardRecord(const std::string& text, const std::string&
     }
     if (field() != "marks") throw InputError(source, static_cast<int64_t>(at), "expected marks");
     for (int64_t n = count(), k = 0; k < n; ++k) {
-      std::vector<Counts>& kind = item->marks.emplace_back();
+      std::vector<MarkingCounts>& kind = item->marks.emplace_back();
       for (int64_t m = count(), b = 0; b < m; ++b) {
-        Counts c;
+        MarkingCounts c;
         if (!ParseInt64(field(), &c.tp) || !ParseInt64(field(), &c.fp) ||
             !ParseInt64(field(), &c.fn)) {
           throw InputError(source, static_cast<int64_t>(at), "bad marking counts");
@@ -716,13 +536,17 @@ EvalSummary RunEval(const EvalOptions& options) {
   const bool has_gtmark = has_gt && fs::is_directory(gtmark_dir);
   CreateDirectories(options.out / "pairs");
   CreateDirectories(options.out / "generated");
-  const std::vector<Band> bands = MakeBands(spec.bev_rows, options.bands);
-  const int nb = options.bands;
+  MetricSettings settings;
+  settings.bands = MakeEvalBands(spec.bev_rows, options.bands);
+  settings.paint_threshold = options.paint_threshold;
+  settings.paint_contrast = options.paint_contrast;
+  settings.has_gt = has_gt;
+  settings.has_gtmark = has_gtmark;
   auto sub = [&](const std::string& what, const std::string& id) {
     return options.dataset / (options.split + "_" + what) / (id + ".png");
   };
 
-  std::vector<std::shared_ptr<Item>> done;
+  std::vector<std::shared_ptr<EvalRecord>> done;
   // Items are owned here and passed through the pipeline as raw pointers: a
   // pipeline cancelled by an exception (a failed write, say) does not destroy
   // the tokens in flight, so shared_ptr tokens would leak their items.
@@ -746,18 +570,21 @@ EvalSummary RunEval(const EvalOptions& options) {
         item->id = ids[next++];
         try {
           const std::string& id = item->id;
-          item->front =
+          item->images.front =
               ReadImage(sub("A", id), cv::IMREAD_COLOR, spec.front_height, spec.front_width);
-          item->ipm = ReadImage(sub("ipm", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
-          item->label = ReadImage(sub("B", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
-          item->mask =
+          item->images.ipm =
+              ReadImage(sub("ipm", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+          item->images.label =
+              ReadImage(sub("B", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+          item->images.mask =
               ReadImage(sub("mask", id), cv::IMREAD_GRAYSCALE, spec.bev_rows, spec.bev_cols) >= 128;
           if (has_gt) {
-            item->gt = ReadImage(sub("gt", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
+            item->images.gt =
+                ReadImage(sub("gt", id), cv::IMREAD_COLOR, spec.bev_rows, spec.bev_cols);
           }
           if (has_gtmark) {
-            item->gtmark = ReadImage(sub("gtmark", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
-                                     spec.bev_cols) >= 128;
+            item->images.gtmark = ReadImage(sub("gtmark", id), cv::IMREAD_GRAYSCALE, spec.bev_rows,
+                                            spec.bev_cols) >= 128;
           }
         } catch (const Error& e) {
           item->skip = true;
@@ -767,62 +594,22 @@ EvalSummary RunEval(const EvalOptions& options) {
       }) & tbb::make_filter<Item*, Item*>(tbb::filter_mode::serial_in_order, [&](Item* item) {
         if (item->skip) return item;
         const Clock::time_point t0 = Clock::now();
-        item->generated = generator.Run(item->front);
+        item->images.generated = generator.Run(item->images.front);
         network_seconds += Seconds(t0, Clock::now());
         return item;
       }) & tbb::make_filter<Item*, Item*>(tbb::filter_mode::parallel, [&](Item* item) {
         if (item->skip) return item;
-        const cv::Mat* images[kNumKinds] = {&item->ipm, &item->generated, &item->label};
-        auto& v = item->values;
-        for (int k = 0; k < 2; ++k) {  // ipm and generated against the label
-          const std::string key = Concat(kKinds[k], "_vs_label.");
-          v[key + "l1"] = MeanL1(*images[k], item->label, item->mask);
-          v[key + "psnr"] = Psnr(*images[k], item->label, item->mask);
-          v[key + "ssim"] = Ssim(*images[k], item->label, item->mask);
-        }
-        if (has_gt) {
-          for (int k = 0; k < kNumKinds; ++k) {
-            const std::string key = Concat(kKinds[k], "_vs_gt.");
-            v[key + "l1"] = MeanL1(*images[k], item->gt, item->mask);
-            v[key + "psnr"] = Psnr(*images[k], item->gt, item->mask);
-            v[key + "ssim"] = Ssim(*images[k], item->gt, item->mask);
-          }
-        }
-        // Common region for sharpness, homogeneity and markings: the
-        // label's coverage where the IPM sees the road, shrunk by the
-        // Sobel/box support so the border is not an edge.
-        cv::Mat ipm_valid;
-        cv::cvtColor(item->ipm, ipm_valid, cv::COLOR_BGR2GRAY);
-        cv::Mat region = item->mask & (ipm_valid > 0);
-        cv::erode(region, region, cv::Mat::ones(3, 3, CV_8U), cv::Point(-1, -1), 1,
-                  cv::BORDER_CONSTANT, 0);
-        item->marks.assign(kNumKinds, std::vector<Counts>(nb));
-        for (int k = 0; k < kNumKinds; ++k) {
-          item->band_values[Concat(kKinds[k], ".sharpness")] =
-              SharpnessByBand(*images[k], region, bands);
-          const cv::Mat paint =
-              DetectPaint(*images[k], options.paint_threshold, options.paint_contrast);
-          v[Concat(kKinds[k], ".illumination_cv")] = IlluminationCv(*images[k], region, paint);
-          if (has_gtmark) {
-            for (int b = 0; b < nb; ++b) {
-              const cv::Range rows(bands[b].row_begin, bands[b].row_end);
-              const cv::Mat r = region.rowRange(rows), p = paint.rowRange(rows),
-                            g = item->gtmark.rowRange(rows);
-              Counts& c = item->marks[k][b];
-              c.tp = cv::countNonZero(r & p & g);
-              c.fp = cv::countNonZero(r & p & (g == 0));
-              c.fn = cv::countNonZero(r & (p == 0) & g);
-            }
-          }
-        }
+        MeasurePair(item->images, settings, item);
         // Paired image: front (scaled to the BEV height) | IPM | generated | label [| GT].
         cv::Mat front_scaled;
-        const int fw =
-            std::max(1, static_cast<int>(std::lround(item->front.cols * double(spec.bev_rows) /
-                                                     item->front.rows)));
-        cv::resize(item->front, front_scaled, cv::Size(fw, spec.bev_rows), 0, 0, cv::INTER_AREA);
-        std::vector<cv::Mat> parts = {front_scaled, item->ipm, item->generated, item->label};
-        if (has_gt) parts.push_back(item->gt);
+        const int fw = std::max(
+            1, static_cast<int>(std::lround(item->images.front.cols * double(spec.bev_rows) /
+                                            item->images.front.rows)));
+        cv::resize(item->images.front, front_scaled, cv::Size(fw, spec.bev_rows), 0, 0,
+                   cv::INTER_AREA);
+        std::vector<cv::Mat> parts = {front_scaled, item->images.ipm, item->images.generated,
+                                      item->images.label};
+        if (has_gt) parts.push_back(item->images.gt);
         std::vector<cv::Mat> spaced;
         const cv::Mat gap(spec.bev_rows, 2, CV_8UC3, cv::Scalar(255, 255, 255));
         for (size_t i = 0; i < parts.size(); ++i) {
@@ -841,19 +628,12 @@ EvalSummary RunEval(const EvalOptions& options) {
           return;
         }
         std::vector<uint8_t> generated_png;
-        cv::imencode(".png", item->generated, generated_png);
+        cv::imencode(".png", item->images.generated, generated_png);
         WriteFileAtomic(options.out / "generated" / (item->id + ".png"), generated_png.data(),
                         generated_png.size());
         WriteFileAtomic(options.out / "pairs" / (item->id + ".png"), item->paired_png.data(),
                         item->paired_png.size());
-        // Keep only what the report needs.
-        item->front.release();
-        item->ipm.release();
-        item->label.release();
-        item->mask.release();
-        item->gt.release();
-        item->gtmark.release();
-        item->generated.release();
+        item->images = EvalImages();  // keep only what the report needs
         if (static_cast<int>(done.size()) >= options.report_images || options.shard.enabled()) {
           item->paired_png.clear();
         }
@@ -884,7 +664,7 @@ ShardMergeResult MergeEvalShards(const fs::path& out, int n, const std::map<int,
         return ParseEvalShardRecord(text, path);
       },
       &records, &result.problems);
-  std::vector<std::shared_ptr<Item>> done;
+  std::vector<std::shared_ptr<EvalRecord>> done;
   int skipped = 0;
   double wall = 0, network = 0;
   for (int k = 0; k < n; ++k) {
