@@ -5,12 +5,12 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
-#include <iomanip>
+#include <cstdio>
+#include <cstdlib>
 #include <memory>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <optional>
-#include <sstream>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -19,6 +19,7 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "infer/eval_metrics.h"
+#include "infer/eval_results.h"
 #include "infer/generator.h"
 
 namespace bipm {
@@ -50,118 +51,6 @@ cv::Mat ReadImage(const fs::path& path, int flags, int rows, int cols) {
   return m;
 }
 
-std::string Base64(const std::vector<uint8_t>& data) {
-  static const char* table = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
-  std::string out;
-  out.reserve((data.size() + 2) / 3 * 4);
-  for (size_t i = 0; i < data.size(); i += 3) {
-    const uint32_t b0 = data[i], b1 = i + 1 < data.size() ? data[i + 1] : 0,
-                   b2 = i + 2 < data.size() ? data[i + 2] : 0;
-    const uint32_t v = (b0 << 16) | (b1 << 8) | b2;
-    out += table[(v >> 18) & 63];
-    out += table[(v >> 12) & 63];
-    out += i + 1 < data.size() ? table[(v >> 6) & 63] : '=';
-    out += i + 2 < data.size() ? table[v & 63] : '=';
-  }
-  return out;
-}
-
-std::string Num(double v) {
-  if (!std::isfinite(v)) return "null";
-  std::ostringstream s;
-  s << std::setprecision(8) << v;
-  return s.str();
-}
-
-std::string HtmlNum(double v) {
-  if (!std::isfinite(v)) return "&ndash;";
-  std::ostringstream s;
-  s << std::fixed << std::setprecision(std::fabs(v) >= 100 ? 1 : 4) << v;
-  return s.str();
-}
-
-std::string EscapeHtml(const std::string& text) {
-  std::string out;
-  for (char c : text) {
-    switch (c) {
-      case '&':
-        out += "&amp;";
-        break;
-      case '<':
-        out += "&lt;";
-        break;
-      case '>':
-        out += "&gt;";
-        break;
-      case '"':
-        out += "&quot;";
-        break;
-      default:
-        out += c;
-    }
-  }
-  return out;
-}
-
-// A small inline SVG line chart of per-band series.
-std::string LineChart(const std::string& title, const std::vector<std::string>& x_labels,
-                      const std::map<std::string, std::vector<double>>& series) {
-  const int width = 420, height = 240, left = 60, right = 110, top = 28, bottom = 40;
-  double lo = 0, hi = 0;
-  bool any = false;
-  for (const auto& [name, values] : series) {
-    for (double v : values) {
-      if (!std::isfinite(v)) continue;
-      hi = any ? std::max(hi, v) : v;
-      lo = any ? std::min(lo, v) : std::min(0.0, v);
-      any = true;
-    }
-  }
-  if (!any || hi <= lo) hi = lo + 1;
-  const double plot_w = width - left - right, plot_h = height - top - bottom;
-  const size_t n = x_labels.size();
-  auto px = [&](size_t i) { return left + (n > 1 ? plot_w * i / (n - 1) : plot_w / 2); };
-  auto py = [&](double v) { return top + plot_h * (1 - (v - lo) / (hi - lo)); };
-  static const char* colours[] = {"#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e"};
-  std::ostringstream s;
-  s << "<svg xmlns='http://www.w3.org/2000/svg' width='" << width << "' height='" << height
-    << "' class='chart'><text x='" << left << "' y='16' font-size='13'>" << EscapeHtml(title)
-    << "</text><rect x='" << left << "' y='" << top << "' width='" << plot_w << "' height='"
-    << plot_h << "' fill='none' stroke='#888'/>";
-  for (int t = 0; t <= 4; ++t) {
-    const double v = lo + (hi - lo) * t / 4;
-    s << "<text x='" << left - 4 << "' y='" << py(v) + 4 << "' font-size='10' text-anchor='end'>"
-      << HtmlNum(v) << "</text>";
-  }
-  for (size_t i = 0; i < n; ++i) {
-    s << "<text x='" << px(i) << "' y='" << height - bottom + 14
-      << "' font-size='10' text-anchor='middle'>" << EscapeHtml(x_labels[i]) << "</text>";
-  }
-  s << "<text x='" << left + plot_w / 2 << "' y='" << height - 6
-    << "' font-size='11' text-anchor='middle'>distance band (m)</text>";
-  int k = 0;
-  for (const auto& [name, values] : series) {
-    const char* colour = colours[k % 5];
-    std::ostringstream points;
-    for (size_t i = 0; i < values.size() && i < n; ++i) {
-      if (std::isfinite(values[i])) points << px(i) << "," << py(values[i]) << " ";
-    }
-    s << "<polyline fill='none' stroke='" << colour << "' stroke-width='2' points='" << points.str()
-      << "'/>";
-    for (size_t i = 0; i < values.size() && i < n; ++i) {
-      if (std::isfinite(values[i])) {
-        s << "<circle cx='" << px(i) << "' cy='" << py(values[i]) << "' r='3' fill='" << colour
-          << "'/>";
-      }
-    }
-    s << "<text x='" << width - right + 8 << "' y='" << top + 14 + 16 * k
-      << "' font-size='11' fill='" << colour << "'>" << EscapeHtml(name) << "</text>";
-    ++k;
-  }
-  s << "</svg>";
-  return s.str();
-}
-
 }  // namespace
 
 void EvalOptions::Validate() const {
@@ -178,163 +67,6 @@ void EvalOptions::Validate() const {
   BIPM_CHECK(pipeline_tokens >= 1 && pipeline_tokens <= 64, "eval: --tokens 1..64");
   shard.Validate("eval");
 }
-
-namespace {
-
-// metrics.csv, bands.csv, summary.json and report.html from the evaluated
-// pairs, in order: the end of an unsharded run and of a merge of eval shards.
-EvalSummary WriteEvalResults(const EvalOptions& options, const GeneratorDatasetSpec& spec,
-                             const std::vector<std::shared_ptr<EvalRecord>>& done, int skipped,
-                             bool has_gt, bool has_gtmark, double wall, double network_seconds) {
-  const int nb = options.bands;
-  EvalSummary summary = AggregateEvalRecords(done, spec, nb, has_gt, has_gtmark);
-  summary.wall_seconds = wall;
-  summary.network_seconds = network_seconds;
-  summary.images_per_second = wall > 0 ? done.size() / wall : 0;
-  summary.share_outside_network = wall > 0 ? std::max(0.0, 1.0 - network_seconds / wall) : 0;
-  std::vector<std::string> keys;
-  for (const auto& [key, value] : done.front()->values) keys.push_back(key);
-
-  // metrics.csv: one row per pair.
-  {
-    std::ostringstream csv;
-    csv << "id";
-    for (const std::string& key : keys) csv << "," << key;
-    for (const auto& [key, values] : done.front()->band_values) {
-      for (int b = 0; b < nb; ++b) csv << "," << key << ".band" << b;
-    }
-    csv << "\n";
-    for (const auto& item : done) {
-      csv << item->id;
-      for (const std::string& key : keys) csv << "," << Num(item->values.at(key));
-      for (const auto& [key, values] : item->band_values) {
-        for (double v : values) csv << "," << Num(v);
-      }
-      csv << "\n";
-    }
-    WriteFileAtomic(options.out / "metrics.csv", csv.str());
-  }
-  // bands.csv: one row per band.
-  {
-    std::ostringstream csv;
-    csv << "band,near_m,far_m";
-    for (const auto& [key, values] : summary.per_band) csv << "," << key;
-    csv << "\n";
-    for (int b = 0; b < nb; ++b) {
-      csv << b << "," << Num(summary.band_near_m[b]) << "," << Num(summary.band_far_m[b]);
-      for (const auto& [key, values] : summary.per_band) csv << "," << Num(values[b]);
-      csv << "\n";
-    }
-    WriteFileAtomic(options.out / "bands.csv", csv.str());
-  }
-  // summary.json: options, aggregates, bands, timing.
-  {
-    std::ostringstream j;
-    j << "{\n  \"options\": {\"model\": \"" << options.model.string() << "\", \"dataset\": \""
-      << options.dataset.string() << "\", \"split\": \"" << options.split
-      << "\", \"max_pairs\": " << options.max_pairs << ", \"bands\": " << options.bands
-      << ", \"paint_threshold\": " << options.paint_threshold
-      << ", \"paint_contrast\": " << options.paint_contrast
-      << ", \"report_images\": " << options.report_images
-      << ", \"pipeline_tokens\": " << options.pipeline_tokens << "},\n";
-    j << "  \"pairs\": " << summary.pairs << ",\n  \"skipped\": " << skipped
-      << ",\n  \"has_gt\": " << (has_gt ? "true" : "false")
-      << ",\n  \"has_gt_markings\": " << (has_gtmark ? "true" : "false") << ",\n";
-    j << "  \"timing\": {\"wall_seconds\": " << Num(wall)
-      << ", \"network_seconds\": " << Num(network_seconds)
-      << ", \"images_per_second\": " << Num(summary.images_per_second)
-      << ", \"share_outside_network\": " << Num(summary.share_outside_network) << "},\n";
-    j << "  \"aggregate\": {";
-    bool first = true;
-    for (const auto& [key, value] : summary.aggregate) {
-      j << (first ? "" : ", ") << "\n    \"" << key << "\": " << Num(value);
-      first = false;
-    }
-    j << "\n  },\n  \"bands\": {\n    \"near_m\": [";
-    for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(summary.band_near_m[b]);
-    j << "],\n    \"far_m\": [";
-    for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(summary.band_far_m[b]);
-    j << "]";
-    for (const auto& [key, values] : summary.per_band) {
-      j << ",\n    \"" << key << "\": [";
-      for (int b = 0; b < nb; ++b) j << (b ? ", " : "") << Num(values[b]);
-      j << "]";
-    }
-    j << "\n  }\n}\n";
-    WriteFileAtomic(options.out / "summary.json", j.str());
-  }
-  // report.html: self-contained (images inline, charts as inline SVG).
-  {
-    std::vector<std::string> band_labels;
-    for (int b = 0; b < nb; ++b) {
-      std::ostringstream s;
-      s << std::fixed << std::setprecision(1) << summary.band_near_m[b] << "-"
-        << summary.band_far_m[b];
-      band_labels.push_back(s.str());
-    }
-    auto series = [&](const std::string& suffix) {
-      std::map<std::string, std::vector<double>> out;
-      for (const char* kind : kEvalKinds) {
-        const auto it = summary.per_band.find(Concat(kind, ".", suffix));
-        if (it != summary.per_band.end()) out[kind] = it->second;
-      }
-      return out;
-    };
-    std::ostringstream h;
-    h << "<!DOCTYPE html>\n<html><head><meta charset='utf-8'><title>bipm eval</title><style>"
-         "body{font-family:sans-serif;margin:20px}table{border-collapse:collapse}"
-         "td,th{border:1px solid #aaa;padding:3px 8px;text-align:right}"
-         "th{background:#eee}.pair{margin:6px 0}.pair img{image-rendering:pixelated;"
-         "height:192px}</style></head><body>\n";
-    h << "<h1>bipm eval: " << EscapeHtml(options.split) << " split</h1>\n<p>Model "
-      << EscapeHtml(options.model.string()) << ", dataset " << EscapeHtml(options.dataset.string())
-      << ". " << summary.pairs << " pairs (" << skipped << " skipped), "
-      << HtmlNum(summary.images_per_second) << " images/s, "
-      << HtmlNum(100 * summary.share_outside_network) << "% of the time outside the network.</p>\n";
-    h << "<h2>Aggregate (mean over pairs)</h2>\n<table><tr><th>metric</th><th>value</th></tr>\n";
-    for (const auto& [key, value] : summary.aggregate) {
-      h << "<tr><td style='text-align:left'>" << EscapeHtml(key) << "</td><td>" << HtmlNum(value)
-        << "</td></tr>\n";
-    }
-    h << "</table>\n<h2>By distance band</h2>\n<div>";
-    h << LineChart("Sharpness (mean gradient energy)", band_labels, series("sharpness"));
-    if (has_gtmark) {
-      h << LineChart("Marking recall vs GT", band_labels, series("marking_recall"));
-      h << LineChart("Marking precision vs GT", band_labels, series("marking_precision"));
-    }
-    h << "</div>\n<table><tr><th>band</th><th>distance (m)</th>";
-    for (const auto& [key, values] : summary.per_band) h << "<th>" << EscapeHtml(key) << "</th>";
-    h << "</tr>\n";
-    for (int b = 0; b < nb; ++b) {
-      h << "<tr><td>" << b << "</td><td>" << band_labels[b] << "</td>";
-      for (const auto& [key, values] : summary.per_band)
-        h << "<td>" << HtmlNum(values[b]) << "</td>";
-      h << "</tr>\n";
-    }
-    h << "</table>\n<h2>Pairs</h2>\n<p>front | homography IPM | generated | stitched label"
-      << (has_gt ? " | ground truth" : "") << "</p>\n";
-    for (const auto& item : done) {
-      if (item->paired_png.empty()) continue;
-      h << "<div class='pair'><div>" << EscapeHtml(item->id) << "</div><img alt='"
-        << EscapeHtml(item->id) << "' src='data:image/png;base64," << Base64(item->paired_png)
-        << "'></div>\n";
-    }
-    // For headless checks: marks the body with the number of broken images.
-    h << "<script>window.addEventListener('load',function(){var n=0;"
-         "document.querySelectorAll('img').forEach(function(i){if(!i.complete||"
-         "i.naturalWidth===0)n++;});document.body.setAttribute('data-broken-images',n);"
-         "document.body.setAttribute('data-images',document.images.length);});</script>\n";
-    h << "</body></html>\n";
-    summary.report_html = options.out / "report.html";
-    WriteFileAtomic(summary.report_html, h.str());
-  }
-  LogInfo("eval: ", summary.pairs, " pairs, ", summary.images_per_second, " images/s, ",
-          100 * summary.share_outside_network, "% outside the network; report ",
-          summary.report_html.string());
-  return summary;
-}
-
-}  // namespace
 
 namespace {
 
@@ -651,7 +383,13 @@ EvalSummary RunEval(const EvalOptions& options) {
     return summary;
   }
   BIPM_CHECK(!done.empty(), "eval: every pair of ", split_a.string(), " failed");
-  return WriteEvalResults(options, spec, done, skipped, has_gt, has_gtmark, wall, network_seconds);
+  EvalRunFacts facts;
+  facts.skipped = skipped;
+  facts.has_gt = has_gt;
+  facts.has_gtmark = has_gtmark;
+  facts.wall_seconds = wall;
+  facts.network_seconds = network_seconds;
+  return WriteEvalResults(options, spec, done, facts);
 }
 
 ShardMergeResult MergeEvalShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
@@ -717,7 +455,13 @@ ShardMergeResult MergeEvalShards(const fs::path& out, int n, const std::map<int,
   }
   std::error_code ec;
   fs::remove_all(out / kShardsDir, ec);
-  WriteEvalResults(options, spec, done, skipped, has_gt, has_gtmark, wall, network);
+  EvalRunFacts facts;
+  facts.skipped = skipped;
+  facts.has_gt = has_gt;
+  facts.has_gtmark = has_gtmark;
+  facts.wall_seconds = wall;
+  facts.network_seconds = network;
+  WriteEvalResults(options, spec, done, facts);
   return result;
 }
 
