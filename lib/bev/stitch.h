@@ -64,7 +64,8 @@ struct StitchOptions {
   // average the cell-sized samples: sharp near views and blurred far views
   // then agree on road texture and on edges misregistered by a cell, while a
   // mover still changes the coarse value. 1 = vote on the samples themselves.
-  double vote_scale = 1.0;
+  // 4 measured best on clean, jitter and random-traffic drives (docs/pairs.md).
+  double vote_scale = 4.0;
   bool exposure_compensation = true;  // per-frame gains from overlaps
   // Gains from the joint fit of exposure, vignetting and haze
   // (lib/bev/exposure_fit.h), vignetting removed from the samples; false:
