@@ -39,6 +39,23 @@ namespace bipm {
 
 int DefaultFrontSize(int crop_size) { return std::max(16, (crop_size / 2) / 16 * 16); }
 
+unsigned ParsePairsOutputs(const std::string& text) {
+  unsigned outputs = 0;
+  for (const std::string& field : SplitString(text, ',')) {
+    const std::string name = Trim(field);
+    int k = 0;
+    while (k < kPairsOutputCount && name != kPairsOutputNames[k]) ++k;
+    if (k == kPairsOutputCount) {
+      std::string valid;
+      for (const char* n : kPairsOutputNames) valid += std::string(valid.empty() ? "" : ",") + n;
+      throw Error(Concat("unknown output '", name, "' (valid: ", valid, ")"));
+    }
+    outputs |= 1u << k;
+  }
+  BIPM_CHECK(outputs != 0, "no output named (valid: A,B,ipm,mask,provenance,gt,gtmark,gtfree)");
+  return outputs;
+}
+
 void PairsOptions::Validate() const {
   BIPM_CHECK(!traversals.empty() || !list_file.empty(),
              "pairs: no traversal given (TRAVERSAL... or --list FILE --root DIR)");
@@ -379,6 +396,27 @@ std::string MatrixYaml(const Eigen::Matrix3d& m) {
   return text + "]";
 }
 
+constexpr unsigned kGroundTruthOutputs = kOutputGt | kOutputGtMark | kOutputGtFree;
+
+// "<split>_<folder>/<id>.png" of output k (kPairsOutputNames).
+std::string OutputPath(const std::string& split, int k, const std::string& id) {
+  return split + "_" + kPairsOutputNames[k] + "/" + id + ".png";
+}
+
+// Position of a dataset-relative item file in the folder order (unknown
+// folders last), so that a record lists its files in one order however they
+// were written.
+int OutputRank(const std::string& file, const std::string& split) {
+  const std::string prefix = split + "_";
+  const size_t slash = file.find('/');
+  if (file.compare(0, prefix.size(), prefix) == 0 && slash != std::string::npos) {
+    const std::string folder = file.substr(prefix.size(), slash - prefix.size());
+    for (int k = 0; k < kPairsOutputCount; ++k)
+      if (folder == kPairsOutputNames[k]) return k;
+  }
+  return kPairsOutputCount;
+}
+
 class PairsRun {
  public:
   explicit PairsRun(const PairsOptions& options) : options_(options) {}
@@ -392,6 +430,9 @@ class PairsRun {
   void Build(const DatasetWriter& writer);
   void ProcessItem(Item* item, const DatasetWriter& writer);
   std::shared_ptr<const DecodedFrame> Decode(int64_t key) const;
+  // The outputs an item of this traversal gets: --outputs, less provenance
+  // under --no-provenance and the ground truth where there is none.
+  unsigned WantedOutputs(const TraversalContext& context) const;
   void Finish(DatasetWriter* writer);
   std::string DatasetYamlTemplate() const;
   static int64_t Key(int traversal, int frame) {
@@ -399,6 +440,7 @@ class PairsRun {
   }
 
   PairsOptions options_;
+  unsigned outputs_ = 0;  // ParsePairsOutputs(options_.outputs)
   Calibration calib_;
   std::string calib_hash_;
   std::string item_options_;
@@ -456,7 +498,7 @@ void PairsRun::OpenTraversals() {
           context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
           RefineGrid(calib_.grid, options_.refine), BuildEgoMask(calib_), options_.sampling);
     }
-    if (options_.write_ground_truth) {
+    if (options_.write_ground_truth && (outputs_ & kGroundTruthOutputs) != 0) {
       try {
         context.ground_truth = OpenGroundTruth(root);
       } catch (const Error& e) {
@@ -541,7 +583,19 @@ void PairsRun::Plan() {
   work_list_digest_ = digest.Finish(dataset_yaml_template_);
 }
 
+// Whether a stored record lists every output of the set.
+bool HasOutputs(const PairRecord& record, unsigned outputs) {
+  for (int k = 0; k < kPairsOutputCount; ++k) {
+    if ((outputs & (1u << k)) == 0) continue;
+    const std::string path = OutputPath(record.split, k, record.id);
+    if (std::find(record.files.begin(), record.files.end(), path) == record.files.end())
+      return false;
+  }
+  return true;
+}
+
 void PairsRun::Decide(DatasetWriter* writer) {
+  auto wanted = [this](const Item& item) { return WantedOutputs(contexts_[item.traversal]); };
   for (Item& item : items_) {
     if (writer == nullptr) {
       item.action = Item::Action::kGenerate;
@@ -556,16 +610,21 @@ void PairsRun::Decide(DatasetWriter* writer) {
     } else if (!writer->FilesPresent(*item.stored)) {
       item.action = Item::Action::kRegenerate;
       item.why = "files missing";
-    } else if (contexts_[item.traversal].ground_truth && item.stored->status == "ok" &&
-               std::find(item.stored->files.begin(), item.stored->files.end(),
-                         item.stored->split + "_gtfree/" + item.id + ".png") ==
-                   item.stored->files.end()) {
-      item.action = Item::Action::kRegenerate;  // written before <split>_gtfree existed
-      item.why = "gtfree missing";
+    } else if (item.stored->status == "ok" && !HasOutputs(*item.stored, wanted(item))) {
+      // Written with fewer --outputs (or before <split>_gtfree existed).
+      item.action = Item::Action::kRegenerate;
+      item.why = "outputs missing";
     } else {
-      item.action = Item::Action::kKeep;
+      item.action = Item::Action::kKeep;  // more files than wanted are kept
     }
   }
+}
+
+unsigned PairsRun::WantedOutputs(const TraversalContext& context) const {
+  unsigned wanted = outputs_;
+  if (!options_.write_provenance) wanted &= ~static_cast<unsigned>(kOutputProvenance);
+  if (!context.ground_truth) wanted &= ~kGroundTruthOutputs;
+  return wanted;
 }
 
 std::shared_ptr<const DecodedFrame> PairsRun::Decode(int64_t key) const {
@@ -610,10 +669,15 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   } releaser{cache_.get(), &keys};
 
   if (item->stored && item->stored->split != record.split) writer.Remove(*item->stored);
+  const unsigned wanted = WantedOutputs(context);
   auto commit_skip = [&](const std::string& reason) {
     record.status = "skipped";
     record.reason = reason;
     record.files.clear();
+    if (item->stored) {  // files of an earlier "ok" are not the skipped item's
+      std::error_code ec;
+      for (const auto& file : item->stored->files) fs::remove(writer.root() / file, ec);
+    }
     writer.Commit(record);
     item->record = ParseRecordJson(FormatRecordJson(record), record.id);
   };
@@ -651,7 +715,7 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   }
   // The baseline: frame i's own homography IPM.
   cv::Mat ipm, front;
-  {
+  if (wanted & kOutputIpm) {
     PhaseTimer timer(&phase_ns_[kIpmBaseline]);
     BevSamplingMap map;
     cv::Mat bev;
@@ -661,7 +725,7 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     SampleBev(frames[0]->pyramid, map, &bev, sample_options);
     bev.convertTo(ipm, CV_8UC3);
   }
-  {
+  if (wanted & kOutputA) {
     PhaseTimer timer(&phase_ns_[kFrontImage]);
     front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
   }
@@ -704,33 +768,56 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     commit_skip(kReasonCoverage);
     return;
   }
-  const std::string& s = record.split;
-  const std::string name = item->id + ".png";
   record.files.clear();
-  auto write = [&](const std::string& folder, const cv::Mat& image) {
-    const std::string path = s + "_" + folder + "/" + name;
+  auto write = [&](unsigned output, const cv::Mat& image) {
+    if ((wanted & output) == 0) return;
+    int k = 0;
+    while ((1u << k) != output) ++k;
+    const std::string path = OutputPath(record.split, k, item->id);
     PhaseTimer timer(&phase_ns_[kWrite]);
     writer.WritePng(path, image);
     record.files.push_back(path);
   };
-  write("A", front);
-  write("B", result.label);
-  write("ipm", ipm);
-  write("mask", result.coverage);
-  if (options_.write_provenance) write("provenance", result.provenance);
-  if (context.ground_truth) {
+  write(kOutputA, front);
+  write(kOutputB, result.label);
+  write(kOutputIpm, ipm);
+  write(kOutputMask, result.coverage);
+  write(kOutputProvenance, result.provenance);
+  if (wanted & kGroundTruthOutputs) {
     cv::Mat gt, marks, free_share;
     {
       PhaseTimer timer(&phase_ns_[kGroundTruth]);
-      context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
-      std::vector<int64_t> views;  // every candidate, as the label could have used it
-      for (const Candidate& c : item->candidates)
-        views.push_back(context.stream->timestamps[c.frame_index]);
-      context.ground_truth->RenderFreeShare(item->timestamp, views, calib_, &free_share);
+      if (wanted & (kOutputGt | kOutputGtMark))
+        context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
+      if (wanted & kOutputGtFree) {
+        std::vector<int64_t> views;  // every candidate, as the label could have used it
+        for (const Candidate& c : item->candidates)
+          views.push_back(context.stream->timestamps[c.frame_index]);
+        context.ground_truth->RenderFreeShare(item->timestamp, views, calib_, &free_share);
+      }
     }
-    write("gt", gt);
-    write("gtmark", marks);
-    write("gtfree", free_share);
+    write(kOutputGt, gt);
+    write(kOutputGtMark, marks);
+    write(kOutputGtFree, free_share);
+  }
+  // The stored files not written again: with the same hash they hold these
+  // very bytes (an item written with other --outputs) and stay listed; with
+  // another hash they are stale and go, before the record says so.
+  if (item->stored && item->stored->status == "ok") {
+    const bool same_inputs = item->stored->hash == record.hash;
+    std::error_code ec;
+    for (const auto& file : item->stored->files) {
+      if (std::find(record.files.begin(), record.files.end(), file) != record.files.end()) continue;
+      if (same_inputs && fs::is_regular_file(writer.root() / file, ec)) {
+        record.files.push_back(file);
+      } else {
+        fs::remove(writer.root() / file, ec);
+      }
+    }
+    std::stable_sort(record.files.begin(), record.files.end(),
+                     [&](const std::string& a, const std::string& b) {
+                       return OutputRank(a, record.split) < OutputRank(b, record.split);
+                     });
   }
   record.status = "ok";
   record.reason.clear();
@@ -858,6 +945,7 @@ PairsSummary PairsRun::Run() {
   options_.Validate();
   calib_ = LoadCalibration(options_.calibration);
   splits_ = ParseSplits(options_.splits);
+  outputs_ = ParsePairsOutputs(options_.outputs);
   item_options_ = options_.ItemDescribe();
   OpenTraversals();
   calib_hash_ = HashHex(CalibrationToYaml(calib_) + "|" + contexts_.front().camera->Describe());

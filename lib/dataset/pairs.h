@@ -30,6 +30,24 @@ namespace bipm {
 
 namespace fs = std::filesystem;
 
+// The images of one item, in folder order: <split>_<name>/<id>.png.
+enum PairsOutput : unsigned {
+  kOutputA = 1u << 0,           // front image
+  kOutputB = 1u << 1,           // stitched label
+  kOutputIpm = 1u << 2,         // homography IPM of frame i (baseline)
+  kOutputMask = 1u << 3,        // label coverage
+  kOutputProvenance = 1u << 4,  // 16-bit frame offsets
+  kOutputGt = 1u << 5,          // synthetic traversals: true BEV
+  kOutputGtMark = 1u << 6,      // ... true road-marking mask
+  kOutputGtFree = 1u << 7,      // ... share of views seeing the cell unoccluded
+};
+inline constexpr int kPairsOutputCount = 8;
+inline constexpr const char* kPairsOutputNames[kPairsOutputCount] = {
+    "A", "B", "ipm", "mask", "provenance", "gt", "gtmark", "gtfree"};
+// Parses "B,mask" into a PairsOutput bit set; throws Error on an empty list
+// or an unknown name (naming the valid ones).
+unsigned ParsePairsOutputs(const std::string& text);
+
 struct PairsOptions {
   // Inputs: traversal directories (in order) and/or a traversal list file
   // (ReadTraversalList) resolved against root; the calibration YAML
@@ -88,6 +106,16 @@ struct PairsOptions {
   bool write_provenance = true;    // <split>_provenance/<id>.png (16-bit frame offsets)
   bool write_ground_truth = true;  // <split>_gt*/ for synthetic traversals
   int gt_supersample = 2;          // supersampling of the ground-truth rendering
+  // The images to write, comma-separated names of kPairsOutputNames (default
+  // all of them; provenance only with write_provenance, gt/gtmark/gtfree
+  // only where ground truth is written). Work for an image not written is
+  // skipped (no front image without A, no IPM baseline without ipm, no
+  // ground-truth rendering without gt/gtmark/gtfree); the label itself is
+  // always built (its coverage decides whether the item is written).
+  // Recorded, not hashed: the choice changes no file's bytes. On resume an
+  // item whose record lacks a wanted file is regenerated ("outputs
+  // missing"); one with more files than wanted is kept.
+  std::string outputs = "A,B,ipm,mask,provenance,gt,gtmark,gtfree";
 
   int cache_frames = 0;  // decoded frames kept at most (0 = automatic)
   bool dry_run = false;  // only report what would be (re)generated
@@ -171,6 +199,10 @@ struct PairsOptions {
                 "Write <split>_gt*/ for synthetic traversals")
               .Flag("--no-ground-truth"));
     visit(Field("gt_supersample", gt_supersample, "Supersampling of the ground truth").Range(1, 8));
+    visit(Field("outputs", outputs,
+                "Images to write, comma-separated names of the default's (B,mask: only the labels)")
+              .Role(FieldRole::kRecord)
+              .Check([](const std::string& s) { ParsePairsOutputs(s); }));
     visit(Field("cache_frames", cache_frames, "Decoded frames kept at most (0 = automatic)")
               .Role(FieldRole::kRun)
               .Range(0, 100000));

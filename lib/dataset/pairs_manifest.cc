@@ -142,7 +142,7 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
       "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
       "refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,source_gap_m,"
-      "source_scale\n";
+      "source_scale,files\n";
   for (const auto& r : records) {
     out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
                   r.status, ",", CsvField(r.reason), ",", r.frames_considered, ",", r.frames_used,
@@ -152,7 +152,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
                   ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",",
                   Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
                   Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), ",",
-                  Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), "\n");
+                  Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), ",",
+                  CsvField(JoinStrings(r.files, ";")), "\n");
   }
   return out;
 }

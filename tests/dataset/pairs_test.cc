@@ -544,6 +544,114 @@ TEST_F(PairsSynthTest, LayoutManifestAndDatasetYaml) {
   }
 }
 
+// The item images under a dataset (relative paths), and those its manifests list.
+std::set<std::string> ImagesOnDisk(const fs::path& root) {
+  std::set<std::string> files;
+  for (const auto& entry : fs::recursive_directory_iterator(root)) {
+    const std::string name = fs::relative(entry.path(), root).string();
+    if (entry.is_regular_file() && entry.path().extension() == ".png" && name[0] != '.')
+      files.insert(name);
+  }
+  return files;
+}
+std::set<std::string> ImagesInManifests(const fs::path& root) {
+  std::set<std::string> files;
+  for (const PairRecord& r : ReadManifest(root)) files.insert(r.files.begin(), r.files.end());
+  // manifest.csv's last column lists the same files, ';'-separated.
+  std::set<std::string> csv_files;
+  const auto lines = SplitString(ReadFileToString(root / "manifest.csv"), '\n');
+  EXPECT_NE(lines[0].find(",files"), std::string::npos);
+  for (size_t k = 1; k < lines.size(); ++k) {
+    if (lines[k].empty()) continue;
+    std::string last = lines[k].substr(lines[k].rfind(',') + 1);
+    if (!last.empty() && last.front() == '"') last = last.substr(1, last.size() - 2);
+    if (last.empty()) continue;
+    for (const std::string& f : SplitString(last, ';')) csv_files.insert(f);
+  }
+  EXPECT_EQ(csv_files, files);
+  return files;
+}
+
+// --outputs writes only the chosen images; resume keeps items that have every
+// wanted file (more are fine) and regenerates the others ("outputs missing"),
+// and the manifests list exactly the files on disk throughout.
+TEST_F(PairsSynthTest, OutputsChooseTheImagesAndResumeFollowsThem) {
+  PairsOptions options = Options(Clean(), Out("outputs"));
+  options.stride = 6;
+  options.outputs = "B,mask";
+  const PairsSummary first = RunPairs(options);
+  ASSERT_GT(first.written, 0);
+  EXPECT_EQ(first.phase_seconds.at("front image"), 0.0);
+  EXPECT_EQ(first.phase_seconds.at("ipm baseline"), 0.0);
+  EXPECT_EQ(first.phase_seconds.at("ground truth"), 0.0);
+  for (const auto& r : ReadManifest(options.out)) {
+    if (r.status != "ok") continue;
+    EXPECT_EQ(r.files, (std::vector<std::string>{r.split + "_B/" + r.id + ".png",
+                                                 r.split + "_mask/" + r.id + ".png"}));
+  }
+  EXPECT_EQ(ImagesOnDisk(options.out), ImagesInManifests(options.out));
+  EXPECT_EQ(ImagesOnDisk(options.out).size(), 2u * first.written);
+  EXPECT_NE(ReadFileToString(options.out / "dataset.yaml").find("outputs: \"B,mask\""),
+            std::string::npos);
+  const auto labels_only = Tree(options.out);
+
+  // The same outputs again: everything kept.
+  PairsSummary again = RunPairs(options);
+  EXPECT_EQ(again.written, 0);
+  EXPECT_EQ(again.kept, again.items);
+
+  // The default outputs: every written item lacks files, so it is rebuilt.
+  options.outputs = PairsOptions().outputs;
+  options.dry_run = true;
+  const PairsSummary plan = RunPairs(options);
+  ASSERT_EQ(static_cast<int64_t>(plan.plan.size()), first.written);
+  for (const auto& line : plan.plan)
+    EXPECT_NE(line.find("(outputs missing)"), std::string::npos) << line;
+  options.dry_run = false;
+  const PairsSummary full = RunPairs(options);
+  EXPECT_EQ(full.regenerated, first.written);
+  EXPECT_EQ(full.kept, full.items - first.written);  // the skipped labels
+  EXPECT_EQ(ImagesOnDisk(options.out), ImagesInManifests(options.out));
+  EXPECT_EQ(ImagesOnDisk(options.out).size(), 8u * first.written);
+  // ... to the bytes of a run that wrote them all at once.
+  PairsOptions fresh = options;
+  fresh.out = Out("outputs_fresh");
+  RunPairs(fresh);
+  ExpectSameTree(fresh.out, options.out);
+  const auto all = Tree(options.out);
+  for (const auto& [name, bytes] : labels_only) {
+    if (fs::path(name).extension() == ".png") {
+      EXPECT_TRUE(bytes == all.at(name)) << name;
+    }
+  }
+
+  // Labels only again: items with more files than wanted are kept, and listed
+  // with all of them.
+  options.outputs = "B,mask";
+  again = RunPairs(options);
+  EXPECT_EQ(again.written, 0);
+  EXPECT_EQ(again.kept, again.items);
+  EXPECT_EQ(ImagesOnDisk(options.out), ImagesInManifests(options.out));
+  EXPECT_EQ(ImagesOnDisk(options.out).size(), 8u * first.written);
+
+  // Changed inputs with labels only: the other images are stale and removed.
+  options.gt_supersample = 1;
+  const PairsSummary changed = RunPairs(options);
+  EXPECT_EQ(changed.regenerated, first.written);
+  EXPECT_EQ(ImagesOnDisk(options.out), ImagesInManifests(options.out));
+  EXPECT_EQ(ImagesOnDisk(options.out).size(), 2u * first.written);
+
+  // A bad name is refused, naming the flag.
+  options.outputs = "B,label";
+  try {
+    RunPairs(options);
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("--outputs: unknown output 'label'"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST_F(PairsSynthTest, BenchAccountsForTheRunStepByStep) {
   PairsBenchOptions bench;
   bench.traversal = Clean();

@@ -223,8 +223,11 @@ void Mutate(const OptionField<T>& f) {
       candidate = static_cast<T>(hi);
     v = candidate;
   } else if constexpr (std::is_same_v<T, std::string>) {
-    // The string fields: poses (a name) and splits.
-    v = std::string(f.key) == "poses" ? (v == "vo" ? "refined" : "vo") : "train=0.5,test=0.5";
+    // The string fields: poses (a name), outputs (names) and splits.
+    const std::string key = f.key;
+    v = key == "poses"     ? (v == "vo" ? "refined" : "vo")
+        : key == "outputs" ? "B,mask"
+                           : "train=0.5,test=0.5";
   } else if constexpr (std::is_same_v<T, fs::path>) {
     v = "elsewhere";
   } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {
@@ -275,6 +278,30 @@ TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTri
   for (const char* k : {"mip_bias", "lens_margin", "robust_bin_seconds", "fusion_density_ratio"}) {
     EXPECT_NE(base.ToYaml().find(std::string(k) + ":"), std::string::npos) << k;
     EXPECT_NE(base.ItemDescribe().find(std::string(k) + "="), std::string::npos) << k;
+  }
+}
+
+TEST(PairsOptions, OutputsParseNamesAndAreRecordedNotHashed) {
+  EXPECT_EQ(ParsePairsOutputs("B,mask"), kOutputB | kOutputMask);
+  EXPECT_EQ(ParsePairsOutputs("mask,B,mask"), kOutputB | kOutputMask);
+  PairsOptions o;
+  EXPECT_EQ(ParsePairsOutputs(o.outputs), (1u << kPairsOutputCount) - 1);  // default: all
+  o.traversals = {"t"};
+  o.calibration = "c.yaml";
+  o.out = "o";
+  const std::string hash = o.ItemDescribe();
+  o.outputs = "B,mask";
+  EXPECT_NO_THROW(o.Validate());
+  EXPECT_EQ(o.ItemDescribe(), hash);
+  EXPECT_NE(o.ToYaml().find("outputs: \"B,mask\""), std::string::npos) << o.ToYaml();
+  for (const char* bad : {"B,labels", "", "B,,mask", "b"}) {
+    o.outputs = bad;
+    try {
+      o.Validate();
+      ADD_FAILURE() << "no error for '" << bad << "'";
+    } catch (const Error& e) {
+      EXPECT_NE(std::string(e.what()).find("--outputs"), std::string::npos) << e.what();
+    }
   }
 }
 
