@@ -1,4 +1,5 @@
-// `bipm bench`: labels/second of `bipm pairs` and its ratio to the decode floor.
+// `bipm bench`: labels/second of `bipm pairs` and its ratios to the decode
+// floor and the I/O floor.
 #include <array>
 #include <iostream>
 
@@ -11,8 +12,12 @@ namespace {
 Command RegisterBench(CLI::App& parent) {
   CLI::App* command = parent.add_subcommand(
       "bench",
-      "Time `bipm pairs` on a traversal for several thread counts: labels/second and the ratio "
-      "of the whole run to the floor (reading + demosaicing every input frame once)");
+      "Time `bipm pairs` on a traversal for several thread counts: labels/second, the ratio of "
+      "the whole run to the decode floor (reading + demosaicing every input frame once) and to "
+      "the I/O floor (the decode floor + encoding and writing every output of the run once with "
+      "the project's PNG encoder), the time of each step and the peak RSS. Ground truth is not "
+      "written (real data has none). scripts/bench/sdk_peer.py sets `bipm pairs` beside an "
+      "SDK-style label builder");
   command->fallthrough();
   auto options = std::make_shared<PairsBenchOptions>();
   auto strings = std::make_shared<std::array<std::string, 4>>();
@@ -28,6 +33,10 @@ Command RegisterBench(CLI::App& parent) {
                       "Fusion policy of the timed runs (default latest)");
   command->add_option("--bench-threads", *threads, "Thread counts to time")->capture_default_str();
   command->add_option("--stride", options->pairs.stride, "Label stride of the timed runs")
+      ->capture_default_str();
+  command
+      ->add_option("--outputs", options->pairs.outputs,
+                   "Images the timed runs write (bipm pairs --outputs)")
       ->capture_default_str();
   SetExample(command,
              "bipm synth --preset demo --out /tmp/demo && bipm bench /tmp/demo --calib "

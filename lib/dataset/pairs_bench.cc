@@ -1,15 +1,20 @@
 #include "dataset/pairs_bench.h"
 
+#include <sys/resource.h>
 #include <tbb/parallel_for.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <opencv2/imgcodecs.hpp>
 #include <sstream>
 
 #include "bev/calibration.h"
 #include "core/error.h"
+#include "core/files.h"
 #include "core/parallel.h"
+#include "dataset/pairs_manifest.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
 
@@ -43,6 +48,39 @@ double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
+double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string>& files,
+                          const fs::path& scratch_dir, int64_t* bytes) {
+  CreateDirectories(scratch_dir);
+  std::atomic<int64_t> total_bytes{0};
+  double seconds = 0;
+  constexpr size_t kBatch = 64;  // images held at once (a 1280x960 run: about 100 MB)
+  for (size_t begin = 0; begin < files.size(); begin += kBatch) {
+    const size_t end = std::min(files.size(), begin + kBatch);
+    std::vector<cv::Mat> images(end - begin);
+    for (size_t k = begin; k < end; ++k) {
+      images[k - begin] = cv::imread((dataset / files[k]).string(), cv::IMREAD_UNCHANGED);
+      BIPM_CHECK(!images[k - begin].empty(), "bench: cannot read output ", files[k]);
+    }
+    const auto start = std::chrono::steady_clock::now();
+    tbb::parallel_for(size_t{0}, images.size(), [&](size_t k) {
+      const std::vector<uint8_t> png = EncodePng(images[k]);
+      WriteFileAtomic(scratch_dir / (std::to_string(begin + k) + ".png"), png.data(), png.size());
+      total_bytes += static_cast<int64_t>(png.size());
+    });
+    seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  }
+  std::error_code ec;
+  fs::remove_all(scratch_dir, ec);
+  if (bytes) *bytes = total_bytes.load();
+  return seconds;
+}
+
+double PeakRssMib() {
+  struct rusage usage {};
+  getrusage(RUSAGE_SELF, &usage);
+  return static_cast<double>(usage.ru_maxrss) / 1024.0;  // Linux: KiB
+}
+
 PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
   options.Validate();
   PairsBenchResult result;
@@ -62,13 +100,28 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
     std::error_code ec;
     fs::remove_all(pairs.out, ec);
     const PairsSummary summary = RunPairs(pairs);
+    // The I/O floor: every output the run wrote, encoded and written once.
+    std::vector<std::string> files;
+    const std::string manifest = ReadFileToString(pairs.out / "manifest.jsonl");
+    for (const std::string& line : SplitString(manifest, '\n')) {
+      if (line.empty()) continue;
+      const PairRecord record = ParseRecordJson(line, "manifest.jsonl");
+      files.insert(files.end(), record.files.begin(), record.files.end());
+    }
+    row.outputs = static_cast<int64_t>(files.size());
+    row.encode_seconds = MeasureEncodeFloor(
+        pairs.out, files, options.work_dir / ("bench_encode_" + std::to_string(threads)),
+        &row.output_bytes);
+    row.io_floor_seconds = row.floor_seconds + row.encode_seconds;
     fs::remove_all(pairs.out, ec);
     row.labels = summary.items;
     row.pairs_seconds = summary.seconds;
     row.labels_per_second = summary.seconds > 0 ? summary.items / summary.seconds : 0;
     row.ratio = row.floor_seconds > 0 ? summary.seconds / row.floor_seconds : 0;
+    row.io_ratio = row.io_floor_seconds > 0 ? summary.seconds / row.io_floor_seconds : 0;
     row.frames_decoded = summary.frames_decoded;
     row.phase_seconds = summary.phase_seconds;
+    row.peak_rss_mib = PeakRssMib();
     result.rows.push_back(row);
   }
   SetThreadCount(saved_threads);
@@ -77,22 +130,30 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
 
 std::string PairsBenchResult::ToString() const {
   std::ostringstream out;
-  out << "| threads | frames | floor s (read+demosaic) | labels | pairs s | labels/s | ratio to "
-         "floor "
-         "| frames decoded |\n|---|---|---|---|---|---|---|---|\n";
+  // The whole run against both floors.
+  out << "| threads | frames | decode floor s (read + demosaic each frame) | outputs | MB "
+         "| io floor s (decode floor + encode + write each output) | labels | pairs s | labels/s "
+         "| x decode floor | x io floor | frames decoded | peak RSS MiB |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
-    char line[256];
-    std::snprintf(line, sizeof(line), "| %d | %lld | %.2f | %lld | %.2f | %.2f | %.2f | %lld |\n",
+    char line[512];
+    std::snprintf(line, sizeof(line),
+                  "| %d | %lld | %.2f | %lld | %.1f | %.2f | %lld | %.2f | %.2f | %.2f | %.2f | "
+                  "%lld | %.0f |\n",
                   r.threads, static_cast<long long>(r.frames), r.floor_seconds,
-                  static_cast<long long>(r.labels), r.pairs_seconds, r.labels_per_second, r.ratio,
-                  static_cast<long long>(r.frames_decoded));
+                  static_cast<long long>(r.outputs), 1e-6 * static_cast<double>(r.output_bytes),
+                  r.io_floor_seconds, static_cast<long long>(r.labels), r.pairs_seconds,
+                  r.labels_per_second, r.ratio, r.io_ratio,
+                  static_cast<long long>(r.frames_decoded), r.peak_rss_mib);
     out << line;
   }
+  out << "\npeak RSS: the process's high-water mark after each row (getrusage ru_maxrss)\n";
   // Where a label's time goes, in worker-milliseconds per label, against the
   // floor's worker-milliseconds per frame (decode is part of both).
   out << "\n| threads | step | worker-ms per label | x floor per frame |\n|---|---|---|---|\n";
   for (const auto& r : rows) {
     const double floor_ms = 1e3 * r.floor_seconds * r.threads / std::max<int64_t>(r.frames, 1);
+    const double per_label = 1e3 * r.threads / static_cast<double>(std::max<int64_t>(r.labels, 1));
     double total_ms = 0;
     auto print = [&](const std::string& step, double ms) {
       char line[256];
@@ -101,14 +162,14 @@ std::string PairsBenchResult::ToString() const {
       out << line;
     };
     print("floor (read + demosaic one frame)", floor_ms);
+    print("io floor: encode + write the outputs of one label", r.encode_seconds * per_label);
     for (const auto& [step, seconds] : r.phase_seconds) {
       const double ms = 1e3 * seconds / std::max<int64_t>(r.labels, 1);
       total_ms += ms;
       if (seconds > 0) print(step, ms);
     }
     print("sum of the steps", total_ms);
-    print("whole run (wall x threads)",
-          1e3 * r.pairs_seconds * r.threads / std::max<int64_t>(r.labels, 1));
+    print("whole run (wall x threads)", r.pairs_seconds * per_label);
   }
   return out.str();
 }

@@ -1,5 +1,9 @@
-// `bipm bench`: throughput of `bipm pairs` against its floor, the time to
-// read and demosaic every input frame once (what any label builder must pay).
+// `bipm bench`: throughput of `bipm pairs` against two floors:
+//  - the decode floor: read and demosaic every input frame once (what any
+//    label builder must pay);
+//  - the I/O floor: the decode floor plus encoding (with the project's PNG
+//    encoder, core/png.h) and writing every output of the run once (what any
+//    builder of these outputs must pay on top).
 #pragma once
 
 #include <filesystem>
@@ -26,20 +30,28 @@ struct PairsBenchOptions {
 
 struct PairsBenchRow {
   int threads = 0;
-  int64_t frames = 0;        // frames read by the floor pass
-  double floor_seconds = 0;  // read + demosaic every frame once
-  int64_t labels = 0;        // labels processed (written + skipped)
-  double pairs_seconds = 0;  // the whole RunPairs
+  int64_t frames = 0;           // frames read by the floor pass
+  double floor_seconds = 0;     // decode floor: read + demosaic every frame once
+  int64_t outputs = 0;          // output images of the run (every file of the manifest)
+  int64_t output_bytes = 0;     // their PNG bytes
+  double encode_seconds = 0;    // encode + atomic write of each output once
+  double io_floor_seconds = 0;  // floor_seconds + encode_seconds
+  int64_t labels = 0;           // labels processed (written + skipped)
+  double pairs_seconds = 0;     // the whole RunPairs
   double labels_per_second = 0;
   double ratio = 0;            // pairs_seconds / floor_seconds
+  double io_ratio = 0;         // pairs_seconds / io_floor_seconds
   int64_t frames_decoded = 0;  // by RunPairs (== frames: each decoded once)
+  // The process's peak resident set after this row (getrusage ru_maxrss: a
+  // high-water mark, so it never falls from one row to the next).
+  double peak_rss_mib = 0;
   // RunPairs' PairsSummary::phase_seconds (summed over the workers).
   std::map<std::string, double> phase_seconds;
 };
 
 struct PairsBenchResult {
   std::vector<PairsBenchRow> rows;
-  std::string ToString() const;  // a Markdown table
+  std::string ToString() const;  // Markdown tables
 };
 
 PairsBenchResult RunPairsBench(const PairsBenchOptions& options);
@@ -47,5 +59,15 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options);
 // Reads and demosaics every frame of the calibration's camera once, in
 // parallel; returns the seconds taken and the frame count.
 double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration, int64_t* frames);
+
+// Encodes (EncodePng, core/png.h) and writes atomically into scratch_dir
+// every image of `files` (paths under dataset) once, in parallel; the images
+// are read beforehand, in batches, outside the timing. Returns the seconds
+// of encoding and writing; *bytes gets the encoded size.
+double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string>& files,
+                          const fs::path& scratch_dir, int64_t* bytes);
+
+// The peak resident set of this process so far, MiB (getrusage ru_maxrss).
+double PeakRssMib();
 
 }  // namespace bipm

@@ -684,9 +684,56 @@ TEST_F(PairsSynthTest, BenchAccountsForTheRunStepByStep) {
     }
     // The steps are disjoint stretches of the workers' time.
     EXPECT_LE(steps, row.pairs_seconds * row.threads);
+    // The I/O floor encodes every output of the run once: 8 per written
+    // label (A, B, ipm, mask, provenance and the three ground truths).
+    EXPECT_GT(row.outputs, 0);
+    EXPECT_EQ(row.outputs % 8, 0);
+    EXPECT_GT(row.output_bytes, 0);
+    EXPECT_GT(row.encode_seconds, 0);
+    EXPECT_NEAR(row.io_floor_seconds, row.floor_seconds + row.encode_seconds, 1e-9);
+    EXPECT_NEAR(row.io_ratio, row.pairs_seconds / row.io_floor_seconds, 1e-9);
+    EXPECT_GT(row.peak_rss_mib, 1.0);
   }
   EXPECT_NE(result.ToString().find("| 2 | label |"), std::string::npos) << result.ToString();
   EXPECT_FALSE(fs::exists(Out("bench") / "bench_threads_1"));
+  EXPECT_FALSE(fs::exists(Out("bench") / "bench_encode_1"));
+}
+
+// `bipm bench` prints both floors, the run's ratio to each, the steps and the
+// peak RSS (what it prints, not how fast: no timing is asserted).
+TEST_F(PairsSynthTest, BenchCommandPrintsBothFloorsStepsAndPeakRss) {
+  std::string log;
+  const std::string command =
+      Concat(testing::BipmExecutable(), " bench ", Clean().string(), " --calib ", kCalib.string(),
+             " --work-dir ", Out("bench_cli").string(), " --bench-threads 1 --stride 6");
+  ASSERT_EQ(testing::RunCommand(command, &log), 0) << log;
+  for (const char* text :
+       {"decode floor s (read + demosaic each frame)",
+        "io floor s (decode floor + encode + write each output)", "| x decode floor | x io floor |",
+        "peak RSS MiB", "| 1 | floor (read + demosaic one frame) |",
+        "| 1 | io floor: encode + write the outputs of one label |", "| 1 | label |",
+        "| 1 | png + write |", "| 1 | whole run (wall x threads) |", "ru_maxrss"}) {
+    EXPECT_NE(log.find(text), std::string::npos) << text << "\n" << log;
+  }
+  // One row of the first table: 36 frames, 6 labels; 5 outputs per written
+  // label (no ground truth in the bench).
+  const size_t row = log.find("\n| 1 | 36 | ");
+  ASSERT_NE(row, std::string::npos) << log;
+  const auto cells = SplitString(log.substr(row + 1, log.find('\n', row + 1) - row - 1), '|');
+  ASSERT_EQ(cells.size(), 15u) << log;
+  EXPECT_EQ(std::stoi(cells[4]) % 5, 0) << cells[4];
+  EXPECT_GT(std::stoi(cells[4]), 0);
+  EXPECT_EQ(std::stoi(cells[7]), 6);
+  EXPECT_GT(std::stod(cells[13]), 1.0);  // peak RSS
+  // Labels only: fewer outputs to encode.
+  ASSERT_EQ(testing::RunCommand(command + " --outputs B,mask", &log), 0) << log;
+  const size_t labels_row = log.find("\n| 1 | 36 | ");
+  ASSERT_NE(labels_row, std::string::npos) << log;
+  const auto labels_cells =
+      SplitString(log.substr(labels_row + 1, log.find('\n', labels_row + 1) - labels_row - 1), '|');
+  ASSERT_EQ(labels_cells.size(), 15u) << log;
+  EXPECT_EQ(std::stoi(labels_cells[4]) * 5, std::stoi(cells[4]) * 2);
+  EXPECT_EQ(log.find("| 1 | front image |"), std::string::npos) << log;
 }
 
 TEST_F(PairsSynthTest, ThreadsOneAndTwoGiveIdenticalBytes) {
