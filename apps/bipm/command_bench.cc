@@ -29,8 +29,12 @@ Command RegisterBench(CLI::App& parent) {
   command->add_option("--calib", (*strings)[1], "Calibration file")->required();
   command->add_option("--work-dir", (*strings)[2], "Scratch directory for the timed datasets")
       ->required();
-  command->add_option("--policy", (*strings)[3],
-                      "Fusion policy of the timed runs (default latest)");
+  // The paper's policy and the SDK peer's, not pairs' default (robust).
+  (*strings)[3] = "latest";
+  command
+      ->add_option("--policy", (*strings)[3],
+                   "Fusion policy of the timed runs (latest: the paper's, and the SDK peer's)")
+      ->capture_default_str();
   command->add_option("--bench-threads", *threads, "Thread counts to time")->capture_default_str();
   command->add_option("--stride", options->pairs.stride, "Label stride of the timed runs")
       ->capture_default_str();
@@ -45,8 +49,7 @@ Command RegisterBench(CLI::App& parent) {
             options->traversal = (*strings)[0];
             options->calibration = (*strings)[1];
             options->work_dir = (*strings)[2];
-            if (!(*strings)[3].empty())
-              options->pairs.stitch.policy = ParseFusionPolicy((*strings)[3]);
+            options->pairs.stitch.policy = ParseFusionPolicy((*strings)[3]);
             options->threads = *threads;
             options->pairs.progress = false;
             options->pairs.write_ground_truth = false;  // real data has none; time that path
