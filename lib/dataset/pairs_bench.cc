@@ -49,9 +49,10 @@ double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration
 }
 
 double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string>& files,
-                          const fs::path& scratch_dir, int64_t* bytes) {
+                          const fs::path& scratch_dir, int64_t* bytes,
+                          double* encode_worker_seconds, double* write_worker_seconds) {
   CreateDirectories(scratch_dir);
-  std::atomic<int64_t> total_bytes{0};
+  std::atomic<int64_t> total_bytes{0}, encode_ns{0}, write_ns{0};
   double seconds = 0;
   constexpr size_t kBatch = 64;  // images held at once (a 1280x960 run: about 100 MB)
   for (size_t begin = 0; begin < files.size(); begin += kBatch) {
@@ -63,8 +64,13 @@ double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string
     }
     const auto start = std::chrono::steady_clock::now();
     tbb::parallel_for(size_t{0}, images.size(), [&](size_t k) {
+      const auto t0 = std::chrono::steady_clock::now();
       const std::vector<uint8_t> png = EncodePng(images[k]);
+      const auto t1 = std::chrono::steady_clock::now();
       WriteFileAtomic(scratch_dir / (std::to_string(begin + k) + ".png"), png.data(), png.size());
+      const auto t2 = std::chrono::steady_clock::now();
+      encode_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(t1 - t0).count();
+      write_ns += std::chrono::duration_cast<std::chrono::nanoseconds>(t2 - t1).count();
       total_bytes += static_cast<int64_t>(png.size());
     });
     seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -72,6 +78,8 @@ double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string
   std::error_code ec;
   fs::remove_all(scratch_dir, ec);
   if (bytes) *bytes = total_bytes.load();
+  if (encode_worker_seconds) *encode_worker_seconds = 1e-9 * static_cast<double>(encode_ns.load());
+  if (write_worker_seconds) *write_worker_seconds = 1e-9 * static_cast<double>(write_ns.load());
   return seconds;
 }
 
@@ -111,7 +119,7 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
     row.outputs = static_cast<int64_t>(files.size());
     row.encode_seconds = MeasureEncodeFloor(
         pairs.out, files, options.work_dir / ("bench_encode_" + std::to_string(threads)),
-        &row.output_bytes);
+        &row.output_bytes, &row.encode_worker_seconds, &row.write_worker_seconds);
     row.io_floor_seconds = row.floor_seconds + row.encode_seconds;
     fs::remove_all(pairs.out, ec);
     row.labels = summary.items;
@@ -163,6 +171,9 @@ std::string PairsBenchResult::ToString() const {
     };
     print("floor (read + demosaic one frame)", floor_ms);
     print("io floor: encode + write the outputs of one label", r.encode_seconds * per_label);
+    const double labels = static_cast<double>(std::max<int64_t>(r.labels, 1));
+    print("... of which encode (core/png.h)", 1e3 * r.encode_worker_seconds / labels);
+    print("... of which atomic write", 1e3 * r.write_worker_seconds / labels);
     for (const auto& [step, seconds] : r.phase_seconds) {
       const double ms = 1e3 * seconds / std::max<int64_t>(r.labels, 1);
       total_ms += ms;

@@ -30,11 +30,13 @@ struct PairsBenchOptions {
 
 struct PairsBenchRow {
   int threads = 0;
-  int64_t frames = 0;           // frames read by the floor pass
-  double floor_seconds = 0;     // decode floor: read + demosaic every frame once
-  int64_t outputs = 0;          // output images of the run (every file of the manifest)
-  int64_t output_bytes = 0;     // their PNG bytes
-  double encode_seconds = 0;    // encode + atomic write of each output once
+  int64_t frames = 0;         // frames read by the floor pass
+  double floor_seconds = 0;   // decode floor: read + demosaic every frame once
+  int64_t outputs = 0;        // output images of the run (every file of the manifest)
+  int64_t output_bytes = 0;   // their PNG bytes
+  double encode_seconds = 0;  // encode + atomic write of each output once
+  // ... its two parts, summed over the workers (worker-seconds).
+  double encode_worker_seconds = 0, write_worker_seconds = 0;
   double io_floor_seconds = 0;  // floor_seconds + encode_seconds
   int64_t labels = 0;           // labels processed (written + skipped)
   double pairs_seconds = 0;     // the whole RunPairs
@@ -63,9 +65,12 @@ double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration
 // Encodes (EncodePng, core/png.h) and writes atomically into scratch_dir
 // every image of `files` (paths under dataset) once, in parallel; the images
 // are read beforehand, in batches, outside the timing. Returns the seconds
-// of encoding and writing; *bytes gets the encoded size.
+// of encoding and writing; *bytes gets the encoded size, the last two the
+// worker-seconds of encoding and of writing (either may be null).
 double MeasureEncodeFloor(const fs::path& dataset, const std::vector<std::string>& files,
-                          const fs::path& scratch_dir, int64_t* bytes);
+                          const fs::path& scratch_dir, int64_t* bytes,
+                          double* encode_worker_seconds = nullptr,
+                          double* write_worker_seconds = nullptr);
 
 // The peak resident set of this process so far, MiB (getrusage ru_maxrss).
 double PeakRssMib();

@@ -690,6 +690,8 @@ TEST_F(PairsSynthTest, BenchAccountsForTheRunStepByStep) {
     EXPECT_EQ(row.outputs % 8, 0);
     EXPECT_GT(row.output_bytes, 0);
     EXPECT_GT(row.encode_seconds, 0);
+    EXPECT_GT(row.encode_worker_seconds, 0);
+    EXPECT_GT(row.write_worker_seconds, 0);
     EXPECT_NEAR(row.io_floor_seconds, row.floor_seconds + row.encode_seconds, 1e-9);
     EXPECT_NEAR(row.io_ratio, row.pairs_seconds / row.io_floor_seconds, 1e-9);
     EXPECT_GT(row.peak_rss_mib, 1.0);
@@ -711,8 +713,10 @@ TEST_F(PairsSynthTest, BenchCommandPrintsBothFloorsStepsAndPeakRss) {
        {"decode floor s (read + demosaic each frame)",
         "io floor s (decode floor + encode + write each output)", "| x decode floor | x io floor |",
         "peak RSS MiB", "| 1 | floor (read + demosaic one frame) |",
-        "| 1 | io floor: encode + write the outputs of one label |", "| 1 | label |",
-        "| 1 | png + write |", "| 1 | whole run (wall x threads) |", "ru_maxrss"}) {
+        "| 1 | io floor: encode + write the outputs of one label |",
+        "| 1 | ... of which encode (core/png.h) |", "| 1 | ... of which atomic write |",
+        "| 1 | label |", "| 1 | png + write |", "| 1 | whole run (wall x threads) |",
+        "ru_maxrss"}) {
     EXPECT_NE(log.find(text), std::string::npos) << text << "\n" << log;
   }
   // One row of the first table: 36 frames, 6 labels; 5 outputs per written
