@@ -403,8 +403,11 @@ void LabelBuild::FuseLatest(LabelStitcher* stitcher) {
 // Rank every visible cell's densities; sample only the kept ones.
 void LabelBuild::FuseRanked(LabelStitcher* stitcher) {
   const int slots = stitcher->slots();
-  std::vector<Choice> kept(static_cast<size_t>(rows_) * cols_ * slots);
+  const int extra = stitcher->fusion_slots();
+  const int stride = slots + extra;
+  std::vector<Choice> kept(static_cast<size_t>(rows_) * cols_ * stride);
   std::vector<uint8_t> counts(static_cast<size_t>(rows_) * cols_, 0);
+  std::vector<uint8_t> extra_counts(extra > 0 ? counts.size() : 0, 0);
   for (size_t i = 0; i < views_.size(); ++i) {
     const ViewMap& v = views_[i];
     const int32_t bin = stitcher->TimeBin(v.frame_offset, v.time_offset);
@@ -413,9 +416,15 @@ void LabelBuild::FuseRanked(LabelStitcher* stitcher) {
         [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint,
             const cv::Vec4f& vote_footprint) {
           const size_t index = static_cast<size_t>(r) * cols_ + c;
-          stitch_detail::InsertRanked(
-              options_.policy, slots, &kept[index * slots], &counts[index],
-              Choice{density, bin, static_cast<uint16_t>(i), x, y, footprint, vote_footprint});
+          const Choice choice{density,   bin,           static_cast<uint16_t>(i), x, y,
+                              footprint, vote_footprint};
+          stitch_detail::InsertRanked(options_.policy, slots, &kept[index * stride], &counts[index],
+                                      choice);
+          if (extra == 0) return;
+          Choice any = choice;
+          any.bin = static_cast<int32_t>(i);  // one bin per frame, as LabelStitcher's
+          stitch_detail::InsertRanked(FusionPolicy::kFused, extra, &kept[index * stride + slots],
+                                      &extra_counts[index], any);
         });
   }
   std::vector<PyramidSampler> samplers;
@@ -424,17 +433,28 @@ void LabelBuild::FuseRanked(LabelStitcher* stitcher) {
   tbb::parallel_for(
       tbb::blocked_range<int>(0, rows_, 8), [&](const tbb::blocked_range<int>& range) {
         int64_t sampled = 0;
-        Choice cell[16];
+        Choice cell[32];
         for (int r = range.begin(); r < range.end(); ++r) {
           for (int c = 0; c < cols_; ++c) {
             const size_t index = static_cast<size_t>(r) * cols_ + c;
             const int count = counts[index];
             if (count == 0) continue;
-            std::copy(&kept[index * slots], &kept[index * slots] + count, cell);
+            std::copy(&kept[index * stride], &kept[index * stride] + count, cell);
+            int n = count;
+            if (extra > 0) {
+              std::copy(&kept[index * stride + slots],
+                        &kept[index * stride + slots] + extra_counts[index], cell + n);
+              n += extra_counts[index];
+            }
             // The reference inserts in view order; so do we (see InsertRanked).
-            std::sort(cell, cell + count,
+            // A view kept by both rankings is inserted once.
+            std::sort(cell, cell + n,
                       [](const Choice& a, const Choice& b) { return a.view < b.view; });
-            for (int k = 0; k < count; ++k) {
+            n = static_cast<int>(
+                std::unique(cell, cell + n,
+                            [](const Choice& a, const Choice& b) { return a.view == b.view; }) -
+                cell);
+            for (int k = 0; k < n; ++k) {
               const ViewMap& v = views_[cell[k].view];
               const PyramidSampler& sampler = samplers[cell[k].view];
               float acc[3] = {0.f, 0.f, 0.f};

@@ -104,15 +104,21 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
   slots_ = options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused
                ? options_.robust_views
                : 1;
-  samples_.resize(static_cast<size_t>(rows) * cols * slots_);
+  fusion_slots_ = options_.policy == FusionPolicy::kRobust ? options_.fusion_views : 0;
+  samples_.resize(static_cast<size_t>(rows) * cols * (slots_ + fusion_slots_));
   counts_.assign(static_cast<size_t>(rows) * cols, 0);
+  fusion_counts_.assign(static_cast<size_t>(rows) * cols, 0);
 }
 
 void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, const cv::Vec3f& vote, float density,
                            uint16_t offset, int32_t bin) {
-  stitch_detail::InsertRanked(options_.policy, slots_,
-                              &samples_[static_cast<size_t>(index) * slots_], &counts_[index],
+  Sample* cell = &samples_[static_cast<size_t>(index) * (slots_ + fusion_slots_)];
+  stitch_detail::InsertRanked(options_.policy, slots_, cell, &counts_[index],
                               Sample{bgr, vote, density, offset, bin});
+  if (fusion_slots_ == 0) return;
+  // One bin per frame: the densest views whatever their time bin.
+  stitch_detail::InsertRanked(FusionPolicy::kFused, fusion_slots_, cell + slots_,
+                              &fusion_counts_[index], Sample{bgr, vote, density, offset, offset});
 }
 
 int32_t LabelStitcher::TimeBin(int frame_offset, double time_offset) const {
@@ -140,7 +146,8 @@ void LabelStitcher::CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const {
     for (int c = 0; c < cols_; ++c) {
       const int index = r * cols_ + c;
       ok[c] = counts_[index] > 0 ? 1 : 0;
-      out[c] = ok[c] ? samples_[static_cast<size_t>(index) * slots_].bgr : cv::Vec3f(0, 0, 0);
+      out[c] = ok[c] ? samples_[static_cast<size_t>(index) * (slots_ + fusion_slots_)].bgr
+                     : cv::Vec3f(0, 0, 0);
     }
   }
 }
@@ -202,20 +209,32 @@ void LabelStitcher::Add(const BevView& view) {
   channel_gains_.emplace_back(gains[0], gains[1], gains[2]);
 }
 
-LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) const {
+// members[k] gets candidate k: the policy-ranked samples, then the extra
+// samples of frames they do not hold.
+LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count, const Sample* extra,
+                                                 int extra_count, const Sample** members) const {
   FusedCell out;
   out.bgr = cell[0].bgr;
   out.members = 1;
+  int n = 0;
+  for (int k = 0; k < count; ++k) members[n++] = &cell[k];
+  for (int e = 0; e < extra_count; ++e) {
+    bool held = false;
+    for (int k = 0; k < count && !held; ++k) held = cell[k].offset == extra[e].offset;
+    if (!held) members[n++] = &extra[e];
+  }
+  out.candidates = n;
   const bool averaging =
       options_.policy == FusionPolicy::kRobust || options_.policy == FusionPolicy::kFused;
-  if (!averaging || count < 2) return out;
+  if (!averaging || n < 2) return out;
   auto distance = [](const cv::Vec3f& a, const cv::Vec3f& b) {
     const cv::Vec3f d = a - b;
     return std::abs(d[0]) + std::abs(d[1]) + std::abs(d[2]);
   };
   if (options_.policy == FusionPolicy::kRobust && count > 2) {
-    // Density-weighted medoid: the sample closest (L1) to the weighted
-    // majority. A mover or glare seen in a minority of the bins loses.
+    // Density-weighted medoid of the time bins' views: the sample closest
+    // (L1) to the weighted majority. A mover or glare seen in a minority of
+    // the bins loses.
     double weight[16];
     for (int b = 0; b < count; ++b) {
       weight[b] = options_.vote_density_power == 1.0
@@ -237,10 +256,10 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
   const cv::Vec3f ref = cell[out.reference].vote;
   uint32_t consistent = 0;
   float densest = 0.f;
-  for (int k = 0; k < count; ++k) {
-    if (distance(cell[k].vote, ref) > limit) continue;
+  for (int k = 0; k < n; ++k) {
+    if (distance(members[k]->vote, ref) > limit) continue;
     consistent |= 1u << k;
-    densest = std::max(densest, cell[k].density);
+    densest = std::max(densest, members[k]->density);
   }
   // Density-weighted mean of the consistent views near the best density:
   // coarser views would add blur, not information.
@@ -248,10 +267,10 @@ LabelStitcher::FusedCell LabelStitcher::FuseCell(const Sample* cell, int count) 
   cv::Vec3f sum(0.f, 0.f, 0.f);
   float weight = 0.f;
   out.members = 0;
-  for (int k = 0; k < count; ++k) {
-    if (!(consistent >> k & 1u) || cell[k].density < floor) continue;
-    sum += cell[k].bgr * cell[k].density;
-    weight += cell[k].density;
+  for (int k = 0; k < n; ++k) {
+    if (!(consistent >> k & 1u) || members[k]->density < floor) continue;
+    sum += members[k]->bgr * members[k]->density;
+    weight += members[k]->density;
     out.members |= 1u << k;
   }
   out.bgr = sum / weight;
@@ -278,8 +297,9 @@ StitchResult LabelStitcher::Finish() const {
       const int index = r * cols_ + c;
       const int count = counts_[index];
       if (count == 0) continue;
-      const Sample* cell = &samples_[static_cast<size_t>(index) * slots_];
-      const FusedCell fused = FuseCell(cell, count);
+      const Sample* cell = &samples_[static_cast<size_t>(index) * (slots_ + fusion_slots_)];
+      const Sample* members[32];
+      const FusedCell fused = FuseCell(cell, count, cell + slots_, fusion_counts_[index], members);
       const Sample& s = cell[fused.reference];
       label[c] = cv::Vec3b(cv::saturate_cast<uint8_t>(fused.bgr[0]),
                            cv::saturate_cast<uint8_t>(fused.bgr[1]),
@@ -287,8 +307,8 @@ StitchResult LabelStitcher::Finish() const {
       coverage[c] = 255;
       provenance[c] = s.offset;
       density[c] = s.density;
-      for (int k = 0; k < count; ++k) {
-        if (fused.members >> k & 1u) used[cell[k].offset] = 1;
+      for (int k = 0; k < fused.candidates; ++k) {
+        if (fused.members >> k & 1u) used[members[k]->offset] = 1;
       }
       ++covered;
       density_sum += s.density;

@@ -22,8 +22,9 @@ enum class FusionPolicy {
   kLatest,  // the paper's rule: later frames overwrite earlier ones
   kBest,    // the view with the highest sampling density wins
   // The K densest views of K distinct time bins; their density-weighted
-  // medoid is the reference, and the consistent views near the best density
-  // are averaged (drops movers and glare, keeps the averaging gain).
+  // medoid is the reference. The consistent views near the best density,
+  // among those and the fusion_views densest views of any frame, are
+  // averaged (drops movers and glare, keeps fused's averaging gain).
   kRobust,
   // The K densest views (any frames); the densest is the reference, and the
   // consistent views near its density are averaged: independent sub-pixel
@@ -56,6 +57,10 @@ struct StitchOptions {
   // robust/fused average the consistent views whose density is at least this
   // share of the densest consistent one: coarser views would only blur.
   double fusion_density_ratio = 0.5;
+  // robust also keeps the N densest views of any frame for its average: one
+  // view per time bin votes well but averages only a third of the frames that
+  // see a cell closely. They never vote. 0 = average the bin views only.
+  int fusion_views = 6;
   // A view is consistent when its mean absolute difference from the
   // reference, over the three channels, is at most this many 8-bit levels.
   double consistency_levels = 12.0;
@@ -91,6 +96,9 @@ struct StitchOptions {
     visit(Field("fusion_density_ratio", fusion_density_ratio,
                 "robust/fused average consistent views at least this share of the best density")
               .Range(0, 1));
+    visit(Field("fusion_views", fusion_views,
+                "robust also averages the N densest views of any frame (they do not vote)")
+              .Range(0, 16));
     visit(Field("consistency_levels", consistency_levels,
                 "robust/fused: a view farther than this (mean abs, 8-bit levels) is an outlier")
               .OpenRange(0, 255));
@@ -222,7 +230,10 @@ class LabelStitcher {
   int32_t TimeBin(int frame_offset, double time_offset) const;
   // Per added or declared view: the gains applied to (B, G, R).
   const std::vector<cv::Vec3d>& channel_gains() const { return channel_gains_; }
+  // Samples kept per cell: slots() ranked by the policy (time bins), then
+  // fusion_slots() densest of any frame (kRobust only).
   int slots() const { return slots_; }
+  int fusion_slots() const { return fusion_slots_; }
 
  private:
   struct Sample {
@@ -238,17 +249,21 @@ class LabelStitcher {
   struct FusedCell {
     cv::Vec3f bgr;
     int reference = 0;     // the sample the policy trusts most (provenance)
-    uint32_t members = 0;  // bit k: sample k contributed
+    uint32_t members = 0;  // bit k: candidate k contributed
+    int candidates = 0;    // the cell's distinct kept samples
   };
-  FusedCell FuseCell(const Sample* cell, int count) const;
+  FusedCell FuseCell(const Sample* cell, int count, const Sample* extra, int extra_count,
+                     const Sample** members) const;
   // Current per-cell estimate used as the exposure reference.
   void CurrentEstimate(cv::Mat* bgr, cv::Mat* valid) const;
 
   int rows_, cols_;
   StitchOptions options_;
-  int slots_;                    // samples kept per cell
-  std::vector<Sample> samples_;  // rows*cols*slots_, sorted by density (kRobust)
-  std::vector<uint8_t> counts_;  // samples per cell
+  int slots_;                    // policy-ranked samples kept per cell
+  int fusion_slots_;             // extra densest samples per cell (kRobust)
+  std::vector<Sample> samples_;  // rows*cols*(slots_+fusion_slots_), each part by density
+  std::vector<uint8_t> counts_;  // policy-ranked samples per cell
+  std::vector<uint8_t> fusion_counts_;
   std::vector<int> offsets_;
   std::vector<double> gains_;
   std::vector<cv::Vec3d> channel_gains_;

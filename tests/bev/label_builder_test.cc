@@ -206,7 +206,8 @@ TEST_P(BuildLabelPolicies, BitIdenticalToFullGridReferenceWithoutCompensation) {
         EXPECT_LT(stats.cells_mapped, full);
         // A vote sample besides each kept sample (ranked policies, vote_scale > 1).
         const int per_kept = vote_scale > 1.0 && GetParam() != FusionPolicy::kBest ? 2 : 1;
-        EXPECT_LE(stats.samples, covered * options.robust_views * per_kept);
+        EXPECT_LE(stats.samples,
+                  covered * (options.robust_views + options.fusion_views) * per_kept);
       }
     }
   }

@@ -200,6 +200,33 @@ TEST(LabelStitcher, RobustKeepsOnlyTheDensestViews) {
   EXPECT_EQ(result.label.at<cv::Vec3b>(3, 3), cv::Vec3b(150, 150, 150));
 }
 
+// robust votes with one view per time bin but averages every consistent
+// close view: eight frames in three bins, alternating 95 and 105, average to
+// 100; a glare frame (250) joins the extra views but not the consistent ones.
+// Averaging the bin views alone gives 95, 95, 105 -> 98.
+TEST(LabelStitcher, RobustAveragesEveryCloseViewNotJustOnePerBin) {
+  auto fuse = [](int fusion_views) {
+    StitchOptions options;
+    options.policy = FusionPolicy::kRobust;
+    options.robust_bin_seconds = 0.25;
+    options.fusion_views = fusion_views;
+    options.exposure_compensation = false;
+    LabelStitcher stitcher(kRows, kCols, options);
+    for (int k = 0; k < 9; ++k) {
+      const double value = k == 8 ? 250 : (k % 2 == 0 ? 95 : 105);
+      BevView view = MakeView(k, cv::Mat(kRows, kCols, CV_32FC3, cv::Scalar::all(value)), 2.f,
+                              cv::Rect(0, 0, kCols, kRows));
+      view.time_offset = 0.1 * k;
+      stitcher.Add(view);
+    }
+    const StitchResult result = stitcher.Finish();
+    EXPECT_EQ(result.frames_used, fusion_views > 0 ? 8 : 3);
+    return result.label.at<cv::Vec3b>(5, 5)[1];
+  };
+  EXPECT_EQ(fuse(16), 100);
+  EXPECT_EQ(fuse(0), 98);
+}
+
 // Views whose cell-sized samples disagree by a misregistered edge (+-20
 // levels) but whose coarse vote samples agree are all averaged; a mover, which
 // changes the vote sample too, stays out. Voting on the samples themselves
