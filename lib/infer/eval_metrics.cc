@@ -35,6 +35,18 @@ double Psnr(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask) {
   return mse <= 1e-10 ? 100.0 : 10.0 * std::log10(255.0 * 255.0 / mse);
 }
 
+// Psnr over the mask within each band of rows (NaN where a band has no
+// masked pixel).
+std::vector<double> PsnrByBand(const cv::Mat& a, const cv::Mat& b, const cv::Mat& mask,
+                               const std::vector<EvalBand>& bands) {
+  std::vector<double> out;
+  for (const EvalBand& band : bands) {
+    const cv::Range rows(band.row_begin, band.row_end);
+    out.push_back(Psnr(a.rowRange(rows), b.rowRange(rows), mask.rowRange(rows)));
+  }
+  return out;
+}
+
 cv::Mat Grey(const cv::Mat& bgr) {
   cv::Mat g, f;
   cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
@@ -243,6 +255,9 @@ void MeasurePair(const EvalImages& images, const MetricSettings& settings, EvalR
   if (settings.has_gt) {
     for (int k = 0; k < kNumEvalKinds; ++k) {
       CompareWith(kEvalKinds[k], *kinds[k], "gt", images.gt, images.mask, &record->values);
+      // "<kind>.psnr": against the ground truth, band by band, in the mask.
+      record->band_values[Concat(kEvalKinds[k], ".psnr")] =
+          PsnrByBand(*kinds[k], images.gt, images.mask, settings.bands);
     }
   }
   const cv::Mat region = CommonRegion(images);

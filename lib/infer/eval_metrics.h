@@ -36,10 +36,11 @@ struct MarkingCounts {
 // a shard record stores, so a merge aggregates exactly what a run would.
 struct EvalRecord {
   std::string id;
-  std::map<std::string, double> values;                    // "generated_vs_label.psnr", ...
-  std::map<std::string, std::vector<double>> band_values;  // "ipm.sharpness": one per band
-  std::vector<std::vector<MarkingCounts>> marks;           // [kind][band]
-  std::vector<uint8_t> paired_png;                         // kept only for report.html
+  std::map<std::string, double> values;  // "generated_vs_label.psnr", ...
+  // "ipm.sharpness", "ipm.psnr" (vs ground truth, with it): one per band.
+  std::map<std::string, std::vector<double>> band_values;
+  std::vector<std::vector<MarkingCounts>> marks;  // [kind][band]
+  std::vector<uint8_t> paired_png;                // kept only for report.html
 };
 
 // One pair's images: BEVs CV_8UC3, masks CV_8U (non-zero = inside); gt and

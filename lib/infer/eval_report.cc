@@ -200,6 +200,9 @@ void BandSection(const EvalSummary& summary, int nb, bool has_gtmark, std::ostri
   const std::vector<std::string> labels = BandLabels(summary, nb);
   h << "<h2>By distance band</h2>\n<div>";
   h << LineChart("Sharpness (mean gradient energy)", labels, KindSeries(summary, "sharpness"));
+  if (summary.has_gt) {
+    h << LineChart("PSNR vs GT (dB, label mask)", labels, KindSeries(summary, "psnr"));
+  }
   if (has_gtmark) {
     h << LineChart("Marking recall vs GT", labels, KindSeries(summary, "marking_recall"));
     h << LineChart("Marking precision vs GT", labels, KindSeries(summary, "marking_precision"));

@@ -34,7 +34,7 @@ set_tests_properties(infer_ist_chain PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
   ENVIRONMENT "BIPM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 
 bipm_add_test(NAME infer
-  SOURCES spatial_transform_test.cc generator_test.cc eval_test.cc
+  SOURCES spatial_transform_test.cc generator_test.cc eval_test.cc eval_metrics_test.cc
   DEPS bipm::infer bipm_testing
   TIMEOUT 300)
 add_dependencies(test_infer bipm)

@@ -105,6 +105,20 @@ TEST(Eval, TrainedGeneratorThroughBipmEval) {
   const int label_precision = Column(bands[0], "label.marking_precision");
   Column(bands[0], "generated.sharpness");
   Column(bands[0], "ipm.marking_recall");
+  Column(bands[0], "label.psnr");
+  Column(bands[0], "ipm.psnr");
+  const int generated_psnr = Column(bands[0], "generated.psnr");
+  for (int b = 1; b <= 4; ++b) {
+    double v = 0;
+    ASSERT_TRUE(ParseDouble(bands[b][generated_psnr], &v)) << bands[b][generated_psnr];
+  }
+  // Per-band PSNR vs GT of pair 1 agrees with an independent computation
+  // over the band's rows of the mask (band 0 = the bottom quarter).
+  const cv::Mat gt = cv::imread((dataset / "test_gt" / (id + ".png")).string());
+  const cv::Range band0(gt.rows - gt.rows / 4, gt.rows);
+  ASSERT_TRUE(ParseDouble(metrics[1][Column(header, "ipm.psnr.band0")], &psnr));
+  EXPECT_NEAR(psnr, ReferencePsnr(ipm.rowRange(band0), gt.rowRange(band0), mask.rowRange(band0)),
+              1e-6);
   for (int b = 1; b <= 4; ++b) {
     double recall = 0, precision = 0;
     // The label is 0.95 * GT + 6: its paint (~229) must be found everywhere.
@@ -129,7 +143,9 @@ TEST(Eval, TrainedGeneratorThroughBipmEval) {
   // report.html: self-contained, one inline image per pair, SVG charts.
   const std::string html = ReadFileToString(out / "report.html");
   EXPECT_EQ(CountOccurrences(html, "data:image/png;base64,"), 3u);
-  EXPECT_EQ(CountOccurrences(html, "<svg"), 3u);
+  // sharpness, PSNR vs GT (with GT), marking recall and precision (with GT markings)
+  EXPECT_EQ(CountOccurrences(html, "<svg"), 4u);
+  EXPECT_NE(html.find("PSNR vs GT"), std::string::npos);
   EXPECT_EQ(html.find("src='http"), std::string::npos);
   EXPECT_EQ(html.find("src='file"), std::string::npos);
 
