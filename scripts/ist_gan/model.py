@@ -430,5 +430,32 @@ def vgg_loss(vgg, fake, real):
     return loss
 
 
+# Pixel losses on the label's coverage (the CPU recipe's stand-in for the
+# perceptual loss when no pretrained VGG16 exists). mask: (N, 1, H, W), 1 =
+# covered; uncovered cells contribute nothing (and get no gradient).
+
+
+def masked_l1_loss(fake, real, mask):
+    """Mean |fake - real| over covered cells and channels (0 when none)."""
+    w = mask.expand_as(fake)
+    return (w * (fake - real).abs()).sum() / w.sum().clamp_min(1.0)
+
+
+def image_gradients(x):
+    """Forward differences along columns (dx) and rows (dy)."""
+    return x[..., :, 1:] - x[..., :, :-1], x[..., 1:, :] - x[..., :-1, :]
+
+
+def masked_gradient_loss(fake, real, mask):
+    """Mean |grad fake - grad real| over the differences whose two cells are
+    both covered (x and y together; 0 when none)."""
+    fdx, fdy = image_gradients(fake)
+    rdx, rdy = image_gradients(real)
+    mx = (mask[..., :, 1:] * mask[..., :, :-1]).expand_as(fdx)
+    my = (mask[..., 1:, :] * mask[..., :-1, :]).expand_as(fdy)
+    total = (mx * (fdx - rdx).abs()).sum() + (my * (fdy - rdy).abs()).sum()
+    return total / (mx.sum() + my.sum()).clamp_min(1.0)
+
+
 def count_parameters(module):
     return sum(p.numel() for p in module.parameters())

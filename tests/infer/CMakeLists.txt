@@ -33,6 +33,11 @@ add_test(NAME infer_ist_chain
 set_tests_properties(infer_ist_chain PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300
   ENVIRONMENT "BIPM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 
+add_test(NAME infer_ist_train
+  COMMAND ${infer_python} ${CMAKE_CURRENT_SOURCE_DIR}/ist_train_test.py)
+set_tests_properties(infer_ist_train PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120
+  ENVIRONMENT "BIPM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
+
 bipm_add_test(NAME infer
   SOURCES spatial_transform_test.cc generator_test.cc eval_test.cc eval_metrics_test.cc
   DEPS bipm::infer bipm_testing

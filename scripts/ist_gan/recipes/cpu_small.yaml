@@ -1,0 +1,49 @@
+# CPU recipe (issue 18): the Incremental Spatial Transformer generator at a
+# width that trains within 40 minutes on 2 cores, with the 3-scale
+# discriminator and feature matching. No pretrained VGG16 exists here, so the
+# perceptual term is off and a masked L1 + image-gradient loss on the label's
+# coverage takes its place (uncovered cells weigh 0; docs/generator.md,
+# "CPU recipe"). Keys are train.py options (dashes or underscores); flags
+# given on the command line override them.
+#   python3 scripts/ist_gan/train.py --recipe scripts/ist_gan/recipes/cpu_small.yaml \
+#       --dataset DATASET --out runs/cpu
+# scripts/train_cpu.sh builds the data (bipm synth, several seeds) and runs
+# the whole chain.
+
+# Generator: bottleneck ngf * 2^4 = 256 channels, 6 STRes blocks (8.1 M parameters).
+ngf: 16
+n_downsample: 4
+n_blocks: 6
+loc_channels: 16
+# Discriminators: 3 scales of a 3-layer PatchGAN, feature matching over 4 layers.
+ndf: 32
+num_d: 3
+d_layers: 3
+d_condition: none
+fm_layers: 4
+lambda_fm: 5.0
+# Losses without pretrained weights.
+lambda_vgg: 0.0
+lambda_l1: 10.0
+lambda_grad: 10.0
+# Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
+batch_size: 1
+lr: 0.0002
+beta1: 0.5
+beta2: 0.999
+epochs: 16
+decay_epochs: 8
+# Time budget: stop (and checkpoint) after 40 minutes of training, whichever
+# comes first; --resume continues the clock.
+max_minutes: 40
+# 2 cores: both for torch, data decoded once in the main process.
+threads: 2
+workers: 0
+cache_data: true
+device: cpu
+# Curves: validation after every epoch on a held-out split of its own.
+val_split: val
+val_max: 16
+val_every: 1
+save_every: 4
+seed: 0
