@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Tests of the CPU recipe's training pieces (issue 18): recipe parsing, the
-masked pixel losses, the CSV logs, the time budget and an exact
+masked pixel losses, the CSV logs and curves, the time budget and an exact
 resume. Tiny models on scripts/ist_gan/synthetic.py data; well under a minute.
 Exits 77 (skipped) without torch."""
 
@@ -21,6 +21,7 @@ SOURCE = os.environ.get("BIPM_SOURCE_DIR", os.path.join(os.path.dirname(os.path.
 SCRIPTS = os.path.join(SOURCE, "scripts", "ist_gan")
 sys.path.insert(0, SCRIPTS)
 import model as ist  # noqa: E402
+import plot_curves  # noqa: E402
 import synthetic  # noqa: E402
 import train  # noqa: E402
 import val_metrics  # noqa: E402
@@ -121,7 +122,7 @@ class TrainingTest(unittest.TestCase):
     def run_dir(self, name):
         return os.path.join(self.tmp.name, name)
 
-    def test_logs_and_validation(self):
+    def test_logs_validation_and_curves(self):
         out = self.run_dir("logs")
         train.main(["--dataset", self.ds, "--out", out, "--epochs", "2", "--decay-epochs", "1",
                     "--val-split", "test", "--val-max", "2", "--cache-data"] + TINY)
@@ -135,6 +136,11 @@ class TrainingTest(unittest.TestCase):
         self.assertEqual(val[0]["reference"], "gt")
         for key in ("generated_psnr", "ipm_psnr", "generated_marking_recall", "ipm_marking_recall"):
             self.assertTrue(np.isfinite(float(val[1][key])), key)
+        page = plot_curves.write(out, os.path.join(out, "curves"))
+        with open(page, encoding="utf-8") as f:
+            text = f.read()
+        self.assertEqual(text.count("<svg"), 3)  # losses, validation PSNR, validation recall
+        self.assertIn("<polyline", text)
 
     def test_time_budget_stops_and_checkpoints(self):
         out = self.run_dir("budget")
