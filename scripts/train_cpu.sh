@@ -19,7 +19,7 @@
 #
 # Options:
 #   --out DIR            output directory (default out/train_cpu, --quick: out/train_cpu_quick)
-#   --quick              3 tiny drives (1 train, 1 val, 1 test) of 16 frames, a tiny model, 30 iterations
+#   --quick              3 tiny drives (1 train, 1 val, 1 test) of 16 frames, a tiny model, 2 epochs
 #   --train-seeds LIST   comma-separated seeds of the training drives (default 1,2,3,4,5,6)
 #   --val-seeds LIST     validation drives (default 201)
 #   --test-seeds LIST    held-out drives (default 101,102,103)

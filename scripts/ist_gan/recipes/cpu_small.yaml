@@ -27,12 +27,15 @@ lambda_vgg: 0.0
 lambda_l1: 10.0
 lambda_grad: 10.0
 # Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
+# scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
+# iterations; measured 0.25-0.55 s each on the shared 2-core machine (full
+# recipe, 160x112 front -> 128x64 BEV), i.e. 16-35 minutes.
 batch_size: 1
 lr: 0.0002
 beta1: 0.5
 beta2: 0.999
-epochs: 16
-decay_epochs: 8
+epochs: 20
+decay_epochs: 10
 # Time budget: stop (and checkpoint) after 40 minutes of training, whichever
 # comes first; --resume continues the clock.
 max_minutes: 40
