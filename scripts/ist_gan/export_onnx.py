@@ -32,7 +32,8 @@ def generator_from_config(cfg):
     return ist.ISTGenerator(cfg["front_w"], cfg["front_h"], cfg["bev_cols"], cfg["bev_rows"],
                             cfg["bev_from_front"], ngf=cfg["ngf"], n_downsample=cfg["n_downsample"],
                             n_blocks=cfg["n_blocks"], loc_channels=cfg["loc_channels"],
-                            input_nc=cfg["input_nc"], output_nc=cfg["output_nc"])
+                            input_nc=cfg["input_nc"], output_nc=cfg["output_nc"],
+                            image_skip=cfg.get("image_skip", False))
 
 
 def load_generator(checkpoint):
@@ -88,9 +89,10 @@ def export(gen, out_path):
     bad = sorted(set(counts) - ALLOWED_OPS)
     if bad:
         raise RuntimeError(f"{out_path}: unexpected ONNX ops {bad} (OpenCV 4.6 cannot import them)")
-    if counts["bipm::SpatialTransform"] != cfg["n_blocks"]:
+    expected = cfg["n_blocks"] + (1 if cfg.get("image_skip") else 0)  # the skip's warp
+    if counts["bipm::SpatialTransform"] != expected:
         raise RuntimeError(f"{out_path}: {counts['bipm::SpatialTransform']} SpatialTransform nodes, "
-                           f"expected {cfg['n_blocks']}")
+                           f"expected {expected}")
     sidecar = {
         "format_version": FORMAT_VERSION,
         "input": {"name": "front", "width": cfg["front_w"], "height": cfg["front_h"], "channels": 3},

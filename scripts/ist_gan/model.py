@@ -256,7 +256,8 @@ class ISTGenerator(nn.Module):
     (N, 3, bev_rows, bev_cols), both BGR in [-1, 1]."""
 
     def __init__(self, front_w, front_h, bev_cols, bev_rows, bev_from_front, ngf=32,
-                 n_downsample=4, n_blocks=6, loc_channels=32, input_nc=3, output_nc=3):
+                 n_downsample=4, n_blocks=6, loc_channels=32, input_nc=3, output_nc=3,
+                 image_skip=False):
         super().__init__()
         factor = 2 ** n_downsample
         for name, value in (("front width", front_w), ("front height", front_h),
@@ -266,7 +267,8 @@ class ISTGenerator(nn.Module):
         self.config = dict(front_w=front_w, front_h=front_h, bev_cols=bev_cols, bev_rows=bev_rows,
                            bev_from_front=[float(v) for v in np.asarray(bev_from_front).flatten()],
                            ngf=ngf, n_downsample=n_downsample, n_blocks=n_blocks,
-                           loc_channels=loc_channels, input_nc=input_nc, output_nc=output_nc)
+                           loc_channels=loc_channels, input_nc=input_nc, output_nc=output_nc,
+                           image_skip=bool(image_skip))
         layers = [ReflectionPad2d(3), nn.Conv2d(input_nc, ngf, 7), norm_layer(ngf), nn.ReLU(True)]
         for i in range(n_downsample):
             c = ngf * 2 ** i
@@ -284,9 +286,28 @@ class ISTGenerator(nn.Module):
                        norm_layer(c // 2), nn.ReLU(True)]
         layers += [ReflectionPad2d(3), nn.Conv2d(ngf, output_nc, 7), nn.Tanh()]
         self.decoder = nn.Sequential(*layers)
+        self.skip = None
+        if image_skip:
+            # The input warped in one step by the whole chain (the homography
+            # IPM at the BEV size) plus the decoder's residual, which starts
+            # at zero: training begins at the IPM and learns what the label
+            # adds (sharp far road, no stretched objects). The same custom op
+            # exports it, with a fixed identity perturbation.
+            if input_nc != output_nc:
+                raise ValueError("image_skip needs input_nc == output_nc")
+            full = np.linalg.multi_dot(self.refs) if len(self.refs) > 1 else self.refs[0]
+            self.skip = SpatialTransformer(input_nc, full, bev_rows, bev_cols, 1)
+            for param in self.skip.parameters():
+                param.requires_grad_(False)
+            last = self.decoder[-2]
+            nn.init.zeros_(last.weight)
+            nn.init.zeros_(last.bias)
 
     def forward(self, x):
-        return self.decoder(self.blocks(self.encoder(x)))
+        out = self.decoder(self.blocks(self.encoder(x)))
+        if self.skip is None:
+            return out
+        return self.skip(x) + out
 
     def transform_image(self, image, perturbations=None):
         """Debugging path: applies only the chain of spatial transformers (with

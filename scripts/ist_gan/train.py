@@ -95,6 +95,9 @@ def parse_args(argv=None):
     p.add_argument("--ngf", type=int, default=32, help="generator base width; bottleneck = ngf * 2^n_downsample")
     p.add_argument("--n-downsample", type=int, default=4)
     p.add_argument("--n-blocks", type=int, default=6, help="STRes blocks in the bottleneck")
+    p.add_argument("--image-skip", action="store_true",
+                   help="output = the input warped by the whole homography chain + the decoder's "
+                        "residual (zero at start): training starts at the IPM")
     p.add_argument("--loc-channels", type=int, default=32, help="width of each localisation net")
     p.add_argument("--ndf", type=int, default=64)
     p.add_argument("--num-d", type=int, default=3, help="multi-scale discriminators")
@@ -167,7 +170,7 @@ def seed_everything(seed):
 def build(args, spec, device):
     gen = ist.ISTGenerator(spec.front_w, spec.front_h, spec.bev_cols, spec.bev_rows, spec.bev_from_front,
                            ngf=args.ngf, n_downsample=args.n_downsample, n_blocks=args.n_blocks,
-                           loc_channels=args.loc_channels).to(device)
+                           loc_channels=args.loc_channels, image_skip=args.image_skip).to(device)
     d_in = 6 if args.d_condition == "ipm" else 3
     disc = ist.MultiscaleDiscriminator(d_in, args.ndf, args.d_layers, args.num_d).to(device)
     if args.lambda_vgg == 0:

@@ -170,5 +170,39 @@ class TrainingTest(unittest.TestCase):
             self.assertTrue(torch.equal(a[key], b[key]), key)
 
 
+class ImageSkipTest(unittest.TestCase):
+    """--image-skip: the output starts as the input warped by the whole
+    homography chain (one warp, the IPM at the BEV size) and learns from there."""
+
+    def make(self):
+        torch.manual_seed(3)
+        hom = np.array([[0.5, 0.1, 3.0], [0.0, 0.4, 1.0], [0.0, 0.002, 1.0]])
+        return ist.ISTGenerator(32, 32, 16, 32, hom, ngf=2, n_downsample=2, n_blocks=3, loc_channels=4,
+                                image_skip=True)
+
+    def test_starts_at_the_one_step_warp_of_the_input(self):
+        gen = self.make()
+        x = torch.rand(1, 3, 32, 32) * 2 - 1
+        full = torch.as_tensor(np.linalg.multi_dot(gen.refs), dtype=torch.float32)
+        warped = ist.spatial_transform(x, torch.eye(3).reshape(1, 9), full, 32, 16)
+        self.assertGreater(float(warped.abs().sum()), 1.0)  # the warp sees the input
+        self.assertTrue(torch.allclose(gen(x), warped, atol=1e-6))
+
+    def test_the_residual_learns_and_the_warp_stays_fixed(self):
+        gen = self.make()
+        x = torch.rand(1, 3, 32, 32) * 2 - 1
+        target = torch.full((1, 3, 32, 16), 0.5)
+        opt = torch.optim.Adam([p for p in gen.parameters() if p.requires_grad], lr=3e-3)
+        skip_before = [p.clone() for p in gen.skip.parameters()]
+        before = float((gen(x) - target).abs().mean())
+        for _ in range(30):
+            opt.zero_grad()
+            (gen(x) - target).abs().mean().backward()
+            opt.step()
+        self.assertLess(float((gen(x) - target).abs().mean()), 0.8 * before)
+        for a, b in zip(skip_before, gen.skip.parameters()):
+            self.assertTrue(torch.equal(a, b))
+
+
 if __name__ == "__main__":
     unittest.main()
