@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "bev/homography.h"
+#include "bev/rig.h"
 #include "bev/sampler.h"
 #include "core/error.h"
 #include "core/files.h"
@@ -109,10 +110,6 @@ IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& s
   for (int64_t i = 0; i < yaml_lines; ++i) r.yaml_template += next() + "\n";
   if (next() != "end") throw InputError(source, static_cast<int64_t>(at), "expected 'end'");
   return r;
-}
-
-BayerPattern PatternOf(const Calibration& calib, const std::string& camera_dir) {
-  return calib.bayer.empty() ? DefaultBayerPattern(camera_dir) : ParseBayerPattern(calib.bayer);
 }
 
 }  // namespace
@@ -242,10 +239,10 @@ IpmSummary RunIpm(const IpmOptions& options) {
   summary.grid = calib.grid;
   summary.bev_rows = calib.grid.rows();
   summary.bev_cols = calib.grid.cols();
-  std::shared_ptr<CameraModel> camera =
-      LoadCameraModel(calib, options.traversal, options.models_dir);
+  const Rig rig = OpenRig(calib, options.traversal, options.models_dir);
+  const std::shared_ptr<CameraModel>& camera = rig.camera;
   summary.image_from_bev =
-      ImageFromBev(*camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid);
+      ImageFromBev(*camera, rig.vehicle_from_camera, calib.road_plane, calib.grid);
   if (options.print_only) {
     summary.seconds = SecondsSince(run_start);
     return summary;
@@ -268,21 +265,18 @@ IpmSummary RunIpm(const IpmOptions& options) {
   summary.frames_in_shard = static_cast<int>(block_end - block_begin);
 
   const Clock::time_point map_start = Clock::now();
-  const BevMapper mapper(camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid,
-                         BuildEgoMask(calib), options.sampling);
-  const BevSamplingMap map = mapper.Map();
+  const std::unique_ptr<BevMapper> mapper = rig.Mapper(calib, calib.grid, options.sampling);
+  const BevSamplingMap map = mapper->Map();
   summary.map_seconds = SecondsSince(map_start);
   summary.valid_cells = map.valid_count;
-  const BayerPattern pattern = PatternOf(calib, calib.camera_dir);
+  const BayerPattern pattern = rig.bayer;
   const int levels = options.sampling.anti_alias ? map.levels_needed : 1;
 
   if (options.bench) {
     // Sequential, one thread per stage, so the figures are per-frame costs.
     BevMapOptions point_options = options.sampling;
     point_options.anti_alias = false;
-    const BevMapper point_mapper(camera, calib.VehicleFromCamera(), calib.road_plane, calib.grid,
-                                 BuildEgoMask(calib), point_options);
-    const BevSamplingMap point_map = point_mapper.Map();
+    const BevSamplingMap point_map = rig.Mapper(calib, calib.grid, point_options)->Map();
     cv::Matx33d hm;
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) hm(i, j) = summary.image_from_bev(i, j);
@@ -295,7 +289,7 @@ IpmSummary RunIpm(const IpmOptions& options) {
       BevSamplingMap pair_map;
       const Pose j_from_i = PoseFromXyzRpy(-3.0, 0.2, 0.0, 0.0, 0.0, 0.02);
       const Clock::time_point t0 = Clock::now();
-      for (int k = 0; k < 20; ++k) mapper.MapPair(j_from_i, &pair_map);
+      for (int k = 0; k < 20; ++k) mapper->MapPair(j_from_i, &pair_map);
       summary.map_pair_ms = 1e3 * SecondsSince(t0) / 20;
     }
     for (size_t f = block_begin; f < block_end; ++f) {

@@ -51,9 +51,11 @@ struct StitchOptions {
   // minority of them. 0 = one bin per frame.
   double robust_bin_seconds = 0.25;
   // robust's medoid weighs each view by density^power: 1 lets the few
-  // nearest views outvote the rest, 0 gives every time bin one vote but lets
-  // blurred far views pick the cluster. 0.75 measured best over random traffic.
-  double vote_density_power = 0.75;
+  // nearest views outvote the rest (a tall vehicle beside the lane hides the
+  // road from exactly those), 0 gives every time bin one vote but lets
+  // blurred far views pick the cluster. With fusion_views and vote_scale 8,
+  // 0.5 measured best over random traffic (docs/pairs.md).
+  double vote_density_power = 0.5;
   // robust/fused average the consistent views whose density is at least this
   // share of the densest consistent one: coarser views would only blur.
   double fusion_density_ratio = 0.5;
@@ -69,8 +71,8 @@ struct StitchOptions {
   // average the cell-sized samples: sharp near views and blurred far views
   // then agree on road texture and on edges misregistered by a cell, while a
   // mover still changes the coarse value. 1 = vote on the samples themselves.
-  // 4 measured best on clean, jitter and random-traffic drives (docs/pairs.md).
-  double vote_scale = 4.0;
+  // 8 measured best on clean, jitter and random-traffic drives (docs/pairs.md).
+  double vote_scale = 8.0;
   bool exposure_compensation = true;  // per-frame gains from overlaps
   // Gains from the joint fit of exposure, vignetting and haze
   // (lib/bev/exposure_fit.h), vignetting removed from the samples; false:

@@ -13,6 +13,7 @@
 #include <sstream>
 
 #include "bev/homography.h"
+#include "bev/rig.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/log.h"
@@ -53,11 +54,10 @@ cv::Mat LoadUndistortedGrey(const fs::path& png, BayerPattern pattern, const Cal
 }
 
 // Undistorted pixels that show the road side of the lens and not the ego vehicle.
-cv::Mat UsableMask(const Calibration& calib, const CameraModel& camera) {
+cv::Mat UsableMask(const Rig& rig) {
   cv::Mat map_x, map_y, ego_undistorted;
-  camera.UndistortMaps(&map_x, &map_y);
-  const cv::Mat ego = BuildEgoMask(calib);
-  cv::remap(ego, ego_undistorted, map_x, map_y, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
+  rig.camera->UndistortMaps(&map_x, &map_y);
+  cv::remap(rig.ego_mask, ego_undistorted, map_x, map_y, cv::INTER_NEAREST, cv::BORDER_CONSTANT,
             cv::Scalar(255));
   cv::Mat usable = (ego_undistorted == 0) & (map_x >= 0) & (map_y >= 0);
   return usable;
@@ -302,10 +302,9 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
              chosen.size(), " frame pair(s) with enough motion (need ",
              options.photometric.min_pairs, "): too few frames to determine the plane");
 
-  const std::shared_ptr<CameraModel> camera =
-      LoadCameraModel(calib, traversal.root, options.models_dir);
-  const BayerPattern pattern =
-      calib.bayer.empty() ? DefaultBayerPattern(calib.camera_dir) : ParseBayerPattern(calib.bayer);
+  const Rig rig = OpenRig(calib, traversal.root, options.models_dir);
+  const std::shared_ptr<CameraModel>& camera = rig.camera;
+  const BayerPattern pattern = rig.bayer;
 
   // Load every frame the pairs need once, in parallel; a bad image drops its pairs.
   std::map<size_t, int> frame_slot;
@@ -360,7 +359,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   align_camera.vehicle_from_camera = calib.VehicleFromCamera();
   align_camera.width = camera->width();
   align_camera.height = camera->height();
-  align_camera.usable_mask = UsableMask(calib, *camera);
+  align_camera.usable_mask = UsableMask(rig);
 
   PhotometricOptions photometric = options.photometric;
   photometric.threads = options.threads > 0 ? options.threads : GetThreadCount();

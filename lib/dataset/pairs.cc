@@ -19,6 +19,7 @@
 #include "bev/calibration.h"
 #include "bev/homography.h"
 #include "bev/label_builder.h"
+#include "bev/rig.h"
 #include "bev/sampler.h"
 #include "core/error.h"
 #include "core/files.h"
@@ -483,20 +484,17 @@ void PairsRun::OpenTraversals() {
     context.stream = &context.traversal.RequireCamera(calib_.camera_dir);
     BIPM_CHECK(context.traversal.vo.has_value() && !context.traversal.vo->trajectory.empty(),
                "pairs: traversal ", root.string(), " has no usable vo/vo.csv");
-    context.bayer = calib_.bayer.empty() ? DefaultBayerPattern(calib_.camera_dir)
-                                         : ParseBayerPattern(calib_.bayer);
-    context.camera = LoadCameraModel(calib_, root, options_.models_dir);
-    context.mapper =
-        std::make_unique<BevMapper>(context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
-                                    calib_.grid, BuildEgoMask(calib_), options_.sampling);
+    const Rig rig = OpenRig(calib_, root, options_.models_dir);
+    context.bayer = rig.bayer;
+    context.camera = rig.camera;
+    context.mapper = rig.Mapper(calib_, calib_.grid, options_.sampling);
     if (options_.poses == "ins") {
       BIPM_CHECK(context.traversal.ins.has_value() && !context.traversal.ins->trajectory.empty(),
                  "pairs: --poses ins but traversal ", root.string(), " has no usable gps/ins.csv");
     }
     if (options_.poses == "refined") {
-      context.refine_mapper = std::make_unique<BevMapper>(
-          context.camera, calib_.VehicleFromCamera(), calib_.road_plane,
-          RefineGrid(calib_.grid, options_.refine), BuildEgoMask(calib_), options_.sampling);
+      context.refine_mapper =
+          rig.Mapper(calib_, RefineGrid(calib_.grid, options_.refine), options_.sampling);
     }
     if (options_.write_ground_truth && (outputs_ & kGroundTruthOutputs) != 0) {
       try {

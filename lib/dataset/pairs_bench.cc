@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "bev/calibration.h"
+#include "bev/rig.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/parallel.h"
@@ -32,8 +33,7 @@ double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration
   const Calibration calib = LoadCalibration(calibration);
   const Traversal t = OpenTraversal(traversal);
   const CameraStream& stream = t.RequireCamera(calib.camera_dir);
-  const BayerPattern bayer =
-      calib.bayer.empty() ? DefaultBayerPattern(calib.camera_dir) : ParseBayerPattern(calib.bayer);
+  const BayerPattern bayer = RigBayer(calib);
   const auto start = std::chrono::steady_clock::now();
   tbb::parallel_for(size_t{0}, stream.timestamps.size(), [&](size_t k) {
     try {

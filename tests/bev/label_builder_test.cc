@@ -241,7 +241,7 @@ TEST_P(BuildLabelPolicies, CompensatedLabelMatchesReferenceClosely) {
   EXPECT_EQ(CountDifferent(actual.coverage, expected.coverage), 0);
   // The robust medoid and the consistency test compare colours, so slightly
   // different gains may pick another of the kept views where several are
-  // nearly equal (12 views, weights density^0.75): the colours stay close.
+  // nearly equal (12 views, weights density^vote_density_power): the colours stay close.
   const int moved = CountDifferent(actual.provenance, expected.provenance);
   if (GetParam() == FusionPolicy::kRobust || GetParam() == FusionPolicy::kFused) {
     EXPECT_LT(moved, 0.15 * cv::countNonZero(expected.coverage));

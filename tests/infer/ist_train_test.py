@@ -64,6 +64,8 @@ class RecipeTest(unittest.TestCase):
         self.assertGreater(a.lambda_grad, 0)
         self.assertFalse(a.no_mask)
         self.assertEqual(a.max_minutes, 40.0)
+        self.assertTrue(a.image_skip)
+        self.assertEqual(a.n_downsample, 2)
         self.assertIsNone(a.vgg_weights)  # no pretrained weights needed
 
     def test_vgg_weights_still_required_with_a_perceptual_loss(self):

@@ -10,9 +10,13 @@
 # scripts/train_cpu.sh builds the data (bipm synth, several seeds) and runs
 # the whole chain.
 
-# Generator: bottleneck ngf * 2^4 = 256 channels, 6 STRes blocks (8.1 M parameters).
+# Generator: two downsamplings (the 128x64 BEV keeps a 32x16 bottleneck of
+# ngf * 2^2 = 64 channels; four left 8x4), 6 STRes blocks, 0.56 M parameters;
+# the image skip starts the output at the one-step warp of the front image
+# (docs/generator.md, "CPU recipe": measured 35 min run).
 ngf: 16
-n_downsample: 4
+n_downsample: 2
+image_skip: true
 n_blocks: 6
 loc_channels: 16
 # Discriminators: 3 scales of a 3-layer PatchGAN, feature matching over 4 layers.
