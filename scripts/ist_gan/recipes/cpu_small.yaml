@@ -32,8 +32,8 @@ lambda_l1: 10.0
 lambda_grad: 10.0
 # Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
 # scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
-# iterations; measured 0.25-0.55 s each on the shared 2-core machine (full
-# recipe, 160x112 front -> 128x64 BEV), i.e. 16-35 minutes.
+# iterations; measured 2121 s for all of them (0.55 s each, 160x112 front ->
+# 128x64 BEV) with a benchmark sharing the 2 cores; 0.19 s each alone.
 batch_size: 1
 lr: 0.0002
 beta1: 0.5
