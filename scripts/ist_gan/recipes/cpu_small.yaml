@@ -33,7 +33,8 @@ lambda_grad: 10.0
 # Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
 # scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
 # iterations; measured 2121 s for all of them (0.55 s each, 160x112 front ->
-# 128x64 BEV) with a benchmark sharing the 2 cores; 0.19 s each alone.
+# 128x64 BEV) with a benchmark sharing the 2 cores; a smoke run without the
+# image skip took 0.19 s each, also beside a benchmark.
 batch_size: 1
 lr: 0.0002
 beta1: 0.5
