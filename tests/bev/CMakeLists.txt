@@ -12,6 +12,6 @@ endif()
 bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc label_builder_test.cc DEPS bipm::bev bipm_testing)
 # Pose refinement of the views on rendered traversals.
 if(TARGET bipm_synth)
-  bipm_add_test(NAME bev_refine SOURCES view_refine_test.cc
+  bipm_add_test(NAME bev_refine SOURCES view_refine_test.cc synth_pair_geometry_test.cc
     DEPS bipm::bev bipm::synth bipm::robotcar bipm_testing)
 endif()
