@@ -3,6 +3,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 namespace bipm {
 
@@ -18,11 +19,13 @@ namespace {
 struct Obs {
   int32_t view, cell;
   float r2, range;
-  double y[3];
-  double w[3];
+  double y[3];  // log sample
+  double w[3];  // robust weight
+  double r[3];  // residual of the current model
 };
 
-// Usable observations of cells seen by at least two views, in log units.
+// Usable observations of cells seen by at least two views, in log units,
+// grouped by cell (stable: the input order within a cell is kept).
 std::vector<Obs> Prepare(const std::vector<ExposureObservation>& observations, int cells,
                          const ExposureFitOptions& options) {
   auto usable = [&](const ExposureObservation& o) {
@@ -36,11 +39,204 @@ std::vector<Obs> Prepare(const std::vector<ExposureObservation>& observations, i
   std::vector<Obs> out;
   for (const auto& o : observations) {
     if (!usable(o) || seen[o.cell] < 2) continue;
-    Obs p{o.view, o.cell, o.r2, o.range, {}, {1, 1, 1}};
+    Obs p{o.view, o.cell, o.r2, o.range, {}, {1, 1, 1}, {0, 0, 0}};
     for (int k = 0; k < 3; ++k) p.y[k] = std::log(static_cast<double>(o.bgr[k]));
     out.push_back(p);
   }
+  std::stable_sort(out.begin(), out.end(),
+                   [](const Obs& a, const Obs& b) { return a.cell < b.cell; });
   return out;
+}
+
+// The unknowns once the cell radiances are eliminated: e_{v,k} for views
+// 1.., then b1, b2 (shared by the channels), then beta_k.
+struct Layout {
+  int views;
+  bool vignetting, haze;
+  int Gain(int view, int k) const { return view == 0 ? -1 : 3 * (view - 1) + k; }
+  int B1() const { return vignetting ? 3 * (views - 1) : -1; }
+  int B2() const { return vignetting ? 3 * (views - 1) + 1 : -1; }
+  int Beta(int k) const { return haze ? 3 * (views - 1) + (vignetting ? 2 : 0) + k : -1; }
+  int Size() const { return 3 * (views - 1) + (vignetting ? 2 : 0) + (haze ? 3 : 0); }
+  // Sparse design row of one observation and channel: (index, value) pairs.
+  int Row(const Obs& o, int k, int* idx, double* val) const {
+    int n = 0;
+    auto put = [&](int i, double v) {
+      if (i >= 0) idx[n] = i, val[n++] = v;
+    };
+    put(Gain(o.view, k), 1.0);
+    put(B1(), o.r2);
+    put(B2(), static_cast<double>(o.r2) * o.r2);
+    put(Beta(k), o.range);
+    return n;
+  }
+};
+
+// Weighted least squares of the linear model for fixed weights, the cell
+// radiances eliminated per cell (Schur complement): every unknown solved
+// exactly at once, so the shared terms do not creep towards their values
+// over many alternating rounds. Returns theta.
+// With `anchor`, the exposures are held at anchor's values (a stiff
+// prior); with hold_shared, vignetting and haze are held at zero.
+Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, double haze_prior,
+                            const std::vector<cv::Vec3d>* anchor, bool hold_shared) {
+  const int n = layout.Size();
+  Eigen::MatrixXd normal = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd rhs = Eigen::VectorXd::Zero(n);
+  Eigen::VectorXd u = Eigen::VectorXd::Zero(n);
+  std::vector<int> touched;
+  int idx[4];
+  double val[4];
+  for (size_t begin = 0; begin < obs.size();) {
+    size_t end = begin;
+    while (end < obs.size() && obs[end].cell == obs[begin].cell) ++end;
+    for (int k = 0; k < 3; ++k) {
+      double weight = 0.0, wy = 0.0;
+      touched.clear();
+      for (size_t i = begin; i < end; ++i) {
+        const Obs& o = obs[i];
+        const double w = o.w[k];
+        if (w <= 0.0) continue;
+        const int m = layout.Row(o, k, idx, val);
+        for (int a = 0; a < m; ++a) {
+          for (int b = 0; b < m; ++b) normal(idx[a], idx[b]) += w * val[a] * val[b];
+          rhs(idx[a]) += w * val[a] * o.y[k];
+          if (u(idx[a]) == 0.0) touched.push_back(idx[a]);
+          u(idx[a]) += w * val[a];
+        }
+        weight += w;
+        wy += w * o.y[k];
+      }
+      if (weight > 0.0) {
+        std::sort(touched.begin(), touched.end());
+        touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
+        for (int a : touched) {
+          for (int b : touched) normal(a, b) -= u(a) * u(b) / weight;
+          rhs(a) -= u(a) * wy / weight;
+        }
+      }
+      for (int a : touched) u(a) = 0.0;
+    }
+    begin = end;
+  }
+  for (int k = 0; k < 3; ++k) {
+    if (layout.Beta(k) >= 0) normal(layout.Beta(k), layout.Beta(k)) += haze_prior;
+  }
+  // A tiny ridge keeps unknowns without observations (unseen views) at zero.
+  normal.diagonal().array() += 1e-9 * (normal.trace() / std::max(n, 1) + 1.0);
+  const double stiff = 1e3 * (normal.trace() / std::max(n, 1) + 1.0);
+  if (hold_shared) {
+    for (int i = 3 * (layout.views - 1); i < n; ++i) normal(i, i) += stiff;
+  }
+  if (anchor) {
+    for (int v = 1; v < layout.views; ++v) {
+      for (int k = 0; k < 3; ++k) {
+        normal(layout.Gain(v, k), layout.Gain(v, k)) += stiff;
+        rhs(layout.Gain(v, k)) += stiff * (*anchor)[v][k];
+      }
+    }
+  }
+  return normal.ldlt().solve(rhs);
+}
+
+// Sets the model from theta, then the cell radiances and the residuals.
+void Apply(const Eigen::VectorXd& theta, const Layout& layout, std::vector<Obs>* obs,
+           ExposureModel* model) {
+  auto at = [&](int i) { return i >= 0 ? theta(i) : 0.0; };
+  model->b1 = at(layout.B1());
+  model->b2 = at(layout.B2());
+  for (int v = 0; v < layout.views; ++v)
+    for (int k = 0; k < 3; ++k) model->log_gain[v][k] = at(layout.Gain(v, k));
+  for (int k = 0; k < 3; ++k) model->beta[k] = at(layout.Beta(k));
+  for (size_t begin = 0; begin < obs->size();) {
+    size_t end = begin;
+    while (end < obs->size() && (*obs)[end].cell == (*obs)[begin].cell) ++end;
+    for (int k = 0; k < 3; ++k) {
+      double weight = 0.0, sum = 0.0;
+      for (size_t i = begin; i < end; ++i) {
+        Obs& o = (*obs)[i];
+        o.r[k] = o.y[k] - model->log_gain[o.view][k] - model->LogVignetting(o.r2) -
+                 model->beta[k] * o.range;
+        weight += o.w[k];
+        sum += o.w[k] * o.r[k];
+      }
+      const double radiance = weight > 0.0 ? sum / weight : 0.0;
+      for (size_t i = begin; i < end; ++i) (*obs)[i].r[k] -= radiance;
+    }
+    begin = end;
+  }
+}
+
+// Tukey's biweight at tukey_sigmas robust standard deviations of the
+// residuals (at least `floor`): a vehicle that hides the same part of many
+// views gets no say at all, where Huber would still let every such cell
+// pull by its threshold, all the same way.
+void Reweight(double floor, const ExposureFitOptions& options, std::vector<Obs>* obs) {
+  std::vector<double> a;
+  a.reserve(obs->size() * 3);
+  for (const Obs& o : *obs)
+    for (int k = 0; k < 3; ++k) a.push_back(std::abs(o.r[k]));
+  std::nth_element(a.begin(), a.begin() + a.size() / 2, a.end());
+  const double c = std::max(options.tukey_sigmas * 1.4826 * a[a.size() / 2], floor);
+  for (Obs& o : *obs) {
+    for (int k = 0; k < 3; ++k) {
+      const double r = std::abs(o.r[k]) / c;
+      const double t = r < 1.0 ? 1.0 - r * r : 0.0;
+      o.w[k] = t * t;
+    }
+  }
+}
+
+// Mode of the values (log ratios): the centre of the densest 0.05-wide
+// window, refined to the mean inside it. A vehicle that hides most of the
+// cells two views share gives ratios spread by the road's texture; the
+// cells both see as road agree to the noise.
+double DensestMode(std::vector<double>* values) {
+  std::sort(values->begin(), values->end());
+  const std::vector<double>& v = *values;
+  constexpr double kWidth = 0.05;
+  size_t best = 0, best_count = 0;
+  for (size_t i = 0, j = 0; i < v.size(); ++i) {
+    while (j < v.size() && v[j] - v[i] <= kWidth) ++j;
+    if (j - i > best_count) best = i, best_count = j - i;
+  }
+  double sum = 0.0;
+  for (size_t i = best; i < best + best_count; ++i) sum += v[i];
+  return best_count ? sum / static_cast<double>(best_count) : 0.0;
+}
+
+// Exposures as a chain of pairwise modes: each view against the earlier view
+// (of the last 8) it shares most cells with. The start for the joint fit,
+// so that the reweighting begins in the road's mode, not the occluder's.
+std::vector<cv::Vec3d> ChainedModes(const std::vector<Obs>& obs, int views, int cells) {
+  std::vector<cv::Vec3d> gain(views, cv::Vec3d(0, 0, 0));
+  std::vector<std::vector<int>> at(views, std::vector<int>());  // cell -> observation
+  for (size_t i = 0; i < obs.size(); ++i) {
+    auto& row = at[obs[i].view];
+    if (row.empty()) row.assign(cells, -1);
+    row[obs[i].cell] = static_cast<int>(i);
+  }
+  std::vector<double> d;
+  for (int v = 1; v < views; ++v) {
+    gain[v] = gain[v - 1];
+    if (at[v].empty()) continue;
+    int ref = -1, shared_best = 0;
+    for (int u = v - 1; u >= std::max(0, v - 8); --u) {
+      if (at[u].empty()) continue;
+      int shared = 0;
+      for (int c = 0; c < cells; ++c) shared += at[v][c] >= 0 && at[u][c] >= 0;
+      if (shared > shared_best) ref = u, shared_best = shared;
+    }
+    if (ref < 0 || shared_best < 30) continue;
+    for (int k = 0; k < 3; ++k) {
+      d.clear();
+      for (int c = 0; c < cells; ++c)
+        if (at[v][c] >= 0 && at[ref][c] >= 0)
+          d.push_back(obs[at[v][c]].y[k] - obs[at[ref][c]].y[k]);
+      gain[v][k] = gain[ref][k] + DensestMode(&d);
+    }
+  }
+  return gain;
 }
 
 }  // namespace
@@ -51,77 +247,25 @@ ExposureModel FitExposureModel(const std::vector<ExposureObservation>& observati
   model.log_gain.assign(views, cv::Vec3d(0, 0, 0));
   std::vector<Obs> obs = Prepare(observations, cells, options);
   model.observations_used = static_cast<int>(obs.size());
-  if (obs.empty()) return model;
-  std::vector<cv::Vec3d> radiance(cells, cv::Vec3d(0, 0, 0));
-  std::vector<cv::Vec3d> sum(std::max(cells, views)), weight(std::max(cells, views));
-  std::vector<uint8_t> view_seen(views, 0);
-  for (const Obs& o : obs) view_seen[o.view] = 1;
-  auto shared = [&](const Obs& o, int k) {
-    return model.LogVignetting(o.r2) + model.beta[k] * o.range;
-  };
-  // Averages y minus the other terms per group (cell or view) into *out.
-  auto average = [&](auto group_of, auto others, std::vector<cv::Vec3d>* out, int groups) {
-    std::fill(sum.begin(), sum.begin() + groups, cv::Vec3d(0, 0, 0));
-    std::fill(weight.begin(), weight.begin() + groups, cv::Vec3d(0, 0, 0));
-    for (const Obs& o : obs) {
-      const int g = group_of(o);
-      for (int k = 0; k < 3; ++k) {
-        sum[g][k] += o.w[k] * (o.y[k] - others(o, k));
-        weight[g][k] += o.w[k];
-      }
-    }
-    for (int g = 0; g < groups; ++g)
-      for (int k = 0; k < 3; ++k)
-        if (weight[g][k] > 0) (*out)[g][k] = sum[g][k] / weight[g][k];
-  };
+  if (obs.empty() || views < 1) return model;
+  const Layout layout{views, options.fit_vignetting, options.fit_haze};
+  // Graduated: the exposures start at the chained modes and the shared
+  // terms at zero, and are held there while the first, wide Tukey weights
+  // set the occluded samples aside (else the shared terms and then the
+  // exposures bend to explain them); then the shared terms are freed, then
+  // the exposures, with weights at the residuals' own spread.
+  const std::vector<cv::Vec3d> start = ChainedModes(obs, views, cells);
   for (int it = 0; it < options.iterations; ++it) {
-    average([](const Obs& o) { return o.cell; },
-            [&](const Obs& o, int k) { return model.log_gain[o.view][k] + shared(o, k); },
-            &radiance, cells);
-    average([](const Obs& o) { return o.view; },
-            [&](const Obs& o, int k) { return radiance[o.cell][k] + shared(o, k); },
-            &model.log_gain, views);
-    // Gauge: the label frame is the reference (its gain is 1).
-    const cv::Vec3d e0 = model.log_gain[0];
-    for (auto& e : model.log_gain) e -= e0;
-    for (auto& l : radiance) l += e0;
-    if (options.fit_vignetting || options.fit_haze) {
-      Eigen::Matrix<double, 5, 5> ata = Eigen::Matrix<double, 5, 5>::Zero();
-      Eigen::Matrix<double, 5, 1> atb = Eigen::Matrix<double, 5, 1>::Zero();
-      for (const Obs& o : obs) {
-        for (int k = 0; k < 3; ++k) {
-          Eigen::Matrix<double, 5, 1> a = Eigen::Matrix<double, 5, 1>::Zero();
-          if (options.fit_vignetting) {
-            a(0) = o.r2;
-            a(1) = static_cast<double>(o.r2) * o.r2;
-          }
-          if (options.fit_haze) a(2 + k) = o.range;
-          const double z = o.y[k] - radiance[o.cell][k] - model.log_gain[o.view][k];
-          ata += o.w[k] * a * a.transpose();
-          atb += o.w[k] * z * a;
-        }
-      }
-      // A tiny ridge keeps the unknowns that are switched off at zero.
-      ata += 1e-9 * (ata.trace() + 1.0) * Eigen::Matrix<double, 5, 5>::Identity();
-      const Eigen::Matrix<double, 5, 1> theta = ata.ldlt().solve(atb);
-      model.b1 = theta(0);
-      model.b2 = theta(1);
-      for (int k = 0; k < 3; ++k) model.beta[k] = theta(2 + k);
-    }
-    // Huber weights for the next round.
-    for (Obs& o : obs) {
-      for (int k = 0; k < 3; ++k) {
-        const double r =
-            std::abs(o.y[k] - radiance[o.cell][k] - model.log_gain[o.view][k] - shared(o, k));
-        o.w[k] = r <= options.huber ? 1.0 : options.huber / r;
-      }
-    }
+    Apply(SolveShared(obs, layout, options.haze_prior, it < 2 ? &start : nullptr, it < 1), layout,
+          &obs, &model);
+    if (it + 1 < options.iterations)
+      Reweight(it == 0 ? options.tukey_first_floor : options.tukey_floor, options, &obs);
   }
   // Views without a usable observation keep the previous view's exposure.
+  std::vector<uint8_t> view_seen(views, 0), cell_used(cells, 0);
+  for (const Obs& o : obs) view_seen[o.view] = cell_used[o.cell] = 1;
   for (int v = 1; v < views; ++v)
     if (!view_seen[v]) model.log_gain[v] = model.log_gain[v - 1];
-  std::vector<uint8_t> cell_used(cells, 0);
-  for (const Obs& o : obs) cell_used[o.cell] = 1;
   model.cells_used = static_cast<int>(std::count(cell_used.begin(), cell_used.end(), 1));
   return model;
 }

@@ -15,9 +15,13 @@
 // vignetting is also removed from every sample (the haze term only keeps it
 // out of the gains: its correction depends on the unknown albedo).
 //
-// Linear in all unknowns; solved by block coordinate descent (cell radiances,
-// view exposures, shared terms) with Huber weights (moving objects, glare,
-// misregistration), deterministic.
+// Linear in all unknowns. The exposures start from a chain of pairwise modes
+// of the views' log ratios (robust to an occluder that fills most of what two
+// views share, such as a bus stopped ahead), then rounds of an exact solve
+// of all unknowns (cell radiances eliminated per cell) and Tukey reweighting,
+// graduated: exposures and then the shared terms are held for the first
+// rounds. Moving objects, glare and misregistration drop out. Serial,
+// deterministic.
 #pragma once
 
 #include <cstdint>
@@ -37,8 +41,18 @@ struct ExposureObservation {
 struct ExposureFitOptions {
   bool fit_vignetting = true;
   bool fit_haze = true;
-  int iterations = 40;
-  double huber = 0.04;  // log units (about 4 % brightness)
+  // Rounds of an exact weighted least-squares solve, then Tukey weights at
+  // tukey_sigmas robust standard deviations of the residuals, no less than
+  // tukey_floor (tukey_first_floor in the first round, before vignetting is
+  // fitted).
+  int iterations = 8;
+  double tukey_sigmas = 4.685;
+  double tukey_floor = 0.03;
+  double tukey_first_floor = 0.15;
+  // Pull of the haze slopes towards 0 (normal-equation units): on a straight
+  // drive a slope is nearly a linear drift of the exposures, so without it
+  // the split between the two is decided by noise.
+  double haze_prior = 1e4;
   // Samples outside [min_level, max_level] carry noise or no ratio information.
   float min_level = 8.f;
   float max_level = 247.f;

@@ -9,7 +9,7 @@ if(TARGET bipm_synth)
   add_dependencies(test_bev_ipm bipm)
 endif()
 # Label stitching (pairs helper).
-bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc label_builder_test.cc DEPS bipm::bev bipm_testing)
+bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc label_builder_test.cc exposure_fit_test.cc DEPS bipm::bev bipm_testing)
 # Pose refinement of the views on rendered traversals.
 if(TARGET bipm_synth)
   bipm_add_test(NAME bev_refine SOURCES view_refine_test.cc synth_pair_geometry_test.cc
