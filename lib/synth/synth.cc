@@ -12,7 +12,7 @@
 #include "core/files.h"
 #include "core/log.h"
 #include "core/progress.h"
-#include "robotcar/image.h"
+#include "image/png_io.h"
 #include "synth/ground_truth.h"
 #include "synth/robotcar_writer.h"
 #include "synth/scene.h"
