@@ -166,6 +166,21 @@ TEST(FitExposureModel, ABusThatStopsAheadDoesNotSetTheStandstillsExposure) {
   }
 }
 
+// Auto-exposure can step (a tunnel, a low sun): the fit must follow a step
+// of 0.3 log units between two views, whatever it assumes between them.
+TEST(FitExposureModel, FollowsAStepInExposure) {
+  for (uint32_t seed : {1u, 2u}) {
+    Drive d = MakeDrive(seed, false);
+    for (auto& o : d.observations) {
+      if (o.view < 30) continue;
+      for (int c = 0; c < 3; ++c) o.bgr[c] = std::min(255.f, o.bgr[c] * std::exp(0.3f));
+    }
+    for (int k = 30; k < kViews; ++k) d.log_gain[k] += cv::Vec3d::all(0.3);
+    const ExposureModel m = FitExposureModel(d.observations, kViews, kRows * kCols);
+    EXPECT_LT(MaxGainError(m, d), 0.015) << "seed " << seed;
+  }
+}
+
 TEST(FitExposureModel, LabelFrameIsTheReferenceAndUnseenViewsKeepThePrevious) {
   Drive d = MakeDrive(4, false);
   std::vector<ExposureObservation> kept;
