@@ -116,6 +116,13 @@ Footprint FootprintFromJacobian(double ax, double ay, double bx, double by,
 
 }  // namespace
 
+cv::Vec4f CellFootprint(double ax, double ay, double bx, double by, const BevMapOptions& options,
+                        float* density) {
+  const Footprint f = FootprintFromJacobian(ax, ay, bx, by, options);
+  if (density) *density = f.density;
+  return cv::Vec4f(f.level, f.step_x, f.step_y, f.taps);
+}
+
 bool BevMapper::RowColumnRange(const Eigen::Matrix3d& image_from_bev, bool camera_above_plane,
                                int r, int* c0, int* c1) const {
   const int cols = grid_.cols();

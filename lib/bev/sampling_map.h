@@ -121,6 +121,14 @@ struct BevSamplingMap {
   int levels_needed = 1;
 };
 
+// The sampler's footprint (mip level, step_x, step_y, taps) of a cell whose
+// BEV -> raw Jacobian has the columns a = d raw / d col and b = d raw / d row
+// (what FinishCell computes from neighbouring cells); *density (may be null)
+// = sqrt(|det J|). For callers that sample with footprints of their own
+// (lib/bev/view_refine.cc: a view filtered to another view's footprint).
+cv::Vec4f CellFootprint(double ax, double ay, double bx, double by, const BevMapOptions& options,
+                        float* density = nullptr);
+
 class BevMapper {
  public:
   // ego_mask: raw-image-sized CV_8UC1, nonzero = ego vehicle (may be empty).
