@@ -3,6 +3,7 @@
 #include <ceres/ceres.h>
 #include <ceres/cubic_interpolation.h>
 
+#include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
 #include <memory>
@@ -19,10 +20,9 @@ constexpr double kDeg = M_PI / 180.0;
 // A cell counts (and is interpolated) where the view sees it with at least
 // this many raw pixels per coarse cell: below, it is mostly blur.
 constexpr float kMinWeight = 0.3f;
-// The running label only where it was seen sharp (raw pixels per coarse
-// cell): seen from far away, a cell's image-space footprint covers more road
-// on its far side than its near side, so distant samples read it a little
-// too far out, a bias the alignment would carry into the nearer view.
+// The running label only where some view saw it with this many raw pixels
+// per coarse cell (a density, not the footprint's shape: with
+// match_footprints the views are compared at the label's footprint instead).
 constexpr float kMinLabelWeight = 0.8f;
 // Texture: per kBlock x kBlock block (1 = every cell) the strongest gradient, above
 // kMinGradient grey levels per cell and kMinSnr times the BEV image noise.
@@ -72,8 +72,9 @@ std::vector<Layer> MakePyramid(const cv::Mat& grey, const cv::Mat& weight, int l
 
 // View j sampled on the coarse grid at pose T (grey and weight).
 void SampleView(const BevMapper& coarse, const RawPyramid& raw, const Pose& pose, cv::Mat* grey,
-                cv::Mat* weight) {
-  BevSamplingMap map;
+                cv::Mat* weight, BevSamplingMap* out_map = nullptr) {
+  BevSamplingMap local;
+  BevSamplingMap& map = out_map ? *out_map : local;
   coarse.MapPair(pose, &map);
   cv::Mat bev;
   SampleOptions options;
@@ -83,6 +84,99 @@ void SampleView(const BevMapper& coarse, const RawPyramid& raw, const Pose& pose
   *grey *= 1.0 / 255.0;
   cv::min(map.density, 1.0f, *weight);
   weight->setTo(0.0f, map.valid == 0);
+}
+
+// Per cell the Jacobian of the coarse BEV -> raw map (raw pixels per coarse
+// cell), columns a = d raw / d col, b = d raw / d row, by differences between
+// neighbouring cells as BevMapper::FinishCell takes them; 0 where unseen.
+cv::Mat MapJacobian(const BevSamplingMap& map) {
+  cv::Mat jacobian(map.rows, map.cols, CV_32FC4, cv::Scalar::all(0));
+  auto seen = [&](int r, int c) {
+    return r >= 0 && c >= 0 && r < map.rows && c < map.cols && map.valid.at<uint8_t>(r, c);
+  };
+  auto at = [&](int r, int c) {
+    return Eigen::Vector2d(map.raw_x.at<float>(r, c), map.raw_y.at<float>(r, c));
+  };
+  for (int r = 0; r < map.rows; ++r) {
+    for (int c = 0; c < map.cols; ++c) {
+      if (!seen(r, c)) continue;
+      Eigen::Vector2d a(1, 0), b(0, 1);
+      const bool left = seen(r, c - 1), right = seen(r, c + 1);
+      const bool up = seen(r - 1, c), down = seen(r + 1, c);
+      if ((left || right) && (up || down)) {
+        a = left && right ? Eigen::Vector2d(0.5 * (at(r, c + 1) - at(r, c - 1)))
+            : right       ? Eigen::Vector2d(at(r, c + 1) - at(r, c))
+                          : Eigen::Vector2d(at(r, c) - at(r, c - 1));
+        b = up && down ? Eigen::Vector2d(0.5 * (at(r + 1, c) - at(r - 1, c)))
+            : down     ? Eigen::Vector2d(at(r + 1, c) - at(r, c))
+                       : Eigen::Vector2d(at(r, c) - at(r - 1, c));
+      }
+      jacobian.at<cv::Vec4f>(r, c) = cv::Vec4f(a.x(), a.y(), b.x(), b.y());
+    }
+  }
+  return jacobian;
+}
+
+// The road a view's sample of a cell stands for, in cell units: the cell
+// itself where a raw pixel is smaller than it, a raw pixel (the bilinear
+// read at mip level 0) where larger. Per singular direction v_k of J (cell
+// space) the kernel extends max(1, 1 / s_k) cells: K = sum_k max(1, 1 / s_k)
+// v_k v_k^T, symmetric, stored (k00, k01, k11).
+cv::Vec3f KernelOf(const cv::Vec4f& j) {
+  Eigen::Matrix2d jj;
+  jj << j[0], j[2], j[1], j[3];
+  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(jj.transpose() * jj);
+  Eigen::Matrix2d k = Eigen::Matrix2d::Zero();
+  for (int i = 0; i < 2; ++i) {
+    const double sigma = std::sqrt(std::max(eigen.eigenvalues()(i), 1e-12));
+    const Eigen::Vector2d v = eigen.eigenvectors().col(i);
+    k += std::max(1.0, 1.0 / sigma) * v * v.transpose();
+  }
+  return cv::Vec3f(k(0, 0), k(0, 1), k(1, 1));
+}
+
+// The kernels of a view's cells (KernelOf), 0 where unseen.
+cv::Mat MapKernels(const BevSamplingMap& map) {
+  const cv::Mat jacobian = MapJacobian(map);
+  cv::Mat kernel(map.rows, map.cols, CV_32FC3, cv::Scalar::all(0));
+  for (int r = 0; r < map.rows; ++r)
+    for (int c = 0; c < map.cols; ++c)
+      if (map.valid.at<uint8_t>(r, c))
+        kernel.at<cv::Vec3f>(r, c) = KernelOf(jacobian.at<cv::Vec4f>(r, c));
+  return kernel;
+}
+
+// View j's grey at its map's cells, each read over the road the running
+// label's sample of that cell stands for (kernel, CV_32FC3; 0 = the map's own
+// footprint): its footprint is J_j K, so where view j sees a cell sharper
+// than the label (from closer) it is filtered to the label's footprint.
+// Where view j is the blurrier one, J_j K is below a pixel and the sampler
+// reads it as it would anyway.
+void SampleMatched(const BevMapper& coarse, const RawPyramid& raw, const BevSamplingMap& map,
+                   const cv::Mat& kernel, cv::Mat* grey) {
+  const cv::Mat jacobian = MapJacobian(map);
+  grey->create(map.rows, map.cols, CV_32FC1);
+  grey->setTo(0.0f);
+  const PyramidSampler sampler(raw);
+  for (int r = 0; r < map.rows; ++r) {
+    for (int c = 0; c < map.cols; ++c) {
+      if (!map.valid.at<uint8_t>(r, c)) continue;
+      const cv::Vec4f& j = jacobian.at<cv::Vec4f>(r, c);
+      const cv::Vec3f& k = kernel.at<cv::Vec3f>(r, c);
+      cv::Vec4f footprint = map.footprint.at<cv::Vec4f>(r, c);
+      if (k[0] > 0) {
+        Eigen::Matrix2d jj, kk;
+        jj << j[0], j[2], j[1], j[3];
+        kk << k[0], k[1], k[1], k[2];
+        const Eigen::Matrix2d m = jj * kk;
+        footprint = CellFootprint(m(0, 0), m(1, 0), m(0, 1), m(1, 1), coarse.options());
+      }
+      float acc[3] = {0, 0, 0};
+      sampler.Sample(map.raw_x.at<float>(r, c), map.raw_y.at<float>(r, c), footprint, acc);
+      // The weights of cv::COLOR_BGR2GRAY, as SampleView converts.
+      grey->at<float>(r, c) = (0.114f * acc[0] + 0.587f * acc[1] + 0.299f * acc[2]) / 255.f;
+    }
+  }
 }
 
 // Road point (x, y) of level-0 cell index (row, col) and back.
@@ -182,20 +276,35 @@ Eigen::Vector2d OverlapCentre(const Layer& label, const Layer& view, const CellF
 }
 
 // The running label on the coarse grid: the views fused so far (each moved
-// by its correction), their mean weighted by min(density, 1).
+// by its correction), their mean weighted by min(density, 1); with kernels,
+// the mean of the views' kernels (KernelOf) likewise: the road the label's
+// value of a cell stands for.
 class RunningLabel {
  public:
   RunningLabel(int rows, int cols)
       : sum_(rows, cols, CV_32FC1, cv::Scalar(0)), weight_(rows, cols, CV_32FC1, cv::Scalar(0)) {}
-  void Add(const cv::Mat& grey, const cv::Mat& weight) {
+  void Add(const cv::Mat& grey, const cv::Mat& weight, const cv::Mat& kernel = cv::Mat()) {
     sum_ += grey.mul(weight);
     weight_ += weight;
+    if (kernel.empty()) return;
+    cv::Mat w3, weighted;
+    cv::merge(std::vector<cv::Mat>{weight, weight, weight}, w3);
+    cv::multiply(kernel, w3, weighted);
+    if (kernel_sum_.empty()) kernel_sum_ = cv::Mat::zeros(kernel.size(), CV_32FC3);
+    kernel_sum_ += weighted;
   }
   cv::Mat grey() const { return sum_ / cv::max(weight_, 1e-6f); }
   cv::Mat weight() const { return cv::min(weight_, 1.0f); }
+  cv::Mat kernel() const {
+    cv::Mat w3, k;
+    const cv::Mat w = cv::max(weight_, 1e-6f);
+    cv::merge(std::vector<cv::Mat>{w, w, w}, w3);
+    cv::divide(kernel_sum_, w3, k);
+    return k;
+  }
 
  private:
-  cv::Mat sum_, weight_;
+  cv::Mat sum_, weight_, kernel_sum_;
 };
 
 // The motion in full form p -> R p + t_full from the centred one.
@@ -379,12 +488,14 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
   if (candidates->empty() || (*candidates)[0].pyramid == nullptr) return stats;
   const BevGrid& grid = coarse.grid();
   const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
+  const bool match = options.match_footprints;
   RunningLabel running(grid.rows(), grid.cols());
   {
     cv::Mat grey, weight;
+    BevSamplingMap map;
     SampleView(coarse, *(*candidates)[0].pyramid, (*candidates)[0].vehicle_j_from_vehicle_i, &grey,
-               &weight);
-    running.Add(grey, weight);
+               &weight, &map);
+    running.Add(grey, weight, match ? MapKernels(map) : cv::Mat());
   }
   // VO errors grow smoothly along the window: the last correction predicts the next.
   Motion prediction;
@@ -397,7 +508,10 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     bounds.max_shift = options.max_shift_floor + options.max_shift_share * travelled;
     bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
     cv::Mat grey, weight;
-    SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight);
+    BevSamplingMap map;
+    SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
+               &map);
+    if (match) SampleMatched(coarse, *candidate.pyramid, map, running.kernel(), &grey);
     const Solve solve = AlignView(
         MakePyramid(running.grey(), running.weight(), options.levels, kMinLabelWeight),
         MakePyramid(grey, weight, options.levels, kMinWeight), frame, prediction, bounds, options);
@@ -409,9 +523,17 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     const Motion& m = solve.motion;
     candidate.vehicle_j_from_vehicle_i =
         ApplyRoadCorrection(candidate.vehicle_j_from_vehicle_i, coarse.plane(), m.yaw, m.tx, m.ty);
-    cv::Mat moved = WarpToLabel(grey, m, frame, cv::INTER_LINEAR) * std::exp(solve.exposure[0]) +
-                    solve.exposure[1];
-    running.Add(moved, WarpToLabel(weight, m, frame, cv::INTER_LINEAR));
+    const double gain = std::exp(solve.exposure[0]), bias = solve.exposure[1];
+    if (match) {
+      // Sampled afresh at the corrected pose, with its own footprint, and
+      // its kernels there.
+      SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
+                 &map);
+      running.Add(grey * gain + bias, weight, MapKernels(map));
+    } else {  // grey, weight: view j at its VO pose, moved
+      running.Add(WarpToLabel(grey, m, frame, cv::INTER_LINEAR) * gain + bias,
+                  WarpToLabel(weight, m, frame, cv::INTER_LINEAR));
+    }
     prediction = m;
     ++stats.refined;
     stats.mean_shift += solve.correction.shift;

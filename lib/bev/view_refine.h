@@ -43,6 +43,14 @@ struct PoseRefineOptions {
   // Bound on the yaw correction: floor plus per metre travelled (deg). Defaults 0.6, 0.01.
   double max_yaw_floor_deg = 0.6;
   double max_yaw_per_m_deg = 0.01;
+  // Compare the views at matched footprints: view j is read, per coarse
+  // cell, over the road the running label's value of that cell stands for
+  // (where a raw pixel of the views that built it covers more than the cell,
+  // that pixel's footprint), instead of over its own, sharper footprint.
+  // Seen from far, a cell is blurred along the viewing ray; aligning a sharp
+  // near view against it shifts the view (docs/pairs.md, pose refinement).
+  // Default true.
+  bool match_footprints = true;
   // Huber scale, grey levels of [0, 1]. Default 0.04.
   double loss_scale = 0.04;
   // Fewer textured cells than this: keep VO. Default 150.
@@ -67,6 +75,9 @@ struct PoseRefineOptions {
     visit(Field("refine_max_yaw_per_m_deg", max_yaw_per_m_deg,
                 "Pose refinement: yaw bound per metre travelled (deg)")
               .Range(0, 1));
+    visit(Field("refine_match_footprints", match_footprints,
+                "Pose refinement: compare the views at the running label's footprint")
+              .Flag("--no-refine-match-footprints"));
     visit(Field("refine_loss_scale", loss_scale, "Pose refinement: Huber scale (grey of [0, 1])")
               .OpenRange(0, 1));
     visit(Field("refine_min_cells", min_cells, "Pose refinement: textured cells needed")

@@ -6,7 +6,9 @@
 #include <gtest/gtest.h>
 #include <tbb/global_control.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 
 #include "bev/calibration.h"
 #include "bev/sampler.h"
@@ -147,6 +149,39 @@ TEST_F(ViewRefineTest, PlantedPoseErrorIsRecovered) {
     EXPECT_LT(position, static_cast<int>(k) == planted ? 0.01 : 0.02) << "view " << k;
     EXPECT_LT(yaw, 0.05 * kDeg) << "view " << k;
   }
+}
+
+// Exact VO: every view of the clip (frames 5-17 against label frame 4).
+// What is left is the floor of the photometric comparison on 320x240 images
+// and 0.125 m cells (docs/pairs.md, pose refinement). Measured over the 8
+// refined views: mean 1.94 cm, max 2.84 cm, max yaw 0.026 deg with matched
+// footprints (2.01 / 2.97 cm / 0.026 deg without).
+TEST_F(ViewRefineTest, ExactViewsStayPut) {
+  const Scene& s = *scene_;
+  std::vector<int> frames;
+  for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
+  std::vector<LabelCandidate> candidates = Candidates(s, frames);
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  ASSERT_EQ(stats.views.size(), frames.size() - 1);
+  double sum = 0, worst = 0, worst_yaw = 0;
+  int refined = 0;
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    if (!stats.views[k - 1].refined) continue;
+    double position = 0, yaw = 0;
+    PoseError(s, candidates[k].vehicle_j_from_vehicle_i,
+              Relative(s, frames[0], frames[0] + candidates[k].frame_offset), &position, &yaw);
+    ++refined;
+    sum += position;
+    worst = std::max(worst, position);
+    worst_yaw = std::max(worst_yaw, yaw);
+  }
+  ASSERT_GE(refined, 6);  // the views of the first 5 m; farther ones lack overlap
+  const double mean = sum / refined;
+  std::printf("exact views: %d of %zu refined, move mean %.4f m, max %.4f m, max yaw %.4f deg\n",
+              refined, candidates.size() - 1, mean, worst, worst_yaw / kDeg);
+  EXPECT_LT(mean, 0.022);
+  EXPECT_LT(worst, 0.032);
+  EXPECT_LT(worst_yaw, 0.05 * kDeg);
 }
 
 TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
