@@ -32,8 +32,9 @@
 namespace bipm {
 
 struct PoseRefineOptions {
-  // Coarse cell = this many label cells. Default 2.
-  int cell_factor = 2;
+  // Coarse cell = this many label cells. Default 1 (2 halves the time and
+  // loses 0.4-1.3 dB more on exact VO, docs/pairs.md).
+  int cell_factor = 1;
   // Pyramid levels of the coarse grid (1 = coarse grid only). Default 2.
   int levels = 2;
   // Bound on the shift: this share of the VO distance from frame i plus
