@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "robotcar/geo.h"
+#include "testing/test_util.h"
 
 namespace bipm::testing {
 
@@ -46,17 +47,6 @@ std::vector<int64_t> TinyFrameTimes(const TinyTraversalSpec& spec) {
   std::vector<int64_t> times;
   for (int i = 0; i < spec.frames; ++i) times.push_back(spec.start + i * spec.period);
   return times;
-}
-
-cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr) {
-  cv::Mat mosaic(height, width, CV_8UC1);
-  for (int r = 0; r < height; ++r) {
-    for (int c = 0; c < width; ++c) {
-      const char colour = pattern[(r % 2) * 2 + (c % 2)];
-      mosaic.at<uint8_t>(r, c) = colour == 'B' ? bgr[0] : colour == 'G' ? bgr[1] : bgr[2];
-    }
-  }
-  return mosaic;
 }
 
 std::string InsRowText(int64_t timestamp, double latitude, double longitude, double altitude,

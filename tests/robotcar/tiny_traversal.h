@@ -30,9 +30,6 @@ struct TinyTraversalSpec {
 std::vector<int64_t> TinyFrameTimes(const TinyTraversalSpec& spec);
 // Writes the traversal under `root` (created).
 void WriteTinyTraversal(const std::filesystem::path& root, const TinyTraversalSpec& spec);
-// A mosaic whose every pixel holds the channel of `pattern` ("GBRG", ...) at
-// its position, taken from the colour (b, g, r).
-cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr);
 std::string ReadText(const std::filesystem::path& path);
 
 // Whether a problem about `file` (at `line`, any line when 0) has `needle` in

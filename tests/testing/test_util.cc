@@ -65,4 +65,15 @@ int RunCommand(const std::string& command, std::string* output) {
   return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
 }
 
+cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr) {
+  cv::Mat mosaic(height, width, CV_8UC1);
+  for (int r = 0; r < height; ++r) {
+    for (int c = 0; c < width; ++c) {
+      const char colour = pattern[(r % 2) * 2 + (c % 2)];
+      mosaic.at<uint8_t>(r, c) = colour == 'B' ? bgr[0] : colour == 'G' ? bgr[1] : bgr[2];
+    }
+  }
+  return mosaic;
+}
+
 }  // namespace bipm::testing

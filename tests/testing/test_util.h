@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <opencv2/core.hpp>
 #include <optional>
 #include <string>
 
@@ -36,5 +37,9 @@ void WriteText(const std::filesystem::path& path, const std::string& text);
 
 // Runs a shell command, returns its exit status; stdout+stderr into *output.
 int RunCommand(const std::string& command, std::string* output);
+
+// A mosaic whose every pixel holds the channel of `pattern` ("GBRG", ...) at
+// its position, taken from the colour (b, g, r).
+cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr);
 
 }  // namespace bipm::testing
