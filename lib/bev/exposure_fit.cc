@@ -3,7 +3,6 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
-#include <numeric>
 
 namespace bipm {
 
@@ -48,6 +47,18 @@ std::vector<Obs> Prepare(const std::vector<ExposureObservation>& observations, i
   return out;
 }
 
+// Calls f(begin, end) for each cell's run of observations (they are grouped
+// by cell).
+template <typename F>
+void ForEachCell(const std::vector<Obs>& obs, F f) {
+  for (size_t begin = 0; begin < obs.size();) {
+    size_t end = begin;
+    while (end < obs.size() && obs[end].cell == obs[begin].cell) ++end;
+    f(begin, end);
+    begin = end;
+  }
+}
+
 // The unknowns once the cell radiances are eliminated: e_{v,k} for views
 // 1.., then b1, b2 (shared by the channels), then beta_k.
 struct Layout {
@@ -87,9 +98,7 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
   std::vector<int> touched;
   int idx[4];
   double val[4];
-  for (size_t begin = 0; begin < obs.size();) {
-    size_t end = begin;
-    while (end < obs.size() && obs[end].cell == obs[begin].cell) ++end;
+  ForEachCell(obs, [&](size_t begin, size_t end) {
     for (int k = 0; k < 3; ++k) {
       double weight = 0.0, wy = 0.0;
       touched.clear();
@@ -117,8 +126,7 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
       }
       for (int a : touched) u(a) = 0.0;
     }
-    begin = end;
-  }
+  });
   for (int k = 0; k < 3; ++k) {
     if (layout.Beta(k) >= 0) normal(layout.Beta(k), layout.Beta(k)) += haze_prior;
   }
@@ -148,9 +156,7 @@ void Apply(const Eigen::VectorXd& theta, const Layout& layout, std::vector<Obs>*
   for (int v = 0; v < layout.views; ++v)
     for (int k = 0; k < 3; ++k) model->log_gain[v][k] = at(layout.Gain(v, k));
   for (int k = 0; k < 3; ++k) model->beta[k] = at(layout.Beta(k));
-  for (size_t begin = 0; begin < obs->size();) {
-    size_t end = begin;
-    while (end < obs->size() && (*obs)[end].cell == (*obs)[begin].cell) ++end;
+  ForEachCell(*obs, [&](size_t begin, size_t end) {
     for (int k = 0; k < 3; ++k) {
       double weight = 0.0, sum = 0.0;
       for (size_t i = begin; i < end; ++i) {
@@ -163,8 +169,7 @@ void Apply(const Eigen::VectorXd& theta, const Layout& layout, std::vector<Obs>*
       const double radiance = weight > 0.0 ? sum / weight : 0.0;
       for (size_t i = begin; i < end; ++i) (*obs)[i].r[k] -= radiance;
     }
-    begin = end;
-  }
+  });
 }
 
 // Tukey's biweight at tukey_sigmas robust standard deviations of the

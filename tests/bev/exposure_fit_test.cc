@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <optional>
 #include <random>
 #include <vector>
 
@@ -25,28 +26,25 @@ struct Drive {
   std::vector<cv::Vec3d> log_gain;  // the truth, view 0 = 0
 };
 
-// Cell row -> range in the label frame (4-36 m); view k sees it kStep * k
-// nearer, while it is between 4 and 36 m ahead. r2 grows as the range falls
-// (lower in the image) and towards the sides. With `bus`, a vehicle 14-18 m
-// ahead of view k < 48 covers the middle columns from its tail to the far
-// edge (its body and what it hides), in a colour far from the road's.
-Drive MakeDrive(uint32_t seed, bool bus) {
-  std::mt19937 rng(seed);
+std::vector<cv::Vec3d> RandomRadiance(std::mt19937* rng) {
   std::uniform_real_distribution<double> albedo(60.0, 170.0);
-  std::normal_distribution<double> noise(0.0, 0.01), walk(0.0, 0.03);
   std::vector<cv::Vec3d> radiance(kRows * kCols);
-  for (auto& l : radiance) l = cv::Vec3d(albedo(rng), albedo(rng), albedo(rng));
-  Drive d;
-  d.log_gain.assign(kViews, cv::Vec3d(0, 0, 0));
-  for (int k = 1; k < kViews; ++k) {
-    const double common = walk(rng);
-    for (int c = 0; c < 3; ++c)
-      d.log_gain[k][c] = 0.9 * d.log_gain[k - 1][c] + common + 0.2 * walk(rng);
-  }
+  for (auto& l : radiance) l = cv::Vec3d(albedo(*rng), albedo(*rng), albedo(*rng));
+  return radiance;
+}
+
+// Cell row -> range in the label frame (4-36 m); view k sees it
+// travelled(k) nearer, while it is between 4 and 36 m ahead. r2 grows as the
+// range falls (lower in the image) and towards the sides. Where
+// occluder(k, row, col, range) gives a colour, a vehicle hides the road; it
+// is seen through the same exposure and lens.
+template <typename Travelled, typename Occluder>
+void Observe(std::mt19937* rng, const std::vector<cv::Vec3d>& radiance, Travelled travelled,
+             Occluder occluder, Drive* d) {
+  std::normal_distribution<double> noise(0.0, 0.01);
   for (int k = 0; k < kViews; ++k) {
-    const double bus_tail = 14.0 + 4.0 * std::sin(0.1 * k);
     for (int row = 0; row < kRows; ++row) {
-      const double range = 4.0 + 32.0 * (kRows - row - 0.5) / kRows - kStep * k;
+      const double range = 4.0 + 32.0 * (kRows - row - 0.5) / kRows - travelled(k);
       if (range < 4.0 || range > 36.0) continue;
       for (int col = 0; col < kCols; ++col) {
         const double lateral = (col - kCols / 2 + 0.5) / kCols;
@@ -55,28 +53,47 @@ Drive MakeDrive(uint32_t seed, bool bus) {
         o.cell = row * kCols + col;
         o.range = static_cast<float>(range);
         o.r2 = static_cast<float>(0.1 + 4.0 / range + 1.5 * lateral * lateral);
-        const bool hidden = bus && k < 48 && range > bus_tail && col >= 16 && col < 26;
+        const std::optional<cv::Vec3d> vehicle = occluder(k, row, col, range);
         for (int c = 0; c < 3; ++c) {
-          double value;
-          if (hidden) {
-            value = cv::Vec3d(215, 90, 40)[c] * (1.0 + 0.1 * std::sin(0.7 * row + k)) *
-                    std::exp(d.log_gain[k][c] + kB1 * o.r2 + kB2 * o.r2 * o.r2);
-          } else {
-            const double log_v = std::log(radiance[o.cell][c]) + d.log_gain[k][c] + kB1 * o.r2 +
-                                 kB2 * o.r2 * o.r2 + kBeta[c] * range;
-            value = std::exp(log_v + noise(rng));
-          }
+          const double lens = kB1 * o.r2 + kB2 * o.r2 * o.r2;
+          const double value = vehicle
+                                   ? (*vehicle)[c] * std::exp(d->log_gain[k][c] + lens)
+                                   : std::exp(std::log(radiance[o.cell][c]) + d->log_gain[k][c] +
+                                              lens + kBeta[c] * range + noise(*rng));
           o.bgr[c] = static_cast<float>(std::clamp(value, 0.0, 255.0));
         }
-        d.observations.push_back(o);
+        d->observations.push_back(o);
       }
     }
   }
+}
+
+// A drive at kStep per frame with random-walk exposures. With `bus`, a
+// vehicle 14-18 m ahead of view k < 48 covers the middle columns from its
+// tail to the far edge (its body and what it hides), in a colour far from
+// the road's.
+Drive MakeDrive(uint32_t seed, bool bus) {
+  std::mt19937 rng(seed);
+  const std::vector<cv::Vec3d> radiance = RandomRadiance(&rng);
+  std::normal_distribution<double> walk(0.0, 0.03);
+  Drive d;
+  d.log_gain.assign(kViews, cv::Vec3d(0, 0, 0));
+  for (int k = 1; k < kViews; ++k) {
+    const double common = walk(rng);
+    for (int c = 0; c < 3; ++c)
+      d.log_gain[k][c] = 0.9 * d.log_gain[k - 1][c] + common + 0.2 * walk(rng);
+  }
+  Observe(
+      &rng, radiance, [](int k) { return kStep * k; },
+      [&](int k, int row, int col, double range) -> std::optional<cv::Vec3d> {
+        const double bus_tail = 14.0 + 4.0 * std::sin(0.1 * k);
+        if (!(bus && k < 48 && range > bus_tail && col >= 16 && col < 26)) return std::nullopt;
+        return cv::Vec3d(215, 90, 40) * (1.0 + 0.1 * std::sin(0.7 * row + k));
+      },
+      &d);
   return d;
 }
 
-// Over the views that see at least four rows of cells (the last ones see
-// almost nothing and keep a neighbour's exposure).
 double MaxGainError(const ExposureModel& m, const Drive& d) {
   std::vector<int> seen(kViews, 0);
   for (const auto& o : d.observations) ++seen[o.view];
@@ -117,44 +134,18 @@ TEST(FitExposureModel, AVehicleAheadDoesNotPullTheExposures) {
 // decided by the minority of cells both groups see as road.
 Drive MakeStop(uint32_t seed) {
   std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> albedo(60.0, 170.0);
-  std::normal_distribution<double> noise(0.0, 0.01);
-  std::vector<cv::Vec3d> radiance(kRows * kCols);
-  for (auto& l : radiance) l = cv::Vec3d(albedo(rng), albedo(rng), albedo(rng));
+  const std::vector<cv::Vec3d> radiance = RandomRadiance(&rng);
   Drive d;
   d.log_gain.assign(kViews, cv::Vec3d(0, 0, 0));
   for (int k = 1; k < kViews; ++k)
     for (int c = 0; c < 3; ++c) d.log_gain[k][c] = 0.05 * std::sin(0.2 * k + c);
-  for (int k = 0; k < kViews; ++k) {
-    const double travelled = kStep * std::min(k, 11);
-    for (int row = 0; row < kRows; ++row) {
-      const double range = 4.0 + 32.0 * (kRows - row - 0.5) / kRows - travelled;
-      if (range < 4.0 || range > 36.0) continue;
-      for (int col = 0; col < kCols; ++col) {
-        const double lateral = (col - kCols / 2 + 0.5) / kCols;
-        ExposureObservation o;
-        o.view = k;
-        o.cell = row * kCols + col;
-        o.range = static_cast<float>(range);
-        o.r2 = static_cast<float>(0.1 + 4.0 / range + 1.5 * lateral * lateral);
-        const bool hidden = k > 10 && range > 8.0 && col >= 6 && col < 36;
-        for (int c = 0; c < 3; ++c) {
-          double value;
-          if (hidden) {
-            // The bus is seen through the same exposure and lens.
-            value = cv::Vec3d(200, 205, 210)[c] * (1.0 + 0.05 * std::sin(0.3 * row + 0.2 * col)) *
-                    std::exp(d.log_gain[k][c] + kB1 * o.r2 + kB2 * o.r2 * o.r2);
-          } else {
-            const double log_v =
-                std::log(radiance[o.cell][c]) + d.log_gain[k][c] + kB1 * o.r2 + kB2 * o.r2 * o.r2;
-            value = std::exp(log_v + noise(rng));
-          }
-          o.bgr[c] = static_cast<float>(std::clamp(value, 0.0, 255.0));
-        }
-        d.observations.push_back(o);
-      }
-    }
-  }
+  Observe(
+      &rng, radiance, [](int k) { return kStep * std::min(k, 11); },
+      [](int k, int row, int col, double range) -> std::optional<cv::Vec3d> {
+        if (!(k > 10 && range > 8.0 && col >= 6 && col < 36)) return std::nullopt;
+        return cv::Vec3d(200, 205, 210) * (1.0 + 0.05 * std::sin(0.3 * row + 0.2 * col));
+      },
+      &d);
   return d;
 }
 
