@@ -29,6 +29,13 @@ import lq_reference as ref  # noqa: E402
 REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 BANDS = [(4, 12), (12, 20), (20, 28), (28, 36)]
 GRID = dict(x_min=4.0, x_max=36.0, y_min=-8.0, y_max=8.0, res=0.05)
+
+
+def set_far_edge(x_max):
+    """Grid far edge x_max (m): four equal bands of rows from 4 m to it."""
+    GRID["x_max"] = float(x_max)
+    step = (x_max - GRID["x_min"]) / 4.0
+    BANDS[:] = [(GRID["x_min"] + k * step, GRID["x_min"] + (k + 1) * step) for k in range(4)]
 FPS = 16.0
 
 
@@ -88,7 +95,7 @@ def plan_scene(seed, variant, width, height, label_seconds, traffic_key):
     exposure = float(rng.uniform(0.75, 1.3))
     stop_s = float(rng.uniform(3, 5))
     jitter = float(rng.uniform(0.10, 0.14))
-    tail_m = 44.0  # > 36 m far edge + margin
+    tail_m = GRID["x_max"] + 8.0  # > far edge + margin
     if variant == "clean":
         # cruise at speed_start; the (mandatory) brake of the drive story is
         # squeezed into the last 2 % of the drive, after every evaluated label.
@@ -209,7 +216,7 @@ def write_calibration(path, trav, width, height):
     }
     with open(path, "w") as f:
         f.write("# TRUE calibration of a label-quality benchmark traversal (gt/road_plane.yaml,\n"
-                "# gt/bonnet_mask.png); grid 4-36 m x +-8 m at 0.05 m (640 x 320).\n")
+                "# gt/bonnet_mask.png); grid %g-%g m x +-8 m at 0.05 m.\n" % (GRID["x_min"], GRID["x_max"]))
         yaml.safe_dump(calib, f, default_flow_style=None, sort_keys=False)
 
 
@@ -468,7 +475,8 @@ def build_report(a, report, results, methods):
              (platform.node(), os.cpu_count(), a.threads, report["wall"]))
     L.append("- seeds %s, resolutions %s, variants %s, ~%d labels per traversal, synth supersample %d" %
              (",".join(map(str, a.seed_list)), ",".join(a.resolutions), ",".join(a.variants), a.labels, a.supersample))
-    L.append("- grid 4-36 m x +-8 m at 0.05 m (640 x 320), TRUE calibration; PSNR after one global "
+    L.append("- grid %g-%g m x +-8 m at 0.05 m (%d x 320), TRUE calibration; PSNR after one global "
+             % (GRID["x_min"], GRID["x_max"], round((GRID["x_max"] - GRID["x_min"]) / GRID["res"])) +
              "least-squares gain on each method's covered cells; mean over seeds of the per-seed mean over labels, "
              "[min-max over seeds]")
     L.append("- policies found in `bipm pairs --help`: %s; unlimited window (`--max-frames 0 --max-seconds 0 "
@@ -482,8 +490,8 @@ def build_report(a, report, results, methods):
         agg = {m: aggregate(per_method.get(m, {})) for m in methods}
         L.append("## %s, %s" % (res, var))
         L.append("")
-        hdr = "| method | " + " | ".join("%d-%d m" % b for b in BANDS) + " | coverage % | " + \
-              " | ".join("Δ %d-%d" % b for b in BANDS) + " | labels |"
+        hdr = "| method | " + " | ".join("%g-%g m" % b for b in BANDS) + " | coverage % | " + \
+              " | ".join("Δ %g-%g" % b for b in BANDS) + " | labels |"
         L.append(hdr)
         L.append("|" + "---|" * (2 + 2 * len(BANDS) + 1))
         for m in methods:
@@ -507,7 +515,7 @@ def build_report(a, report, results, methods):
         L.append("")
         L.append("Coverage per band (%):")
         L.append("")
-        L.append("| method | " + " | ".join("%d-%d m" % b for b in BANDS) + " |")
+        L.append("| method | " + " | ".join("%g-%g m" % b for b in BANDS) + " |")
         L.append("|" + "---|" * (1 + len(BANDS)))
         for m in methods:
             g = agg[m]
@@ -655,7 +663,10 @@ def main():
     ap.add_argument("--no-window-row", dest="window_row", action="store_false",
                     help="skip the unlimited-window row")
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals (re-used by a later run)")
+    ap.add_argument("--far-edge", type=float, default=36.0,
+                    help="grid far edge x_max, m (default 36; four equal bands from 4 m; drives lengthen with it)")
     a = ap.parse_args()
+    set_far_edge(a.far_edge)
     q = a.quick
     a.seed_list = ([int(s) for s in a.seed_list.split(",")] if a.seed_list
                    else list(range(1, 1 + (a.seeds or (1 if q else 3)))))
@@ -693,7 +704,7 @@ def main():
         for var in a.variants:
             results.setdefault((res, var), {})
             for seed in a.seed_list:
-                name = "s%d_%s_%s" % (seed, res, var)
+                name = "s%d_%s_%s" % (seed, res, var) + ("" if a.far_edge == 36.0 else "_x%g" % a.far_edge)
                 if window_ok is None:
                     # dry run once on the first traversal: is "0 = no limit" accepted?
                     work = os.path.join(a.out, "work", name)
@@ -736,7 +747,7 @@ def main():
     with open(os.path.join(a.out, "label_quality.md"), "w") as f:
         f.write(text)
     with open(os.path.join(a.out, "label_quality.yaml"), "w") as f:
-        yaml.safe_dump({"traversals": report["traversals"]}, f, sort_keys=False)
+        yaml.safe_dump({"far_edge": GRID["x_max"], "traversals": report["traversals"]}, f, sort_keys=False)
     sys.stdout.write(text)
     return 0
 

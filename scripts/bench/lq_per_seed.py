@@ -46,11 +46,13 @@ def score_run(work, name, labels):
 def main():
     out = sys.argv[1]
     names = sys.argv[2:] or ["bipm_pairs_robust", "bipm_pairs_latest"]
-    bands = " | ".join("%d-%d m" % b for b in lq.BANDS)
+    with open(os.path.join(out, "label_quality.yaml")) as f:
+        kept = yaml.safe_load(f)
+    traversals = kept["traversals"]
+    lq.set_far_edge(kept.get("far_edge", 36.0))
+    bands = " | ".join("%g-%g m" % b for b in lq.BANDS)
     print("| traversal | run | %s | object cells |" % bands)
     print("|---|---|%s---|" % ("---|" * len(lq.BANDS)))
-    with open(os.path.join(out, "label_quality.yaml")) as f:
-        traversals = yaml.safe_load(f)["traversals"]
     for work in sorted(glob.glob(os.path.join(out, "work", "*"))):
         t = traversals.get(os.path.basename(work))
         if t is None:
