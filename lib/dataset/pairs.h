@@ -89,8 +89,11 @@ struct PairsOptions {
   double max_seconds = 30.0;     // candidates lie at most this long after the origin
   int window_memory_mib = 2048;  // decoded candidate frames of one label at most
   // A candidate is skipped unless it moved this far (m) or turned this much
-  // (rad) since the previous accepted one: standing still adds nothing.
-  double min_motion = 0.5;
+  // (rad) since the previous accepted one: standing still adds nothing. Small
+  // enough that every frame of a slow drive (>= 1.6 m/s at 16 Hz) counts:
+  // each is another phase and exposure of the same cells for the fusion
+  // (0.5 m cost 0.14-0.27 dB per band after a standstill at 5 m/s).
+  double min_motion = 0.1;
   double min_rotation = 0.02;
   // ... or unless this long (s) has passed: at a standstill, views spread in
   // time still let robust fusion outvote objects moving past.

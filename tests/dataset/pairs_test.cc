@@ -220,6 +220,52 @@ TEST_F(PairsSynthTest, WindowEndsWhenTheGridLeavesTheImage) {
   EXPECT_GE(checked, 5);
 }
 
+// The default --min-motion keeps every frame of a slow drive (2.4 m/s at
+// 16 Hz: 0.15 m a frame; each is another phase and exposure of the cells)
+// and skips the frames of a standstill: against a window with every frame
+// accepted, a label loses at least the frames that did not move and at most
+// those that moved less than 0.1 m (braking, pulling away).
+TEST_F(PairsSynthTest, DefaultWindowKeepsEverySlowFrameButSkipsAStandstill) {
+  const fs::path slow = Rendered("slow", [] {
+    SynthOptions o = CleanOptions(kDynamicFrames);
+    o.drive.speed_start = o.drive.speed_end = 2.4;
+    return o;
+  });
+  PairsOptions defaults = Options(slow, Out("slow_default"));
+  defaults.stitch.policy = FusionPolicy::kLatest;
+  defaults.stride = 6;
+  defaults.write_ground_truth = false;
+  PairsOptions every = defaults;
+  every.out = Out("slow_every");
+  every.min_motion = 0;
+  every.min_rotation = 0;
+  RunPairs(defaults);
+  RunPairs(every);
+  const Traversal t = OpenTraversal(slow);
+  const auto& ts = t.RequireCamera(LoadCalibration(kCalib).camera_dir).timestamps;
+  auto step = [&](int j) {  // metres frame j moved since frame j - 1
+    const auto relative = t.vo->trajectory.Relative(ts[j - 1], ts[j]);
+    return relative ? relative->translation().norm() : 0.0;
+  };
+  std::map<int64_t, PairRecord> all;
+  for (const PairRecord& r : ReadManifest(every.out)) all[r.timestamp] = r;
+  int with_standstill = 0, cruising = 0;
+  for (const PairRecord& r : ReadManifest(defaults.out)) {
+    ASSERT_TRUE(all.count(r.timestamp)) << r.id;
+    const int n = all[r.timestamp].frames_considered;
+    int still = 0, slower = 0;  // frames of the window after the origin
+    for (int j = static_cast<int>(r.frame_index) + 1; j < r.frame_index + n; ++j) {
+      still += step(j) < 1e-3;
+      slower += step(j) < 0.1;
+    }
+    EXPECT_LE(r.frames_considered, n - still) << r.id;
+    EXPECT_GE(r.frames_considered, n - slower) << r.id;
+    ++(still > 0 ? with_standstill : cruising);
+  }
+  EXPECT_GE(with_standstill, 2);
+  EXPECT_GE(cruising, 2);
+}
+
 // Random traffic from several seeds (kinds, directions and counts the
 // policies were not tuned to): among the cells whose road was seen free in at
 // least half of their views (the renderer's exact free share), robust labels
@@ -311,8 +357,11 @@ TEST_F(PairsSynthTest, PoseSourcesAreComparedOverEachLabelWindow) {
       // INS path length over VO's: 1 / (1 + bias).
       // INS is interpolated at 50 Hz: a few mm over a window even when exact.
       EXPECT_NEAR(r.source_scale, 1.0 / vo_scale, 5e-4) << r.id;
-      if (vo_scale == 1.0) EXPECT_LT(r.source_gap_m, 0.01) << r.id;
-      if (vo_scale != 1.0) EXPECT_GT(r.source_gap_m, 0.02) << r.id;
+      if (vo_scale == 1.0) {
+        EXPECT_LT(r.source_gap_m, 0.01) << r.id;
+      } else {
+        EXPECT_GT(r.source_gap_m, 0.02) << r.id;
+      }
       ++compared;
     }
     EXPECT_EQ(compared, summary.source_compared);
@@ -448,8 +497,8 @@ TEST_F(PairsSynthTest, RobustLeavesFarFewerMovingObjectPixelsThanLatest) {
   for (const PairRecord& r : ReadManifest(latest.out)) {
     if (r.status != "ok") continue;
     const cv::Mat free_share = Read(latest.out, r, "gtfree", cv::IMREAD_UNCHANGED);
-    partial += cv::countNonZero(free_share > 0 & free_share < 255);
-    hidden += cv::countNonZero(free_share > 0 & free_share < 128);
+    partial += cv::countNonZero((free_share > 0) & (free_share < 255));
+    hidden += cv::countNonZero((free_share > 0) & (free_share < 128));
   }
   std::printf("gtfree cells seen free in some views only: %lld (in under half: %lld)\n",
               static_cast<long long>(partial), static_cast<long long>(hidden));
@@ -519,8 +568,8 @@ TEST_F(PairsSynthTest, LayoutManifestAndDatasetYaml) {
     const cv::Mat mask = Read(options.out, r, "mask", cv::IMREAD_GRAYSCALE);
     ASSERT_EQ(free_share.type(), CV_8UC1);
     ASSERT_EQ(free_share.size(), mask.size());
-    EXPECT_EQ(cv::countNonZero(free_share != 0 & free_share != 255), 0);
-    EXPECT_EQ(cv::countNonZero(mask != 0 & free_share != 255), 0);
+    EXPECT_EQ(cv::countNonZero((free_share != 0) & (free_share != 255)), 0);
+    EXPECT_EQ(cv::countNonZero((mask != 0) & (free_share != 255)), 0);
     EXPECT_GT(cv::countNonZero(free_share), free_share.total() / 4);
     EXPECT_TRUE(r.has_position);
     EXPECT_NEAR(r.latitude, 51.752, 0.01);
