@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "synth/synth_random.h"
+#include "synth/traffic.h"
 
 namespace bipm {
 namespace {
@@ -303,235 +304,18 @@ void SynthScene::BuildObjects() {
 }
 
 void SynthScene::BuildRandomTraffic() {
-  using Kind = SynthObject::Kind;
-  using Motion = SynthObject::Motion;
-  const uint64_t seed = options_.seed;
-  const double T = options_.DurationSeconds();
-  const double W = options_.road.lane_width;
-  const double v_max = std::max(options_.drive.speed_start, options_.drive.speed_end);
-  const double length = world_->layout().drive_length;
-  const double s_first = DriveS(0.0);
-  // Kerbs of the carriageway and the pavements beyond them (SynthWorld::Material).
-  const double left_kerb = -2 * W - 1.5, right_kerb = W + 0.3;
-  constexpr uint64_t kStream = 0x7472616666696300ULL;  // "traffic"
-  const int expected = options_.objects.count;
-  const int n =
-      expected == 0
-          ? 0
-          : static_cast<int>(std::floor(expected * (0.5 + HashUniform(seed, kStream, 0)) + 0.5));
-
-  // Muted colours (BGR): paint of cars, vans and buses; clothes of people.
-  static const Eigen::Vector3f kCarColours[] = {
-      {0.15f, 0.15f, 0.55f}, {0.45f, 0.25f, 0.12f}, {0.62f, 0.62f, 0.60f}, {0.82f, 0.82f, 0.80f},
-      {0.09f, 0.09f, 0.10f}, {0.20f, 0.32f, 0.16f}, {0.50f, 0.60f, 0.68f}, {0.40f, 0.36f, 0.33f}};
-  static const Eigen::Vector3f kVanColours[] = {
-      {0.86f, 0.86f, 0.84f}, {0.70f, 0.70f, 0.68f}, {0.45f, 0.32f, 0.22f}, {0.22f, 0.40f, 0.55f}};
-  static const Eigen::Vector3f kBusColours[] = {
-      {0.14f, 0.14f, 0.58f}, {0.52f, 0.38f, 0.18f}, {0.75f, 0.75f, 0.72f}};
-  static const Eigen::Vector3f kClothes[] = {{0.25f, 0.18f, 0.15f}, {0.20f, 0.22f, 0.45f},
-                                             {0.35f, 0.45f, 0.30f}, {0.15f, 0.45f, 0.55f},
-                                             {0.55f, 0.50f, 0.45f}, {0.12f, 0.12f, 0.14f}};
-
-  // Conservative (s, d) rectangle of an object at time t (its box is aligned
-  // with its velocity: along s, or across for crossing traffic).
-  struct Rect {
-    double s0, s1, d0, d1;
-  };
-  struct Extent {
-    const SynthObject* object;
-    double hs, hd;  // half extents along s and d
-  };
-  auto extent_of = [](const SynthObject& o) {
-    const double a = std::atan2(o.vd, o.vs), c = std::abs(std::cos(a)), sn = std::abs(std::sin(a));
-    return Extent{&o, 0.5 * (c * o.length + sn * o.width), 0.5 * (sn * o.length + c * o.width)};
-  };
-  auto rect_at = [](const Extent& e, double t, double margin) {
-    const SynthObject& o = *e.object;
-    const double s = o.s0 + o.vs * t, d = o.d0 + o.vd * t;
-    return Rect{s - e.hs - margin, s + e.hs + margin, d - e.hd - margin, d + e.hd + margin};
-  };
-  auto overlaps = [](const Rect& a, const Rect& b) {
-    return a.s0 < b.s1 && b.s0 < a.s1 && a.d0 < b.d1 && b.d0 < a.d1;
-  };
-  // Time steps of the checks: at most 2 cm of relative motion at 40 m/s.
-  const double dt = 0.005;
-  const int steps = static_cast<int>(std::ceil(T / dt));
-  std::vector<Rect> ego(steps + 1);
-  for (int k = 0; k <= steps; ++k) {
-    const double t = std::min(T, k * dt), s = DriveS(t), d = DriveD(t);
-    // 0.6 m of margin covers the ego's yaw during the lane change and the
-    // road's curvature (the footprint is measured along s at the ego's d).
-    ego[k] = Rect{s + kEgoRear - 0.6, s + kEgoFront + 0.6, d - kEgoHalfWidth - 0.6,
-                  d + kEgoHalfWidth + 0.6};
-  }
-  std::vector<Extent> placed;  // points into objects_, which never reallocates here
-  objects_.reserve(n);
-  auto clear = [&](const SynthObject& o) {
-    const Extent e = extent_of(o);
-    for (int k = 0; k <= steps; ++k) {
-      const double t = std::min(T, k * dt);
-      if (overlaps(rect_at(e, t, 0.0), ego[k])) return false;
-      const Rect with_margin = rect_at(e, t, 0.3);
-      for (const Extent& other : placed) {
-        if (overlaps(with_margin, rect_at(other, t, 0.0))) return false;
-      }
-    }
-    return true;
-  };
-
-  for (int i = 0; i < n; ++i) {
-    for (int attempt = 0; attempt < 32; ++attempt) {
-      const uint64_t stream = kStream + 1 + static_cast<uint64_t>(i);
-      auto u = [&](int k) { return HashUniform(seed, stream, 64 * attempt + k); };
-      auto pick = [&](int k, double lo, double hi) { return lo + (hi - lo) * u(k); };
-      SynthObject o;
-      const double kind_draw = u(0);
-      o.kind = kind_draw < 0.38   ? Kind::kCar
-               : kind_draw < 0.53 ? Kind::kVan
-               : kind_draw < 0.63 ? Kind::kBus
-               : kind_draw < 0.80 ? Kind::kCyclist
-                                  : Kind::kPedestrian;
-      switch (o.kind) {
-        case Kind::kCar:
-          o.length = pick(2, 3.9, 4.8);
-          o.width = pick(3, 1.70, 1.85);
-          o.height = pick(4, 1.40, 1.55);
-          o.colour_bgr = kCarColours[static_cast<int>(u(5) * 8) % 8];
-          break;
-        case Kind::kVan:  // taller than the camera
-          o.length = pick(2, 5.0, 6.2);
-          o.width = pick(3, 1.95, 2.10);
-          o.height = pick(4, 2.35, 2.75);
-          o.colour_bgr = kVanColours[static_cast<int>(u(5) * 4) % 4];
-          break;
-        case Kind::kBus:  // single-decker, taller than vans
-          o.length = pick(2, 10.0, 12.0);
-          o.width = 2.50;
-          o.height = pick(4, 3.0, 3.3);
-          o.colour_bgr = kBusColours[static_cast<int>(u(5) * 3) % 3];
-          break;
-        case Kind::kCyclist:
-          o.length = 1.8;
-          o.width = 0.6;
-          o.height = pick(4, 1.65, 1.85);
-          o.colour_bgr = kClothes[static_cast<int>(u(5) * 6) % 6];
-          break;
-        case Kind::kPedestrian:
-          o.length = pick(2, 0.45, 0.6);
-          o.width = pick(3, 0.45, 0.6);
-          o.height = pick(4, 1.55, 1.90);
-          o.colour_bgr = kClothes[static_cast<int>(u(5) * 6) % 6];
-          break;
-      }
-      const bool vehicle = o.kind == Kind::kCar || o.kind == Kind::kVan || o.kind == Kind::kBus;
-      const double direction = u(1);
-      if (vehicle) {
-        o.motion = direction < 0.30   ? Motion::kOncoming
-                   : direction < 0.50 ? Motion::kSameFaster
-                   : direction < 0.65 ? Motion::kSameSlower
-                   : direction < 0.80 ? Motion::kCrossing
-                                      : Motion::kParked;
-      } else if (o.kind == Kind::kCyclist) {
-        o.motion = direction < 0.45   ? Motion::kSameSlower
-                   : direction < 0.70 ? Motion::kOncoming
-                                      : Motion::kCrossing;
-      } else {
-        o.motion = direction < 0.60   ? Motion::kCrossing
-                   : direction < 0.80 ? Motion::kOncoming
-                                      : Motion::kSameSlower;
-      }
-      // Pedestrians walk along the pavement of either side.
-      const double pavement_d = u(8) < 0.5 ? pick(9, left_kerb - 2.9, left_kerb - 0.6)
-                                           : pick(9, right_kerb + 0.6, right_kerb + 2.9);
-      switch (o.motion) {
-        case Motion::kOncoming: {
-          if (o.kind == Kind::kPedestrian) {
-            o.d0 = pavement_d;
-            o.vs = -pick(6, 1.1, 1.7);
-            o.s0 = s_first + pick(7, 0.0, length + 40.0);
-          } else {
-            // Meets the ego at a random time of the drive.
-            const double t_meet = pick(7, 0.03, 0.97) * T;
-            if (o.kind == Kind::kCyclist) {
-              o.d0 = right_kerb - 0.8 + pick(9, -0.2, 0.2);
-              o.vs = -pick(6, 3.5, 6.0);
-            } else {
-              o.d0 = world_->oncoming_lane_d() + pick(9, -0.25, 0.25);
-              o.vs = -(o.kind == Kind::kBus ? pick(6, 6.0, 10.0) : pick(6, 7.0, 13.0));
-            }
-            o.s0 = DriveS(t_meet) - o.vs * t_meet;
-          }
-          break;
-        }
-        case Motion::kSameFaster: {
-          // In either lane of the drive, ahead; in the inner lane also from
-          // behind (it overtakes the ego while that is in the kerbside lane).
-          const bool inner = u(8) < 0.5;
-          o.d0 = (inner ? world_->inner_lane_d() : world_->kerbside_lane_d()) + pick(9, -0.2, 0.2);
-          o.vs = v_max + pick(6, 1.5, 4.5);
-          const bool behind = inner && u(10) < 0.4;
-          o.s0 = s_first + (behind ? -pick(7, 10.0, 40.0) : pick(7, 8.0, 70.0));
-          break;
-        }
-        case Motion::kSameSlower: {
-          if (o.kind == Kind::kPedestrian) {
-            o.d0 = pavement_d;
-            o.vs = pick(6, 1.1, 1.7);
-          } else if (o.kind == Kind::kCyclist) {
-            o.d0 = world_->cycle_lane_d() + pick(9, -0.2, 0.2);
-            o.vs = pick(6, 3.5, 6.0);
-          } else {
-            // The other lane of the drive (the ego overtakes it), or far
-            // enough ahead in its own lane that the ego only reaches it
-            // after changing lanes: whatever the clearance check keeps.
-            const bool inner = u(8) < 0.7;
-            o.d0 =
-                (inner ? world_->inner_lane_d() : world_->kerbside_lane_d()) + pick(9, -0.2, 0.2);
-            o.vs = o.kind == Kind::kBus ? pick(6, 2.5, 5.0) : pick(6, 3.0, 6.5);
-          }
-          o.s0 = s_first + pick(7, 6.0, std::max(12.0, 0.9 * length));
-          break;
-        }
-        case Motion::kCrossing: {
-          // Crosses the ego's lane `lead` metres ahead of the ego at t_cross.
-          const double lead = pick(7, 8.0, 32.0);
-          const double t_cross = pick(10, 0.03, 0.97) * T;
-          double speed;
-          switch (o.kind) {
-            case Kind::kPedestrian:
-              speed = pick(6, 1.1, 1.7);
-              break;
-            case Kind::kCyclist:
-              speed = pick(6, 3.5, 5.5);
-              break;
-            case Kind::kBus:
-              speed = pick(6, 4.0, 7.0);
-              break;
-            default:
-              speed = pick(6, 6.0, 11.0);
-          }
-          o.vd = u(8) < 0.5 ? speed : -speed;
-          o.vs = 0;
-          o.s0 = DriveS(t_cross) + lead;
-          o.d0 = DriveD(t_cross) - o.vd * t_cross;
-          break;
-        }
-        case Motion::kParked: {
-          const bool left = u(8) < 0.5;
-          o.d0 = left ? left_kerb + 0.5 * o.width + 0.1 : right_kerb - 0.5 * o.width - 0.1;
-          o.s0 = s_first + pick(7, -5.0, length + 20.0);
-          break;
-        }
-        case Motion::kStory:
-          break;
-      }
-      if (clear(o)) {
-        objects_.push_back(o);
-        placed.push_back(extent_of(objects_.back()));
-        break;
-      }
-    }
-  }
+  TrafficRoad road;
+  road.duration = options_.DurationSeconds();
+  road.v_max = std::max(options_.drive.speed_start, options_.drive.speed_end);
+  road.drive_length = world_->layout().drive_length;
+  road.lane_width = options_.road.lane_width;
+  road.oncoming_d = world_->oncoming_lane_d();
+  road.inner_d = world_->inner_lane_d();
+  road.kerbside_d = world_->kerbside_lane_d();
+  road.cycle_d = world_->cycle_lane_d();
+  road.drive_s = [this](double t) { return DriveS(t); };
+  road.drive_d = [this](double t) { return DriveD(t); };
+  objects_ = RandomTraffic(road, options_.seed, options_.objects.count);
 }
 
 std::vector<ObjectBox> SynthScene::ObjectsAt(double t) const {
