@@ -430,6 +430,22 @@ class PairsRun {
   void Decide(DatasetWriter* writer);
   void Build(const DatasetWriter& writer);
   void ProcessItem(Item* item, const DatasetWriter& writer);
+  // Steps of ProcessItem. The decoded candidates as the label builder's
+  // views; false when the origin frame is unreadable (missing counts the
+  // other unreadable ones).
+  bool GatherViews(const Item& item, const std::vector<int64_t>& keys,
+                   std::vector<std::shared_ptr<const DecodedFrame>>* frames,
+                   std::vector<LabelCandidate>* views, int* missing);
+  // Frame i's own homography IPM and front image, where wanted.
+  void Baselines(const Item& item, const DecodedFrame& origin, unsigned wanted, cv::Mat* ipm,
+                 cv::Mat* front) const;
+  // --poses refined: the views' poses refined, the statistics into record.
+  void RefinePoses(const Item& item, std::vector<LabelCandidate>* views, PairRecord* record) const;
+  // One output image (skipped unless wanted), listed in record.
+  void WriteOutput(const DatasetWriter& writer, const Item& item, unsigned wanted, unsigned output,
+                   const cv::Mat& image, PairRecord* record) const;
+  void WriteGroundTruth(const DatasetWriter& writer, const Item& item, unsigned wanted,
+                        PairRecord* record) const;
   std::shared_ptr<const DecodedFrame> Decode(int64_t key) const;
   // The outputs an item of this traversal gets: --outputs, less provenance
   // under --no-provenance and the ground truth where there is none.
@@ -650,6 +666,129 @@ std::shared_ptr<const DecodedFrame> PairsRun::Decode(int64_t key) const {
   return decoded;
 }
 
+bool PairsRun::GatherViews(const Item& item, const std::vector<int64_t>& keys,
+                           std::vector<std::shared_ptr<const DecodedFrame>>* frames,
+                           std::vector<LabelCandidate>* views, int* missing) {
+  const TraversalContext& context = contexts_[item.traversal];
+  frames->resize(item.candidates.size());
+  for (size_t k = 0; k < item.candidates.size(); ++k) {
+    const Candidate& c = item.candidates[k];
+    (*frames)[k] = cache_->Get(keys[k]);
+    if (!(*frames)[k]->error.empty()) {
+      if (k == 0) return false;
+      ++*missing;
+      continue;
+    }
+    LabelCandidate view;
+    view.frame_offset = c.frame_index - item.frame_index;
+    view.time_offset =
+        1e-6 * static_cast<double>(context.stream->timestamps[c.frame_index] - item.timestamp);
+    view.vehicle_j_from_vehicle_i = c.vehicle_j_from_vehicle_i;
+    view.pyramid = &(*frames)[k]->pyramid;
+    views->push_back(view);
+  }
+  return true;
+}
+
+void PairsRun::Baselines(const Item& item, const DecodedFrame& origin, unsigned wanted,
+                         cv::Mat* ipm, cv::Mat* front) const {
+  const TraversalContext& context = contexts_[item.traversal];
+  if (wanted & kOutputIpm) {
+    PhaseTimer timer(&phase_ns_[kIpmBaseline]);
+    BevSamplingMap map;
+    cv::Mat bev;
+    SampleOptions sample_options;
+    sample_options.output_depth = CV_32F;
+    context.mapper->MapPair(item.candidates[0].vehicle_j_from_vehicle_i, &map);
+    SampleBev(origin.pyramid, map, &bev, sample_options);
+    bev.convertTo(*ipm, CV_8UC3);
+  }
+  if (wanted & kOutputA) {
+    PhaseTimer timer(&phase_ns_[kFrontImage]);
+    *front = MakeFrontImage(*context.camera, origin.bgr, front_);
+  }
+}
+
+void PairsRun::RefinePoses(const Item& item, std::vector<LabelCandidate>* views,
+                           PairRecord* record) const {
+  const TraversalContext& context = contexts_[item.traversal];
+  if (!context.refine_mapper) return;
+  PhaseTimer timer(&phase_ns_[kRefine]);
+  const PoseRefineStats refine = RefineViewPoses(*context.refine_mapper, views, options_.refine);
+  record->refine_views = refine.refined;
+  record->refine_fallbacks = refine.fallbacks;
+  record->refine_mean_shift = refine.mean_shift;
+  record->refine_max_shift = refine.max_shift;
+  record->refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
+  record->refine_final_cost = refine.mean_final_cost;
+  for (const ViewCorrection& v : refine.views) {
+    if (!v.refined) LogDebug(item.id, ": view +", v.frame_offset, " kept VO: ", v.fallback);
+  }
+}
+
+void LogBuild(const std::string& id, size_t views, const LabelBuildStats& stats) {
+  LogDebug(id, ": ", views, " views, ", stats.cells_mapped, " cells mapped, ", stats.samples,
+           " samples, gain lattice step ", stats.lattice_stride, "; photometric fit: vignetting ",
+           stats.exposure.b1, " ", stats.exposure.b2, ", haze ", stats.exposure.beta[1],
+           "/m, last view gain ",
+           stats.exposure.log_gain.empty() ? 0.0 : stats.exposure.log_gain.back()[1], ", ",
+           stats.exposure.cells_used, " cells");
+}
+
+void PairsRun::WriteOutput(const DatasetWriter& writer, const Item& item, unsigned wanted,
+                           unsigned output, const cv::Mat& image, PairRecord* record) const {
+  if ((wanted & output) == 0) return;
+  int k = 0;
+  while ((1u << k) != output) ++k;
+  const std::string path = OutputPath(record->split, k, item.id);
+  PhaseTimer timer(&phase_ns_[kWrite]);
+  writer.WritePng(path, image);
+  record->files.push_back(path);
+}
+
+void PairsRun::WriteGroundTruth(const DatasetWriter& writer, const Item& item, unsigned wanted,
+                                PairRecord* record) const {
+  if ((wanted & kGroundTruthOutputs) == 0) return;
+  const TraversalContext& context = contexts_[item.traversal];
+  cv::Mat gt, marks, free_share;
+  {
+    PhaseTimer timer(&phase_ns_[kGroundTruth]);
+    if (wanted & (kOutputGt | kOutputGtMark))
+      context.ground_truth->Render(item.timestamp, calib_, options_.gt_supersample, &gt, &marks);
+    if (wanted & kOutputGtFree) {
+      std::vector<int64_t> views;  // every candidate, as the label could have used it
+      for (const Candidate& c : item.candidates)
+        views.push_back(context.stream->timestamps[c.frame_index]);
+      context.ground_truth->RenderFreeShare(item.timestamp, views, calib_, &free_share);
+    }
+  }
+  WriteOutput(writer, item, wanted, kOutputGt, gt, record);
+  WriteOutput(writer, item, wanted, kOutputGtMark, marks, record);
+  WriteOutput(writer, item, wanted, kOutputGtFree, free_share, record);
+}
+
+// The stored files not written again: with the same hash they hold these very
+// bytes (an item written with other --outputs) and stay listed; with another
+// hash they are stale and go, before the record says so.
+void KeepStoredFiles(const Item& item, const DatasetWriter& writer, PairRecord* record) {
+  if (!item.stored || item.stored->status != "ok") return;
+  const bool same_inputs = item.stored->hash == record->hash;
+  std::error_code ec;
+  for (const auto& file : item.stored->files) {
+    if (std::find(record->files.begin(), record->files.end(), file) != record->files.end())
+      continue;
+    if (same_inputs && fs::is_regular_file(writer.root() / file, ec)) {
+      record->files.push_back(file);
+    } else {
+      fs::remove(writer.root() / file, ec);
+    }
+  }
+  std::stable_sort(record->files.begin(), record->files.end(),
+                   [&](const std::string& a, const std::string& b) {
+                     return OutputRank(a, record->split) < OutputRank(b, record->split);
+                   });
+}
+
 void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   const TraversalContext& context = contexts_[item->traversal];
   PairRecord record = item->record;
@@ -689,73 +828,25 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
   }
   // All candidate frames at once: the builder samples each cell from the one
   // (or K) views the policy keeps.
-  std::vector<std::shared_ptr<const DecodedFrame>> frames(item->candidates.size());
-  std::vector<LabelCandidate> candidates;
+  std::vector<std::shared_ptr<const DecodedFrame>> frames;
+  std::vector<LabelCandidate> views;
   int missing = 0;
-  for (size_t k = 0; k < item->candidates.size(); ++k) {
-    const Candidate& c = item->candidates[k];
-    frames[k] = cache_->Get(keys[k]);
-    if (!frames[k]->error.empty()) {
-      if (k == 0) {
-        commit_skip(kReasonOriginUnreadable);
-        return;
-      }
-      ++missing;
-      continue;
-    }
-    LabelCandidate candidate;
-    candidate.frame_offset = c.frame_index - item->frame_index;
-    candidate.time_offset =
-        1e-6 * static_cast<double>(context.stream->timestamps[c.frame_index] - item->timestamp);
-    candidate.vehicle_j_from_vehicle_i = c.vehicle_j_from_vehicle_i;
-    candidate.pyramid = &frames[k]->pyramid;
-    candidates.push_back(candidate);
+  if (!GatherViews(*item, keys, &frames, &views, &missing)) {
+    commit_skip(kReasonOriginUnreadable);
+    return;
   }
-  // The baseline: frame i's own homography IPM.
-  cv::Mat ipm, front;
-  if (wanted & kOutputIpm) {
-    PhaseTimer timer(&phase_ns_[kIpmBaseline]);
-    BevSamplingMap map;
-    cv::Mat bev;
-    SampleOptions sample_options;
-    sample_options.output_depth = CV_32F;
-    context.mapper->MapPair(item->candidates[0].vehicle_j_from_vehicle_i, &map);
-    SampleBev(frames[0]->pyramid, map, &bev, sample_options);
-    bev.convertTo(ipm, CV_8UC3);
-  }
-  if (wanted & kOutputA) {
-    PhaseTimer timer(&phase_ns_[kFrontImage]);
-    front = MakeFrontImage(*context.camera, frames[0]->bgr, front_);
-  }
+  cv::Mat ipm, front;  // the baselines: frame i's own homography IPM, its front image
+  Baselines(*item, *frames[0], wanted, &ipm, &front);
   record.poses = options_.poses;
   ComparePoseSources(context, item->timestamp, item->candidates, options_.poses, &record);
-  if (context.refine_mapper) {
-    PhaseTimer timer(&phase_ns_[kRefine]);
-    const PoseRefineStats refine =
-        RefineViewPoses(*context.refine_mapper, &candidates, options_.refine);
-    record.refine_views = refine.refined;
-    record.refine_fallbacks = refine.fallbacks;
-    record.refine_mean_shift = refine.mean_shift;
-    record.refine_max_shift = refine.max_shift;
-    record.refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
-    record.refine_final_cost = refine.mean_final_cost;
-    for (const ViewCorrection& v : refine.views) {
-      if (!v.refined) LogDebug(item->id, ": view +", v.frame_offset, " kept VO: ", v.fallback);
-    }
-  }
+  RefinePoses(*item, &views, &record);
   LabelBuildStats build_stats;
   StitchResult result;
   {
     PhaseTimer timer(&phase_ns_[kLabel]);
-    result = BuildLabel(*context.mapper, candidates, options_.stitch, &build_stats);
+    result = BuildLabel(*context.mapper, views, options_.stitch, &build_stats);
   }
-  LogDebug(item->id, ": ", candidates.size(), " views, ", build_stats.cells_mapped,
-           " cells mapped, ", build_stats.samples, " samples, gain lattice step ",
-           build_stats.lattice_stride, "; photometric fit: vignetting ", build_stats.exposure.b1,
-           " ", build_stats.exposure.b2, ", haze ", build_stats.exposure.beta[1],
-           "/m, last view gain ",
-           build_stats.exposure.log_gain.empty() ? 0.0 : build_stats.exposure.log_gain.back()[1],
-           ", ", build_stats.exposure.cells_used, " cells");
+  LogBuild(item->id, views.size(), build_stats);
   frames.clear();
   releaser.Upto(keys.size());
   record.frames_used = result.frames_used;
@@ -767,56 +858,13 @@ void PairsRun::ProcessItem(Item* item, const DatasetWriter& writer) {
     return;
   }
   record.files.clear();
-  auto write = [&](unsigned output, const cv::Mat& image) {
-    if ((wanted & output) == 0) return;
-    int k = 0;
-    while ((1u << k) != output) ++k;
-    const std::string path = OutputPath(record.split, k, item->id);
-    PhaseTimer timer(&phase_ns_[kWrite]);
-    writer.WritePng(path, image);
-    record.files.push_back(path);
-  };
-  write(kOutputA, front);
-  write(kOutputB, result.label);
-  write(kOutputIpm, ipm);
-  write(kOutputMask, result.coverage);
-  write(kOutputProvenance, result.provenance);
-  if (wanted & kGroundTruthOutputs) {
-    cv::Mat gt, marks, free_share;
-    {
-      PhaseTimer timer(&phase_ns_[kGroundTruth]);
-      if (wanted & (kOutputGt | kOutputGtMark))
-        context.ground_truth->Render(item->timestamp, calib_, options_.gt_supersample, &gt, &marks);
-      if (wanted & kOutputGtFree) {
-        std::vector<int64_t> views;  // every candidate, as the label could have used it
-        for (const Candidate& c : item->candidates)
-          views.push_back(context.stream->timestamps[c.frame_index]);
-        context.ground_truth->RenderFreeShare(item->timestamp, views, calib_, &free_share);
-      }
-    }
-    write(kOutputGt, gt);
-    write(kOutputGtMark, marks);
-    write(kOutputGtFree, free_share);
-  }
-  // The stored files not written again: with the same hash they hold these
-  // very bytes (an item written with other --outputs) and stay listed; with
-  // another hash they are stale and go, before the record says so.
-  if (item->stored && item->stored->status == "ok") {
-    const bool same_inputs = item->stored->hash == record.hash;
-    std::error_code ec;
-    for (const auto& file : item->stored->files) {
-      if (std::find(record.files.begin(), record.files.end(), file) != record.files.end()) continue;
-      if (same_inputs && fs::is_regular_file(writer.root() / file, ec)) {
-        record.files.push_back(file);
-      } else {
-        fs::remove(writer.root() / file, ec);
-      }
-    }
-    std::stable_sort(record.files.begin(), record.files.end(),
-                     [&](const std::string& a, const std::string& b) {
-                       return OutputRank(a, record.split) < OutputRank(b, record.split);
-                     });
-  }
+  WriteOutput(writer, *item, wanted, kOutputA, front, &record);
+  WriteOutput(writer, *item, wanted, kOutputB, result.label, &record);
+  WriteOutput(writer, *item, wanted, kOutputIpm, ipm, &record);
+  WriteOutput(writer, *item, wanted, kOutputMask, result.coverage, &record);
+  WriteOutput(writer, *item, wanted, kOutputProvenance, result.provenance, &record);
+  WriteGroundTruth(writer, *item, wanted, &record);
+  KeepStoredFiles(*item, writer, &record);
   record.status = "ok";
   record.reason.clear();
   writer.Commit(record);
