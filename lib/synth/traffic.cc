@@ -25,13 +25,13 @@ const Eigen::Vector3f kClothes[] = {{0.25f, 0.18f, 0.15f}, {0.20f, 0.22f, 0.45f}
                                     {0.35f, 0.45f, 0.30f}, {0.15f, 0.45f, 0.55f},
                                     {0.55f, 0.50f, 0.45f}, {0.12f, 0.12f, 0.14f}};
 
-// The draws of one attempt at one object: u(k) uniform in [0, 1), the k-th
+// The draws of one attempt at one object: Uniform(k) in [0, 1), the k-th
 // quantity of the attempt (the same k means the same quantity in every kind).
 struct Draws {
   uint64_t seed, stream;
   int attempt;
-  double u(int k) const { return HashUniform(seed, stream, 64 * attempt + k); }
-  double pick(int k, double lo, double hi) const { return lo + (hi - lo) * u(k); }
+  double Uniform(int k) const { return HashUniform(seed, stream, 64 * attempt + k); }
+  double Pick(int k, double lo, double hi) const { return lo + (hi - lo) * Uniform(k); }
 };
 
 // Kerbs of the carriageway, the pavements beyond them (SynthWorld::Material).
@@ -39,7 +39,7 @@ double LeftKerb(const TrafficRoad& road) { return -2 * road.lane_width - 1.5; }
 double RightKerb(const TrafficRoad& road) { return road.lane_width + 0.3; }
 
 Kind DrawKind(const Draws& draw) {
-  const double k = draw.u(0);
+  const double k = draw.Uniform(0);
   return k < 0.38   ? Kind::kCar
          : k < 0.53 ? Kind::kVan
          : k < 0.63 ? Kind::kBus
@@ -51,40 +51,40 @@ Kind DrawKind(const Draws& draw) {
 void DrawShape(const Draws& draw, SynthObject* o) {
   switch (o->kind) {
     case Kind::kCar:
-      o->length = draw.pick(2, 3.9, 4.8);
-      o->width = draw.pick(3, 1.70, 1.85);
-      o->height = draw.pick(4, 1.40, 1.55);
-      o->colour_bgr = kCarColours[static_cast<int>(draw.u(5) * 8) % 8];
+      o->length = draw.Pick(2, 3.9, 4.8);
+      o->width = draw.Pick(3, 1.70, 1.85);
+      o->height = draw.Pick(4, 1.40, 1.55);
+      o->colour_bgr = kCarColours[static_cast<int>(draw.Uniform(5) * 8) % 8];
       break;
     case Kind::kVan:  // taller than the camera
-      o->length = draw.pick(2, 5.0, 6.2);
-      o->width = draw.pick(3, 1.95, 2.10);
-      o->height = draw.pick(4, 2.35, 2.75);
-      o->colour_bgr = kVanColours[static_cast<int>(draw.u(5) * 4) % 4];
+      o->length = draw.Pick(2, 5.0, 6.2);
+      o->width = draw.Pick(3, 1.95, 2.10);
+      o->height = draw.Pick(4, 2.35, 2.75);
+      o->colour_bgr = kVanColours[static_cast<int>(draw.Uniform(5) * 4) % 4];
       break;
     case Kind::kBus:  // single-decker, taller than vans
-      o->length = draw.pick(2, 10.0, 12.0);
+      o->length = draw.Pick(2, 10.0, 12.0);
       o->width = 2.50;
-      o->height = draw.pick(4, 3.0, 3.3);
-      o->colour_bgr = kBusColours[static_cast<int>(draw.u(5) * 3) % 3];
+      o->height = draw.Pick(4, 3.0, 3.3);
+      o->colour_bgr = kBusColours[static_cast<int>(draw.Uniform(5) * 3) % 3];
       break;
     case Kind::kCyclist:
       o->length = 1.8;
       o->width = 0.6;
-      o->height = draw.pick(4, 1.65, 1.85);
-      o->colour_bgr = kClothes[static_cast<int>(draw.u(5) * 6) % 6];
+      o->height = draw.Pick(4, 1.65, 1.85);
+      o->colour_bgr = kClothes[static_cast<int>(draw.Uniform(5) * 6) % 6];
       break;
     case Kind::kPedestrian:
-      o->length = draw.pick(2, 0.45, 0.6);
-      o->width = draw.pick(3, 0.45, 0.6);
-      o->height = draw.pick(4, 1.55, 1.90);
-      o->colour_bgr = kClothes[static_cast<int>(draw.u(5) * 6) % 6];
+      o->length = draw.Pick(2, 0.45, 0.6);
+      o->width = draw.Pick(3, 0.45, 0.6);
+      o->height = draw.Pick(4, 1.55, 1.90);
+      o->colour_bgr = kClothes[static_cast<int>(draw.Uniform(5) * 6) % 6];
       break;
   }
 }
 
 Motion DrawMotion(const Draws& draw, Kind kind) {
-  const double m = draw.u(1);
+  const double m = draw.Uniform(1);
   if (kind == Kind::kCar || kind == Kind::kVan || kind == Kind::kBus) {
     return m < 0.30   ? Motion::kOncoming
            : m < 0.50 ? Motion::kSameFaster
@@ -101,25 +101,25 @@ Motion DrawMotion(const Draws& draw, Kind kind) {
 // Pedestrians walk along the pavement of either side.
 double PavementD(const TrafficRoad& road, const Draws& draw) {
   const double left = LeftKerb(road), right = RightKerb(road);
-  return draw.u(8) < 0.5 ? draw.pick(9, left - 2.9, left - 0.6)
-                         : draw.pick(9, right + 0.6, right + 2.9);
+  return draw.Uniform(8) < 0.5 ? draw.Pick(9, left - 2.9, left - 0.6)
+                               : draw.Pick(9, right + 0.6, right + 2.9);
 }
 
 void PlaceOncoming(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
   if (o->kind == Kind::kPedestrian) {
     o->d0 = PavementD(road, draw);
-    o->vs = -draw.pick(6, 1.1, 1.7);
-    o->s0 = road.drive_s(0.0) + draw.pick(7, 0.0, road.drive_length + 40.0);
+    o->vs = -draw.Pick(6, 1.1, 1.7);
+    o->s0 = road.drive_s(0.0) + draw.Pick(7, 0.0, road.drive_length + 40.0);
     return;
   }
   // Meets the ego at a random time of the drive.
-  const double t_meet = draw.pick(7, 0.03, 0.97) * road.duration;
+  const double t_meet = draw.Pick(7, 0.03, 0.97) * road.duration;
   if (o->kind == Kind::kCyclist) {
-    o->d0 = RightKerb(road) - 0.8 + draw.pick(9, -0.2, 0.2);
-    o->vs = -draw.pick(6, 3.5, 6.0);
+    o->d0 = RightKerb(road) - 0.8 + draw.Pick(9, -0.2, 0.2);
+    o->vs = -draw.Pick(6, 3.5, 6.0);
   } else {
-    o->d0 = road.oncoming_d + draw.pick(9, -0.25, 0.25);
-    o->vs = -(o->kind == Kind::kBus ? draw.pick(6, 6.0, 10.0) : draw.pick(6, 7.0, 13.0));
+    o->d0 = road.oncoming_d + draw.Pick(9, -0.25, 0.25);
+    o->vs = -(o->kind == Kind::kBus ? draw.Pick(6, 6.0, 10.0) : draw.Pick(6, 7.0, 13.0));
   }
   o->s0 = road.drive_s(t_meet) - o->vs * t_meet;
 }
@@ -127,59 +127,59 @@ void PlaceOncoming(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
 // In either lane of the drive, ahead; in the inner lane also from behind (it
 // overtakes the ego while that is in the kerbside lane).
 void PlaceSameFaster(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
-  const bool inner = draw.u(8) < 0.5;
-  o->d0 = (inner ? road.inner_d : road.kerbside_d) + draw.pick(9, -0.2, 0.2);
-  o->vs = road.v_max + draw.pick(6, 1.5, 4.5);
-  const bool behind = inner && draw.u(10) < 0.4;
-  o->s0 = road.drive_s(0.0) + (behind ? -draw.pick(7, 10.0, 40.0) : draw.pick(7, 8.0, 70.0));
+  const bool inner = draw.Uniform(8) < 0.5;
+  o->d0 = (inner ? road.inner_d : road.kerbside_d) + draw.Pick(9, -0.2, 0.2);
+  o->vs = road.v_max + draw.Pick(6, 1.5, 4.5);
+  const bool behind = inner && draw.Uniform(10) < 0.4;
+  o->s0 = road.drive_s(0.0) + (behind ? -draw.Pick(7, 10.0, 40.0) : draw.Pick(7, 8.0, 70.0));
 }
 
 void PlaceSameSlower(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
   if (o->kind == Kind::kPedestrian) {
     o->d0 = PavementD(road, draw);
-    o->vs = draw.pick(6, 1.1, 1.7);
+    o->vs = draw.Pick(6, 1.1, 1.7);
   } else if (o->kind == Kind::kCyclist) {
-    o->d0 = road.cycle_d + draw.pick(9, -0.2, 0.2);
-    o->vs = draw.pick(6, 3.5, 6.0);
+    o->d0 = road.cycle_d + draw.Pick(9, -0.2, 0.2);
+    o->vs = draw.Pick(6, 3.5, 6.0);
   } else {
     // The other lane of the drive (the ego overtakes it), or far enough
     // ahead in its own lane that the ego only reaches it after changing
     // lanes: whatever the clearance check keeps.
-    const bool inner = draw.u(8) < 0.7;
-    o->d0 = (inner ? road.inner_d : road.kerbside_d) + draw.pick(9, -0.2, 0.2);
-    o->vs = o->kind == Kind::kBus ? draw.pick(6, 2.5, 5.0) : draw.pick(6, 3.0, 6.5);
+    const bool inner = draw.Uniform(8) < 0.7;
+    o->d0 = (inner ? road.inner_d : road.kerbside_d) + draw.Pick(9, -0.2, 0.2);
+    o->vs = o->kind == Kind::kBus ? draw.Pick(6, 2.5, 5.0) : draw.Pick(6, 3.0, 6.5);
   }
-  o->s0 = road.drive_s(0.0) + draw.pick(7, 6.0, std::max(12.0, 0.9 * road.drive_length));
+  o->s0 = road.drive_s(0.0) + draw.Pick(7, 6.0, std::max(12.0, 0.9 * road.drive_length));
 }
 
 // Crosses the ego's lane `lead` metres ahead of the ego at t_cross.
 void PlaceCrossing(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
-  const double lead = draw.pick(7, 8.0, 32.0);
-  const double t_cross = draw.pick(10, 0.03, 0.97) * road.duration;
+  const double lead = draw.Pick(7, 8.0, 32.0);
+  const double t_cross = draw.Pick(10, 0.03, 0.97) * road.duration;
   double speed;
   switch (o->kind) {
     case Kind::kPedestrian:
-      speed = draw.pick(6, 1.1, 1.7);
+      speed = draw.Pick(6, 1.1, 1.7);
       break;
     case Kind::kCyclist:
-      speed = draw.pick(6, 3.5, 5.5);
+      speed = draw.Pick(6, 3.5, 5.5);
       break;
     case Kind::kBus:
-      speed = draw.pick(6, 4.0, 7.0);
+      speed = draw.Pick(6, 4.0, 7.0);
       break;
     default:
-      speed = draw.pick(6, 6.0, 11.0);
+      speed = draw.Pick(6, 6.0, 11.0);
   }
-  o->vd = draw.u(8) < 0.5 ? speed : -speed;
+  o->vd = draw.Uniform(8) < 0.5 ? speed : -speed;
   o->vs = 0;
   o->s0 = road.drive_s(t_cross) + lead;
   o->d0 = road.drive_d(t_cross) - o->vd * t_cross;
 }
 
 void PlaceParked(const TrafficRoad& road, const Draws& draw, SynthObject* o) {
-  const bool left = draw.u(8) < 0.5;
+  const bool left = draw.Uniform(8) < 0.5;
   o->d0 = left ? LeftKerb(road) + 0.5 * o->width + 0.1 : RightKerb(road) - 0.5 * o->width - 0.1;
-  o->s0 = road.drive_s(0.0) + draw.pick(7, -5.0, road.drive_length + 20.0);
+  o->s0 = road.drive_s(0.0) + draw.Pick(7, -5.0, road.drive_length + 20.0);
 }
 
 // One attempt at an object: kind, shape, motion and where it starts.
