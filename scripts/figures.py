@@ -105,15 +105,27 @@ def lq_verbatim(run_dir, command):
 
 
 def window(run_dir, command):
-    """Default window vs unlimited, per far edge (runs under run_dir/fe*)."""
+    """Each bipm pairs row against the unlimited window, per far edge (the
+    runs under run_dir/fe<metres>), with the report's own check."""
     out = [provenance(command), "",
-           "| far edge | traversals | default - unlimited, per band (dB) | check |", "|---|---|---|---|"]
+           "| far edge | traversals | run | minus unlimited, per band (dB) | check |", "|---|---|---|---|---|"]
     for d in sorted(glob.glob(os.path.join(run_dir, "fe*")), key=lambda p: float(p.rsplit("fe", 1)[1])):
-        _, checks = report_sections(os.path.join(d, "label_quality.md"))
+        sections, checks = report_sections(os.path.join(d, "label_quality.md"))
+        verdict = {}
         for c in checks:
-            m = re.match(r"^(\w+)\s+\[(.*?)\] default window within 0.1 dB.*?: default - unlimited: ([^;]*);", c)
+            m = re.match(r"^(\w+)\s+\[(.*?)\] default window within 0.1 dB", c)
             if m:
-                out.append("| %s m | %s | %s | %s |" % (d.rsplit("fe", 1)[1], m.group(2), m.group(3), m.group(1)))
+                verdict[m.group(2)] = m.group(1)
+        for (res, variant), rows in sections.items():
+            unlimited = rows.get("bipm pairs window-unlimited")
+            if unlimited is None:
+                continue
+            for method in sorted(m for m in rows if m.startswith("bipm pairs") and m != "bipm pairs window-unlimited"):
+                diff = ", ".join("%+.2f" % (first_number(rows[method][k]) - first_number(unlimited[k]))
+                                 for k in range(4))
+                check = verdict.get("%s %s" % (res, variant), "") if method == "bipm pairs default" else ""
+                out.append("| %s m | %s %s | %s | %s | %s |" % (d.rsplit("fe", 1)[1], res, variant,
+                                                            method[len("bipm pairs "):], diff, check))
     return "\n".join(out) + "\n"
 
 
