@@ -70,10 +70,11 @@ job_window() {
   local fe
   for fe in 20 40; do
     BIPM="$BIPM" "${LQ[@]}" --seed-list 1,5,15,48 --resolutions 640x480 --variants clean,jitter \
-      --policies robust --labels 4 --far-edge "$fe" --out "$WORK/window/fe$fe" > "$WORK/window-$fe.log" 2>&1
+      --policies robust --extra 'mm50:--min-motion 0.5' --labels 4 --far-edge "$fe" \
+      --out "$WORK/window/fe$fe" > "$WORK/window-$fe.log" 2>&1
   done
-  block window "$WORK/window" \
-    "scripts/bench/label_quality.sh --seed-list 1,5,15,48 --variants clean,jitter --labels 4 --far-edge 20|40"
+  block window "$WORK/window" "scripts/bench/label_quality.sh --seed-list 1,5,15,48 --resolutions \
+640x480 --variants clean,jitter --policies robust --extra 'mm50:--min-motion 0.5' --labels 4 --far-edge 20|40"
 }
 
 job_demo() {
