@@ -5,7 +5,7 @@ target_compile_options(bipm PRIVATE ${BIPM_WARNINGS})
 bipm_use_pch(bipm)
 # Every library the subcommands call; each command file stays thin.
 target_link_libraries(bipm PRIVATE CLI11::CLI11 bipm::core)
-foreach(layer geometry camera robotcar bev synth calib dataset infer)
+foreach(layer geometry camera robotcar bev synth calib dataset infer pipeline)
   if(TARGET bipm_${layer})
     target_link_libraries(bipm PRIVATE bipm::${layer})
   endif()

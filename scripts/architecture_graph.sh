@@ -5,7 +5,7 @@
 # fails on an upward include).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-layers="core;image;geometry;camera;robotcar;bev;synth;calib;dataset;infer"
+layers="core;image;geometry;camera;robotcar;bev;synth;calib;dataset;infer;pipeline"
 edges=$(mktemp)
 trap 'rm -f "$edges"' EXIT
 cmake -DLIB_DIR=lib "-DLAYERS=$layers" -DEDGES_OUT="$edges" -P tests/layering/check_layers.cmake

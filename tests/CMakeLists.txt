@@ -4,7 +4,7 @@ target_link_libraries(bipm_testing PUBLIC bipm::core GTest::gtest opencv_core)
 target_compile_definitions(bipm_testing PRIVATE BIPM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" BIPM_BINARY_DIR="${PROJECT_BINARY_DIR}")
 bipm_use_pch(bipm_testing TEST)
 
-foreach(layer core image geometry camera robotcar bev synth calib dataset infer apps reliability slurm
+foreach(layer core image geometry camera robotcar bev synth calib dataset infer pipeline apps reliability slurm
         layering)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${layer}/CMakeLists.txt)
     add_subdirectory(${layer})

@@ -6,8 +6,8 @@
 #include "command.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "pipeline/synth.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 
 namespace bipm::app {
 namespace {

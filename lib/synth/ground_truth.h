@@ -2,7 +2,8 @@
 // (not resampled from the orthophoto), and renderers of the TRUE bird's-eye
 // view of any frame on any BEV grid.
 //
-// gt/ layout (written by RunSynth):
+// gt/ layout (written by WriteGroundTruthFiles, ground_truth_writer.h; the
+// objects/ masks by RunSynth, pipeline/synth.h):
 //   poses.csv         timestamp,x,y,z,roll,pitch,yaw: world_from_vehicle of every frame
 //   road_plane.yaml   height, pitch, roll of the true road plane (RoadPlane convention)
 //   world.yaml        UTM georeference of the world frame

@@ -5,7 +5,7 @@ bipm_add_test(NAME bev
 if(TARGET bipm_synth)
   bipm_add_test(NAME bev_ipm
     SOURCES ipm_synth_test.cc
-    DEPS bipm::bev bipm::synth bipm::robotcar bipm_testing)
+    DEPS bipm::bev bipm::pipeline bipm::robotcar bipm_testing)
   add_dependencies(test_bev_ipm bipm)
 endif()
 # Label stitching (pairs helper).
@@ -13,5 +13,5 @@ bipm_add_test(NAME bev_stitch SOURCES stitch_test.cc label_builder_test.cc expos
 # Pose refinement of the views on rendered traversals.
 if(TARGET bipm_synth)
   bipm_add_test(NAME bev_refine SOURCES view_refine_test.cc synth_pair_geometry_test.cc
-    DEPS bipm::bev bipm::synth bipm::robotcar bipm_testing)
+    DEPS bipm::bev bipm::pipeline bipm::robotcar bipm_testing)
 endif()

@@ -15,10 +15,10 @@
 #include "bev/sampling_map.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "pipeline/synth.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -12,9 +12,9 @@
 
 #include "bev/calibration.h"
 #include "bev/sampler.h"
+#include "pipeline/synth.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -1,6 +1,6 @@
 bipm_add_test(NAME calib
   SOURCES photometric_test.cc calibrate_test.cc
-  DEPS bipm::calib bipm::synth bipm::dataset bipm_testing
+  DEPS bipm::calib bipm::pipeline bipm::dataset bipm_testing
   TIMEOUT 300
   # The parallel residuals and pixel selection, once on the solver alone and
   # once through the whole calibrate stage.

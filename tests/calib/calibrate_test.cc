@@ -14,9 +14,9 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "dataset/pairs.h"
+#include "pipeline/synth.h"
 #include "robotcar/image.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

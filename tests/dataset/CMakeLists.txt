@@ -7,7 +7,7 @@ bipm_add_test(NAME dataset SOURCES ${BIPM_DATASET_TEST_SOURCES} DEPS bipm::datas
 add_dependencies(test_dataset bipm)
 # `bipm pairs` (pairs helper): unit tests, and end to end on synthetic traversals.
 bipm_add_test(NAME pairs_units SOURCES pairs_units_test.cc DEPS bipm::dataset bipm_testing)
-bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::synth bipm_testing
+bipm_add_test(NAME pairs SOURCES pairs_test.cc DEPS bipm::dataset bipm::pipeline bipm_testing
   # The pipeline and frame cache with 1 and 2 workers, robust policy.
   TSAN_FILTER "PairsSynthTest.ThreadsOneAndTwoGiveIdenticalBytes")
 add_dependencies(test_pairs bipm)
@@ -23,5 +23,5 @@ if(NOT (BIPM_SANITIZE OR BIPM_TSAN))
     ENVIRONMENT "BIPM_EXE=$<TARGET_FILE:bipm>;BIPM_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared")
 endif()
 # --shard K/N + `bipm merge` (issue 9), without Slurm.
-bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::dataset bipm::synth bipm_testing)
+bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::dataset bipm::pipeline bipm_testing)
 add_dependencies(test_shard_merge bipm)

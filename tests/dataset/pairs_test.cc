@@ -25,9 +25,9 @@
 #include "core/parallel.h"
 #include "dataset/pairs_bench.h"
 #include "dataset/pairs_manifest.h"
+#include "pipeline/synth.h"
 #include "robotcar/traversal.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -14,7 +14,7 @@
 #include "dataset/pairs.h"
 #include "dataset/pairs_manifest.h"
 #include "dataset/pairs_shards.h"
-#include "synth/synth.h"
+#include "pipeline/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/parallel.h"
+#include "pipeline/synth.h"
 #include "robotcar/extrinsics.h"
 #include "robotcar/image.h"
 #include "robotcar/ins.h"
@@ -18,7 +19,6 @@
 #include "robotcar/traversal.h"
 #include "robotcar/vo.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {

@@ -1,5 +1,7 @@
 // `bipm synth`: renders a complete synthetic traversal in the RobotCar
-// on-disk layout plus exact ground truth under gt/ (see ground_truth.h).
+// on-disk layout plus exact ground truth under gt/ (see synth/ground_truth.h).
+// The scene, renderer and file writers are lib/synth's (scene.h,
+// robotcar_writer.h, ground_truth_writer.h); this runner composes them.
 #pragma once
 
 #include <filesystem>
