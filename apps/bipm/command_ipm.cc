@@ -1,9 +1,10 @@
 // `bipm ipm`: homography IPM images of every frame of a traversal.
 #include <iostream>
 
-#include "bev/ipm.h"
+#include "bev/homography.h"
 #include "command.h"
 #include "core/log.h"
+#include "pipeline/ipm.h"
 
 namespace bipm::app {
 namespace {

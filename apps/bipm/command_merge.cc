@@ -1,10 +1,9 @@
 // `bipm merge DATASET`: checks the shards of a sharded run and writes the
-// dataset-level files (lib/dataset/pairs_shards.h, docs/cluster.md).
+// dataset-level files (lib/pipeline/merge.h, docs/cluster.md).
 #include <iostream>
 
 #include "command.h"
-#include "dataset/pairs_shards.h"
-#include "infer/eval.h"
+#include "pipeline/merge.h"
 
 namespace bipm::app {
 namespace {
@@ -26,16 +25,14 @@ Command RegisterMerge(CLI::App& parent) {
       ->capture_default_str();
   command->add_flag("--check", options->check_only, "Only check and report; write nothing");
   SetExample(command, "bipm merge /shared/pairs_night");
-  return {
-      command, [=] {
-        options->dataset = *dataset;
-        options->Validate();
-        // eval lives in a layer above the merge; it hands its merger in.
-        const MergeSummary summary = MergeShards(*options, {{kEvalShardFormat, MergeEvalShards}});
-        std::cout << summary.ToString() << std::endl;
-        // Distinct from errors (1): the run worked, the dataset is not complete.
-        if (!summary.complete) std::exit(3);
-      }};
+  return {command, [=] {
+            options->dataset = *dataset;
+            options->Validate();
+            const MergeSummary summary = MergeStageShards(*options);
+            std::cout << summary.ToString() << std::endl;
+            // Distinct from errors (1): the run worked, the dataset is not complete.
+            if (!summary.complete) std::exit(3);
+          }};
 }
 
 }  // namespace

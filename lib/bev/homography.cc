@@ -1,5 +1,8 @@
 #include "bev/homography.h"
 
+#include <iomanip>
+#include <sstream>
+
 namespace bipm {
 
 Pose ImageJFromRoadI(const CameraModel& camera, const Pose& vehicle_from_camera,
@@ -33,6 +36,22 @@ bool CameraAbovePlane(const Pose& vehicle_from_camera, const RoadPlane& plane,
       plane.RoadFromVehicle() *
       (vehicle_j_from_vehicle_i.inverse() * vehicle_from_camera.translation());
   return camera_in_road.z() < 0.0;
+}
+
+std::string DescribeHomography(const Eigen::Matrix3d& h, const BevGrid& grid) {
+  std::ostringstream out;
+  out << std::setprecision(12);
+  out << "# image_from_bev: BEV pixel (u = col, v = row, 1) -> UNDISTORTED image pixel\n"
+      << "# (OpenCV convention, 3x3 row-major; third coordinate = depth in metres).\n"
+      << "# BEV grid " << grid.rows() << " rows x " << grid.cols() << " cols, x " << grid.x_min
+      << ".." << grid.x_max << " m, y " << grid.y_min << ".." << grid.y_max << " m, "
+      << grid.resolution << " m/px.\n"
+      << "# IPM of an undistorted image: cv::warpPerspective(undistorted, bev, H, cv::Size("
+      << grid.cols() << ", " << grid.rows() << "), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP)\n";
+  for (int i = 0; i < 3; ++i) {
+    out << h(i, 0) << " " << h(i, 1) << " " << h(i, 2) << "\n";
+  }
+  return out.str();
 }
 
 }  // namespace bipm

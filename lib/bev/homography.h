@@ -12,6 +12,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <string>
 
 #include "camera/camera_model.h"
 #include "geometry/pose.h"
@@ -42,5 +43,9 @@ Pose ImageJFromRoadI(const CameraModel& camera, const Pose& vehicle_from_camera,
 // a camera below the plane sees its underside, so no cell is valid then.
 bool CameraAbovePlane(const Pose& vehicle_from_camera, const RoadPlane& plane,
                       const Pose& vehicle_j_from_vehicle_i);
+
+// The homography as the user should see it: row-major text with its
+// convention and the OpenCV call that reproduces the IPM.
+std::string DescribeHomography(const Eigen::Matrix3d& image_from_bev, const BevGrid& grid);
 
 }  // namespace bipm

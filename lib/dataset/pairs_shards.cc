@@ -8,7 +8,6 @@
 #include <set>
 #include <sstream>
 
-#include "bev/ipm.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/hash.h"
@@ -367,10 +366,8 @@ MergeSummary MergeShards(const MergeOptions& options,
   std::string format = kPairsFormat;
   if (!paths.empty()) format = FirstLine(paths.begin()->second);
   if (format == kPairsFormat) return MergePairsShards(options, n, paths);
-  std::map<std::string, ShardMerger> all = mergers;
-  all[kIpmShardFormat] = MergeIpmShards;
-  const auto merger = all.find(format);
-  if (merger != all.end()) {
+  const auto merger = mergers.find(format);
+  if (merger != mergers.end()) {
     const ShardMergeResult result = merger->second(options.dataset, n, paths, options.check_only);
     MergeSummary summary;
     // "bipm-ipm-shard 1" -> "ipm"

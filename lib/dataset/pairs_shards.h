@@ -85,7 +85,7 @@ struct MergeOptions {
 };
 
 struct MergeSummary {
-  std::string kind;                   // "pairs" or "ipm": what the shard records are of
+  std::string kind;                   // "pairs", "ipm" or "eval": what the shard records are of
   int shards = 0;                     // N
   int64_t items = 0;                  // items of the whole work list (0 when unknown)
   bool complete = false;              // every shard and item present and consistent
@@ -105,11 +105,12 @@ using ShardMerger = std::function<ShardMergeResult(
     const fs::path& out, int n, const std::map<int, fs::path>& records, bool check_only)>;
 
 // Checks the shards of an output directory and, when complete, writes its
-// aggregate files (unless check_only): pairs datasets and ipm outputs here,
-// other kinds through `mergers` (first line of the record -> merger; `bipm
-// merge` passes the eval one, lib/infer being above this layer). An
-// incomplete output is not an exception: see summary.complete and
-// summary.resubmit. Throws Error when there is nothing to merge.
+// aggregate files (unless check_only): pairs datasets here, other kinds
+// through `mergers` (first line of the record -> merger; lib/pipeline's
+// MergeStageShards passes the ipm and eval ones, their runners being above
+// this layer). An incomplete output is not an exception: see
+// summary.complete and summary.resubmit. Throws Error when there is nothing
+// to merge.
 MergeSummary MergeShards(const MergeOptions& options,
                          const std::map<std::string, ShardMerger>& mergers = {});
 

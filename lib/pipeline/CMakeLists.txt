@@ -1,11 +1,22 @@
-# The pipeline layer: the runners of the stages (bipm synth, ...). Each reads
+# The pipeline layer: the runners of the stages (bipm synth, ipm, merge, ...). Each reads
 # its inputs, composes the algorithms of the layers below, writes its outputs
 # and shard records; it may include every lower library.
 set(BIPM_PIPELINE_SOURCES
   synth.cc
+  ipm.cc
+  ipm_shards.cc
+  merge.cc
 )
 bipm_add_library(NAME pipeline
   SOURCES ${BIPM_PIPELINE_SOURCES}
   DEPS bipm::infer bipm::dataset bipm::calib bipm::synth bipm::bev bipm::robotcar bipm::camera
        bipm::image bipm::geometry bipm::core Ceres::ceres TBB::tbb yaml-cpp opencv_core
        opencv_imgproc opencv_imgcodecs opencv_dnn PkgConfig::GEOGRAPHICLIB)
+# Unity builds batch the files of one stage together, as they were in their
+# old libraries, so that the helpers of different runners (each in its file's
+# anonymous namespace) never meet in one translation unit.
+if(CMAKE_UNITY_BUILD)
+  set_target_properties(bipm_pipeline PROPERTIES UNITY_BUILD_MODE GROUP)
+  set_source_files_properties(synth.cc PROPERTIES UNITY_GROUP synth)
+  set_source_files_properties(ipm.cc ipm_shards.cc merge.cc PROPERTIES UNITY_GROUP ipm)
+endif()

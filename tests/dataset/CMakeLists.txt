@@ -22,6 +22,3 @@ if(NOT (BIPM_SANITIZE OR BIPM_TSAN))
   set_tests_properties(pairs_traffic PROPERTIES TIMEOUT 600
     ENVIRONMENT "BIPM_EXE=$<TARGET_FILE:bipm>;BIPM_SHARED_DIR=${PROJECT_SOURCE_DIR}/../shared")
 endif()
-# --shard K/N + `bipm merge` (issue 9), without Slurm.
-bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::dataset bipm::pipeline bipm_testing)
-add_dependencies(test_shard_merge bipm)

@@ -8,3 +8,7 @@ bipm_add_test(NAME pipeline_synth SOURCES synth_traversal_test.cc
   # The whole traversal written with 1 and 2 threads.
   TSAN_FILTER "SynthDeterminism.*")
 add_dependencies(test_pipeline_synth bipm)
+
+# --shard K/N + `bipm merge` (issue 9) of pairs and ipm outputs, without Slurm.
+bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::pipeline bipm_testing)
+add_dependencies(test_shard_merge bipm)

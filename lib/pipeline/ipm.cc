@@ -1,4 +1,4 @@
-#include "bev/ipm.h"
+#include "pipeline/ipm.h"
 
 #include <tbb/parallel_for.h>
 
@@ -21,6 +21,7 @@
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
+#include "pipeline/ipm_shards.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
 
@@ -41,75 +42,10 @@ std::string HomographyRow(const Eigen::Matrix3d& h) {
   return out.str();
 }
 
-constexpr const char* kFramesWrittenPlaceholder = "{{bipm:ipm:frames_written}}";
-
 std::string Hex(uint64_t value) {
   char buffer[17];
   std::snprintf(buffer, sizeof(buffer), "%016llx", static_cast<unsigned long long>(value));
   return buffer;
-}
-
-// An ipm shard's record: its block, the digest of the whole frame list and
-// the ipm.yaml template (so shards of other inputs are told apart), its rows
-// of homographies.csv. Line based, ending in "end" (a cut file is detected).
-struct IpmShardRecord {
-  ShardSpec shard;
-  int64_t begin = 0, end = 0, total = 0;
-  std::string digest;
-  std::vector<std::string> rows;
-  std::string yaml_template;
-};
-
-std::string FormatIpmShardRecord(const IpmShardRecord& r) {
-  std::string out =
-      Concat(kIpmShardFormat, "\nshard ", r.shard.index, " ", r.shard.count, "\nrange ", r.begin,
-             " ", r.end, " ", r.total, "\ndigest ", r.digest, "\nrows ", r.rows.size(), "\n");
-  for (const auto& row : r.rows) out += row + "\n";
-  std::vector<std::string> lines = SplitString(r.yaml_template, '\n');
-  if (!lines.empty() && lines.back().empty()) lines.pop_back();
-  out += Concat("ipm_yaml ", lines.size(), "\n");
-  for (const auto& line : lines) out += line + "\n";
-  return out + "end\n";
-}
-
-IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& source) {
-  const std::vector<std::string> lines = SplitString(text, '\n');
-  size_t at = 0;
-  auto next = [&]() -> const std::string& {
-    if (at >= lines.size())
-      throw InputError(source, static_cast<int64_t>(at), "record is cut short");
-    return lines[at++];
-  };
-  auto numbers = [&](const std::string& key, size_t n) {
-    const std::vector<std::string> f = SplitString(next(), ' ');
-    std::vector<int64_t> values(n);
-    if (f.size() != n + 1 || f[0] != key) {
-      throw InputError(source, static_cast<int64_t>(at), Concat("expected '", key, "'"));
-    }
-    for (size_t i = 0; i < n; ++i) {
-      if (!ParseInt64(f[i + 1], &values[i]) || values[i] < 0) {
-        throw InputError(source, static_cast<int64_t>(at), Concat("bad number '", f[i + 1], "'"));
-      }
-    }
-    return values;
-  };
-  IpmShardRecord r;
-  if (next() != kIpmShardFormat) throw InputError(source, 1, "not an ipm shard record");
-  auto v = numbers("shard", 2);
-  r.shard = ShardSpec{static_cast<int>(v[0]), static_cast<int>(v[1])};
-  v = numbers("range", 3);
-  r.begin = v[0], r.end = v[1], r.total = v[2];
-  {
-    const std::vector<std::string> f = SplitString(next(), ' ');
-    if (f.size() != 2 || f[0] != "digest") throw InputError(source, 4, "expected 'digest'");
-    r.digest = f[1];
-  }
-  const int64_t rows = numbers("rows", 1)[0];
-  for (int64_t i = 0; i < rows; ++i) r.rows.push_back(next());
-  const int64_t yaml_lines = numbers("ipm_yaml", 1)[0];
-  for (int64_t i = 0; i < yaml_lines; ++i) r.yaml_template += next() + "\n";
-  if (next() != "end") throw InputError(source, static_cast<int64_t>(at), "expected 'end'");
-  return r;
 }
 
 }  // namespace
@@ -142,89 +78,6 @@ std::string IpmOptions::ToYaml() const {
       << "  start: " << start << "\n"
       << "  end: " << end << "\n"
       << FieldsToYaml(sampling);
-  return out.str();
-}
-
-void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows,
-                       const std::string& ipm_yaml_template) {
-  std::string csv = "timestamp,h00,h01,h02,h10,h11,h12,h20,h21,h22\n";
-  for (const auto& row : rows) csv += row + "\n";
-  std::string yaml = ipm_yaml_template;
-  const size_t at = yaml.find(kFramesWrittenPlaceholder);
-  BIPM_CHECK(at != std::string::npos, "ipm: ipm.yaml template without frames_written");
-  yaml.replace(at, std::string(kFramesWrittenPlaceholder).size(), std::to_string(rows.size()));
-  std::error_code ec;
-  fs::remove_all(out / kShardsDir, ec);
-  WriteFileAtomic(out / "homographies.csv", csv);
-  WriteFileAtomic(out / "ipm.yaml", yaml);
-}
-
-ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
-                                bool check_only) {
-  ShardMergeResult result;
-  std::vector<std::optional<IpmShardRecord>> records;
-  const std::string digest = ReadShardRecords(
-      n, paths,
-      [](const std::string& text, const std::string& path, int) {
-        return ParseIpmShardRecord(text, path);
-      },
-      &records, &result.problems);
-  std::vector<std::string> rows;
-  for (int k = 0; k < n; ++k) {
-    if (!records[k]) {
-      result.resubmit.push_back(k);
-      continue;
-    }
-    const IpmShardRecord& r = *records[k];
-    std::string problem;
-    const auto [begin, end] = ShardSpec{k, n}.Range(static_cast<size_t>(r.total));
-    if (r.digest != digest) {
-      problem = "made from other inputs or options";
-    } else if (r.shard.index != k || r.shard.count != n || r.begin != static_cast<int64_t>(begin) ||
-               r.end != static_cast<int64_t>(end)) {
-      problem = "record names another block of the frames";
-    } else {
-      result.items = r.total;
-      int64_t missing = 0;
-      std::string first;
-      for (const auto& row : r.rows) {
-        const std::string ts = row.substr(0, row.find(','));
-        std::error_code ec;
-        if (!fs::is_regular_file(out / "ipm" / (ts + ".png"), ec) ||
-            !fs::is_regular_file(out / "mask" / (ts + ".png"), ec)) {
-          if (missing++ == 0) first = ts;
-        }
-      }
-      if (missing > 0)
-        problem = Concat(missing, " frames with images missing (first: ", first, ")");
-      if (k == 0 && !fs::is_regular_file(out / "density.png")) problem = "density.png missing";
-    }
-    if (!problem.empty()) {
-      result.problems.push_back(Concat("shard ", k, "/", n, ": ", problem));
-      result.resubmit.push_back(k);
-      continue;
-    }
-    rows.insert(rows.end(), r.rows.begin(), r.rows.end());
-  }
-  if (!result.resubmit.empty()) return result;
-  result.complete = true;
-  if (!check_only) FinalizeIpmOutput(out, rows, records[0]->yaml_template);
-  return result;
-}
-
-std::string DescribeHomography(const Eigen::Matrix3d& h, const BevGrid& grid) {
-  std::ostringstream out;
-  out << std::setprecision(12);
-  out << "# image_from_bev: BEV pixel (u = col, v = row, 1) -> UNDISTORTED image pixel\n"
-      << "# (OpenCV convention, 3x3 row-major; third coordinate = depth in metres).\n"
-      << "# BEV grid " << grid.rows() << " rows x " << grid.cols() << " cols, x " << grid.x_min
-      << ".." << grid.x_max << " m, y " << grid.y_min << ".." << grid.y_max << " m, "
-      << grid.resolution << " m/px.\n"
-      << "# IPM of an undistorted image: cv::warpPerspective(undistorted, bev, H, cv::Size("
-      << grid.cols() << ", " << grid.rows() << "), cv::INTER_LINEAR | cv::WARP_INVERSE_MAP)\n";
-  for (int i = 0; i < 3; ++i) {
-    out << h(i, 0) << " " << h(i, 1) << " " << h(i, 2) << "\n";
-  }
   return out.str();
 }
 

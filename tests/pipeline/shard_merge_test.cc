@@ -7,13 +7,13 @@
 #include <map>
 #include <set>
 
-#include "bev/ipm.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/shard.h"
 #include "dataset/pairs.h"
 #include "dataset/pairs_manifest.h"
-#include "dataset/pairs_shards.h"
+#include "pipeline/ipm.h"
+#include "pipeline/merge.h"
 #include "pipeline/synth.h"
 #include "testing/test_util.h"
 
@@ -92,7 +92,7 @@ class ShardMergeTest : public ::testing::Test {
     MergeOptions options;
     options.dataset = dataset;
     options.check_only = check_only;
-    return MergeShards(options);
+    return MergeStageShards(options);
   }
   static testing::TempDir* dir_;
 };

@@ -12,13 +12,14 @@
 // With --shard K/N a run writes only the images of its block of the frames
 // (shard 0 also density.png) and the shard record .shards/K-of-N.txt; `bipm
 // merge DIR` checks the shards and writes homographies.csv and ipm.yaml with
-// FinalizeIpmOutput, the function an unsharded run ends with (same bytes).
+// FinalizeIpmOutput, the function an unsharded run ends with (same bytes; see
+// pipeline/ipm_shards.h). The pure IPM maths is lib/bev's (homography.h,
+// sampling_map.h, sampler.h); this runner composes it with the I/O.
 #pragma once
 
 #include <Eigen/Core>
 #include <cstdint>
 #include <filesystem>
-#include <map>
 #include <string>
 #include <vector>
 
@@ -75,23 +76,5 @@ struct IpmSummary {
 // Runs the command. A frame that cannot be read is reported (LogWarning and
 // summary.failures) and skipped.
 IpmSummary RunIpm(const IpmOptions& options);
-
-// The end of a complete IPM output, sharded or not: homographies.csv (header
-// + `rows`, in frame order), ipm.yaml from its template (frames_written =
-// rows), and the shard records removed.
-void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows,
-                       const std::string& ipm_yaml_template);
-
-// First line of an ipm shard record.
-inline constexpr const char* kIpmShardFormat = "bipm-ipm-shard 1";
-
-// Checks the N shards of an `ipm --shard` output (records: K -> path of
-// .shards/K-of-N.txt) and, when complete and not check_only, finalizes it.
-ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& records,
-                                bool check_only);
-
-// The homography as the user should see it: row-major text with its
-// convention and the OpenCV call that reproduces the IPM.
-std::string DescribeHomography(const Eigen::Matrix3d& image_from_bev, const BevGrid& grid);
 
 }  // namespace bipm

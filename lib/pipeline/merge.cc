@@ -1,0 +1,13 @@
+#include "pipeline/merge.h"
+
+#include "infer/eval.h"
+#include "pipeline/ipm_shards.h"
+
+namespace bipm {
+
+MergeSummary MergeStageShards(const MergeOptions& options) {
+  return MergeShards(options,
+                     {{kIpmShardFormat, MergeIpmShards}, {kEvalShardFormat, MergeEvalShards}});
+}
+
+}  // namespace bipm
