@@ -3,7 +3,7 @@
 #include <iostream>
 
 #include "command.h"
-#include "infer/eval.h"
+#include "pipeline/eval.h"
 
 namespace bipm::app {
 namespace {

@@ -1,17 +1,17 @@
 // The figures `bipm eval` measures on one pair (metric definitions:
-// docs/generator.md) and their aggregation over the evaluated pairs.
-// Internal to lib/infer: the runner (eval.cc), the result files and the
-// shard records share these types.
+// docs/generator.md) and their aggregation over the evaluated pairs. The
+// runner (lib/pipeline/eval.h), its result files and shard records share
+// these types.
 #pragma once
 
 #include <cstdint>
+#include <filesystem>
 #include <map>
 #include <memory>
 #include <opencv2/core.hpp>
 #include <string>
 #include <vector>
 
-#include "infer/eval.h"
 #include "infer/generator.h"
 
 namespace bipm {
@@ -20,6 +20,23 @@ namespace bipm {
 // this order.
 inline constexpr const char* kEvalKinds[] = {"ipm", "generated", "label"};
 inline constexpr int kNumEvalKinds = 3;
+
+// Per-image-kind figures; "kind" is one of ipm, generated, label.
+struct EvalSummary {
+  int pairs = 0;
+  bool has_gt = false;
+  double wall_seconds = 0;
+  double network_seconds = 0;  // time inside the network
+  double images_per_second = 0;
+  double share_outside_network = 0;  // 1 - network_seconds / wall_seconds
+  // Means over pairs, keys like "generated_vs_label.psnr", "ipm_vs_gt.ssim",
+  // "generated.homogeneity".
+  std::map<std::string, double> aggregate;
+  // Per band (index 0 = nearest): "generated.sharpness", "ipm.recall", ...
+  std::map<std::string, std::vector<double>> per_band;
+  std::vector<double> band_near_m, band_far_m;  // distance range of each band
+  std::filesystem::path report_html;
+};
 
 // Bands of BEV rows, nearest first: band b covers rows [row_begin, row_end).
 struct EvalBand {

@@ -1,6 +1,6 @@
 #include "pipeline/merge.h"
 
-#include "infer/eval.h"
+#include "pipeline/eval.h"
 #include "pipeline/ipm_shards.h"
 
 namespace bipm {

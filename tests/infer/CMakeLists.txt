@@ -39,7 +39,7 @@ set_tests_properties(infer_ist_train PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 120
   ENVIRONMENT "BIPM_SOURCE_DIR=${PROJECT_SOURCE_DIR}")
 
 bipm_add_test(NAME infer
-  SOURCES spatial_transform_test.cc generator_test.cc eval_test.cc eval_metrics_test.cc
+  SOURCES spatial_transform_test.cc generator_test.cc eval_metrics_test.cc
   DEPS bipm::infer bipm_testing
   TIMEOUT 300)
 add_dependencies(test_infer bipm)

@@ -12,3 +12,12 @@ add_dependencies(test_pipeline_synth bipm)
 # --shard K/N + `bipm merge` (issue 9) of pairs and ipm outputs, without Slurm.
 bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::pipeline bipm_testing)
 add_dependencies(test_shard_merge bipm)
+
+# `bipm eval` on the PyTorch fixtures of tests/infer (trained generator and
+# dataset; GTEST_SKIP without them).
+bipm_add_test(NAME pipeline_eval SOURCES eval_test.cc DEPS bipm::pipeline bipm_testing
+  TIMEOUT 300)
+add_dependencies(test_pipeline_eval bipm)
+set_tests_properties(pipeline_eval PROPERTIES FIXTURES_REQUIRED infer_torch)
+set_property(TEST pipeline_eval APPEND PROPERTY ENVIRONMENT
+  "BIPM_INFER_FIXTURES=${PROJECT_BINARY_DIR}/tests/infer/torch_fixtures")

@@ -1,4 +1,4 @@
-#include "infer/eval_report.h"
+#include "pipeline/eval_report.h"
 
 #include <algorithm>
 #include <cmath>

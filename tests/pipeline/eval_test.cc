@@ -1,4 +1,4 @@
-#include "infer/eval.h"
+#include "pipeline/eval.h"
 
 #include <gtest/gtest.h>
 

@@ -2,7 +2,7 @@
 // generator and measures every pair in a TBB pipeline, then writes the
 // result files (eval_results.h) or, with --shard, a shard record
 // (eval_shards.h).
-#include "infer/eval.h"
+#include "pipeline/eval.h"
 
 #include <tbb/parallel_pipeline.h>
 
@@ -19,9 +19,9 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "infer/eval_metrics.h"
-#include "infer/eval_results.h"
-#include "infer/eval_shards.h"
 #include "infer/generator.h"
+#include "pipeline/eval_results.h"
+#include "pipeline/eval_shards.h"
 
 namespace bipm {
 namespace {

@@ -1,7 +1,9 @@
 // `bipm eval`: runs the exported generator over one split of a paired
 // dataset and compares generated BEV, homography IPM and stitched label
 // (and the ground truth of synthetic traversals). Layout and metric
-// definitions: docs/generator.md.
+// definitions: docs/generator.md. The generator and the figures are
+// lib/infer's (generator.h, eval_metrics.h); this runner composes them with
+// the I/O, the result files and the shard records.
 #pragma once
 
 #include <filesystem>
@@ -10,6 +12,7 @@
 #include <vector>
 
 #include "core/shard.h"
+#include "infer/eval_metrics.h"
 
 namespace bipm {
 
@@ -30,23 +33,6 @@ struct EvalOptions {
   // metrics.csv, bands.csv, summary.json and report.html. Default: not sharded.
   ShardSpec shard;
   void Validate() const;  // throws Error
-};
-
-// Per-image-kind figures; "kind" is one of ipm, generated, label.
-struct EvalSummary {
-  int pairs = 0;
-  bool has_gt = false;
-  double wall_seconds = 0;
-  double network_seconds = 0;  // time inside the network
-  double images_per_second = 0;
-  double share_outside_network = 0;  // 1 - network_seconds / wall_seconds
-  // Means over pairs, keys like "generated_vs_label.psnr", "ipm_vs_gt.ssim",
-  // "generated.homogeneity".
-  std::map<std::string, double> aggregate;
-  // Per band (index 0 = nearest): "generated.sharpness", "ipm.recall", ...
-  std::map<std::string, std::vector<double>> per_band;
-  std::vector<double> band_near_m, band_far_m;  // distance range of each band
-  std::filesystem::path report_html;
 };
 
 EvalSummary RunEval(const EvalOptions& options);

@@ -1,15 +1,15 @@
 // The shard records of `bipm eval --shard K/N` (OUT/.shards/K-of-N.txt) and
-// their merge (MergeEvalShards, declared in infer/eval.h). A record holds
+// their merge (MergeEvalShards, declared in pipeline/eval.h). A record holds
 // every evaluated pair's figures exactly (hex floats), so the merged
-// metrics.csv and bands.csv equal an unsharded run's. Internal to lib/infer.
+// metrics.csv and bands.csv equal an unsharded run's. Internal to lib/pipeline.
 #pragma once
 
 #include <memory>
 #include <string>
 #include <vector>
 
-#include "infer/eval.h"
 #include "infer/eval_metrics.h"
+#include "pipeline/eval.h"
 
 namespace bipm {
 

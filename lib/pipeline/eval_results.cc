@@ -1,4 +1,4 @@
-#include "infer/eval_results.h"
+#include "pipeline/eval_results.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,7 +8,7 @@
 
 #include "core/files.h"
 #include "core/log.h"
-#include "infer/eval_report.h"
+#include "pipeline/eval_report.h"
 
 namespace bipm {
 namespace {

@@ -1,14 +1,14 @@
 // report.html of `bipm eval`: one self-contained page (paired images inline
 // as base64 PNG, per-band charts as inline SVG), so it can be mailed or
-// opened from an archive without the output directory. Internal to lib/infer.
+// opened from an archive without the output directory. Internal to lib/pipeline.
 #pragma once
 
 #include <filesystem>
 #include <memory>
 #include <vector>
 
-#include "infer/eval.h"
 #include "infer/eval_metrics.h"
+#include "pipeline/eval.h"
 
 namespace bipm {
 

@@ -1,4 +1,4 @@
-#include "infer/eval_shards.h"
+#include "pipeline/eval_shards.h"
 
 #include <cstdio>
 #include <cstdlib>
@@ -8,8 +8,8 @@
 #include "core/files.h"
 #include "core/hash.h"
 #include "core/shard.h"
-#include "infer/eval_results.h"
 #include "infer/generator.h"
+#include "pipeline/eval_results.h"
 
 namespace bipm {
 namespace {

@@ -1,15 +1,15 @@
 // The result files of `bipm eval` (layout: docs/generator.md): metrics.csv,
 // bands.csv, summary.json and report.html, written by an unsharded run and
 // by a merge of eval shards alike so that the two agree byte for byte.
-// Internal to lib/infer.
+// Internal to lib/pipeline.
 #pragma once
 
 #include <memory>
 #include <vector>
 
-#include "infer/eval.h"
 #include "infer/eval_metrics.h"
 #include "infer/generator.h"
+#include "pipeline/eval.h"
 
 namespace bipm {
 
