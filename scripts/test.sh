@@ -52,7 +52,7 @@ ASAN_SKIP="^(slurm_cluster|infer_ist_chain)$"
 # through reliability's EvalFaults; the rest is inference inside uninstrumented
 # OpenCV dnn and would only add time), camera, core, geometry, bev_stitch and
 # cli (single-threaded code).
-TSAN_TESTS=(bev bev_ipm synth pipeline_synth calib robotcar dataset pairs pairs_units reliability)
+TSAN_TESTS=(bev bev_ipm synth pipeline_synth calib pipeline_calibrate robotcar dataset pairs pairs_units reliability)
 
 # Sanitizer reports go to files, so that a report in a `bipm` child process is
 # caught even where the test expects that process to fail.

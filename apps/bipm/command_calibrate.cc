@@ -1,8 +1,8 @@
 // `bipm calibrate`: refine the road plane of a calibration file from a traversal.
 #include <iostream>
 
-#include "calib/calibrate.h"
 #include "command.h"
+#include "pipeline/calibrate.h"
 
 namespace bipm::app {
 namespace {

@@ -9,6 +9,14 @@ bipm_add_test(NAME pipeline_synth SOURCES synth_traversal_test.cc
   TSAN_FILTER "SynthDeterminism.*")
 add_dependencies(test_pipeline_synth bipm)
 
+# `bipm calibrate` on rendered traversals.
+bipm_add_test(NAME pipeline_calibrate SOURCES calibrate_test.cc
+  DEPS bipm::pipeline bipm_testing
+  TIMEOUT 300
+  # The parallel residuals and pixel selection through the whole calibrate stage.
+  TSAN_FILTER "CalibrateSynth.RecoversTruePlaneOnDaytimeTraversal")
+add_dependencies(test_pipeline_calibrate bipm)
+
 # --shard K/N + `bipm merge` (issue 9) of pairs and ipm outputs, without Slurm.
 bipm_add_test(NAME shard_merge SOURCES shard_merge_test.cc DEPS bipm::pipeline bipm_testing)
 add_dependencies(test_shard_merge bipm)

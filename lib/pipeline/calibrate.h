@@ -1,6 +1,8 @@
 // `bipm calibrate`: refines the road plane (height, pitch, roll of the
 // vehicle frame above the road, optionally the camera's yaw offset) of a
-// calibration file from a traversal's own images and VO (see photometric.h).
+// calibration file from a traversal's own images and VO. The runner: reads
+// the traversal, picks and loads the frame pairs, calls lib/calib's
+// AlignRoadPlane (calib/photometric.h) and writes the outputs.
 //
 // Outputs (all written atomically, and only when the estimate is trustworthy):
 //   REFINED.yaml           the calibration file, same format (lib/bev), with a

@@ -1,4 +1,4 @@
-#include "calib/calibrate.h"
+#include "pipeline/calibrate.h"
 
 #include <tbb/parallel_for.h>
 

@@ -1,6 +1,6 @@
 // `bipm calibrate` on synthetic traversals (lib/synth) with exact ground
 // truth: a start 0.15 m and 2 degrees off must come back to the true plane.
-#include "calib/calibrate.h"
+#include "pipeline/calibrate.h"
 
 #include <gtest/gtest.h>
 
