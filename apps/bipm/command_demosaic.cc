@@ -2,8 +2,8 @@
 // time per frame of the calibration's (or --method's) demosaicing.
 #include <iostream>
 
-#include "bev/demosaic_frames.h"
 #include "command.h"
+#include "pipeline/demosaic_frames.h"
 
 namespace bipm::app {
 namespace {

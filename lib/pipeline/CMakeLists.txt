@@ -1,10 +1,12 @@
-# The pipeline layer: the runners of the stages (bipm synth, ipm, calibrate, eval, merge, ...). Each reads
-# its inputs, composes the algorithms of the layers below, writes its outputs
-# and shard records; it may include every lower library.
+# The pipeline layer: the runners of the stages (bipm synth, ipm, demosaic,
+# calibrate, eval, merge). Each reads its inputs, composes the algorithms of
+# the layers below, writes its outputs and shard records; it may include
+# every lower library.
 set(BIPM_PIPELINE_SOURCES
   synth.cc
   ipm.cc
   ipm_shards.cc
+  demosaic_frames.cc
   calibrate.cc
   eval.cc
   eval_results.cc
@@ -24,6 +26,7 @@ if(CMAKE_UNITY_BUILD)
   set_target_properties(bipm_pipeline PROPERTIES UNITY_BUILD_MODE GROUP)
   set_source_files_properties(synth.cc PROPERTIES UNITY_GROUP synth)
   set_source_files_properties(ipm.cc ipm_shards.cc PROPERTIES UNITY_GROUP ipm)
+  set_source_files_properties(demosaic_frames.cc PROPERTIES UNITY_GROUP demosaic)
   set_source_files_properties(calibrate.cc PROPERTIES UNITY_GROUP calibrate)
   set_source_files_properties(eval.cc eval_results.cc eval_report.cc eval_shards.cc merge.cc
                               PROPERTIES UNITY_GROUP eval)

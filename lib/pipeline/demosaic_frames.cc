@@ -1,4 +1,4 @@
-#include "bev/demosaic_frames.h"
+#include "pipeline/demosaic_frames.h"
 
 #include <chrono>
 #include <cstdio>
