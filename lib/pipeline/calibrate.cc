@@ -12,8 +12,9 @@
 #include <optional>
 #include <sstream>
 
-#include "bev/homography.h"
 #include "bev/rig.h"
+#include "calib/alignment_overlay.h"
+#include "calib/frame_pairs.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "core/log.h"
@@ -25,8 +26,6 @@ namespace bipm {
 namespace {
 
 constexpr double kDeg = M_PI / 180.0;
-// A pair's later frame is looked for at most this far ahead.
-constexpr int64_t kMaxPairGapMicros = 10'000'000;
 
 std::string Fixed(double value, int digits) {
   std::ostringstream out;
@@ -61,70 +60,6 @@ cv::Mat UsableMask(const Rig& rig) {
             cv::Scalar(255));
   cv::Mat usable = (ego_undistorted == 0) & (map_x >= 0) & (map_y >= 0);
   return usable;
-}
-
-struct PairChoice {
-  size_t reference = 0, target = 0;  // indices into the candidate timestamps
-};
-
-std::vector<PairChoice> ChoosePairs(const std::vector<int64_t>& ts, const VoData& vo,
-                                    const CalibrateOptions& options) {
-  std::vector<PairChoice> valid;
-  const double max_rotation = options.max_rotation_deg * kDeg;
-  for (size_t i = 0; i < ts.size(); ++i) {
-    std::optional<size_t> chosen;
-    double previous_distance = 0;
-    for (size_t j = i + 1; j < ts.size() && ts[j] - ts[i] <= kMaxPairGapMicros; ++j) {
-      const auto relative = vo.trajectory.Relative(ts[j], ts[i]);
-      if (!relative) break;
-      const double distance = relative->translation().norm();
-      if (distance >= options.target_baseline) {
-        if (distance <= options.max_baseline) {
-          chosen = j;
-        } else if (j > i + 1 && previous_distance >= options.min_baseline) {
-          chosen = j - 1;
-        }
-        break;
-      }
-      previous_distance = distance;
-    }
-    if (!chosen || !vo.Continuous(ts[i], ts[*chosen])) continue;
-    const auto relative = vo.trajectory.Relative(ts[*chosen], ts[i]);
-    if (Eigen::AngleAxisd(relative->linear()).angle() > max_rotation) continue;
-    valid.push_back({i, *chosen});
-  }
-  if (static_cast<int>(valid.size()) <= options.frames) return valid;
-  std::vector<PairChoice> spread;
-  for (int m = 0; m < options.frames; ++m) {
-    spread.push_back(valid[static_cast<size_t>((m + 0.5) * valid.size() / options.frames)]);
-  }
-  return spread;
-}
-
-// BEV of frame j (red) against frame k warped into j's grid (cyan).
-cv::Mat OverlayPanel(const cv::Mat& grey_j, const cv::Mat& grey_k, const CameraModel& camera,
-                     const Pose& vehicle_from_camera, const RoadPlane& plane, const BevGrid& grid,
-                     const Pose& vehicle_k_from_vehicle_j, const std::string& label) {
-  const cv::Size size(grid.cols(), grid.rows());
-  auto warp = [&](const cv::Mat& image, const Eigen::Matrix3d& H) {
-    cv::Mat Hcv(3, 3, CV_64F), bev;
-    for (int r = 0; r < 3; ++r) {
-      for (int c = 0; c < 3; ++c) Hcv.at<double>(r, c) = H(r, c);
-    }
-    cv::warpPerspective(image, bev, Hcv, size, cv::INTER_LINEAR | cv::WARP_INVERSE_MAP,
-                        cv::BORDER_CONSTANT, cv::Scalar(0));
-    cv::Mat bev8;
-    bev.convertTo(bev8, CV_8U, 255.0);
-    return bev8;
-  };
-  const cv::Mat bev_j = warp(grey_j, ImageFromBev(camera, vehicle_from_camera, plane, grid));
-  const cv::Mat bev_k = warp(
-      grey_k, ImageJFromBevI(camera, vehicle_from_camera, plane, grid, vehicle_k_from_vehicle_j));
-  cv::Mat panel;
-  cv::merge(std::vector<cv::Mat>{bev_k, bev_k, bev_j}, panel);  // BGR: cyan = k, red = j
-  cv::putText(panel, label, cv::Point(8, 24), cv::FONT_HERSHEY_SIMPLEX, 0.7,
-              cv::Scalar(255, 255, 255), 2);
-  return panel;
 }
 
 // Paths in the file stay valid when the refined file lands in another directory.
@@ -293,7 +228,13 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   }
   BIPM_CHECK(candidates.size() >= 2, "calibrate: only ", candidates.size(), " frame(s) of ",
              calib.camera_dir, " with VO in the range; too few frames to determine the plane");
-  const std::vector<PairChoice> chosen = ChoosePairs(candidates, vo, options);
+  FramePairSelection selection;
+  selection.frames = options.frames;
+  selection.min_baseline = options.min_baseline;
+  selection.target_baseline = options.target_baseline;
+  selection.max_baseline = options.max_baseline;
+  selection.max_rotation_deg = options.max_rotation_deg;
+  const std::vector<FramePairChoice> chosen = ChooseFramePairs(candidates, vo, selection);
   BIPM_CHECK(
       !chosen.empty(), "calibrate: no frame pair moves ", options.min_baseline, "-",
       options.max_baseline, " m (VO) within 10 s in the ", candidates.size(),
@@ -309,7 +250,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   // Load every frame the pairs need once, in parallel; a bad image drops its pairs.
   std::map<size_t, int> frame_slot;
   std::vector<size_t> frame_index;
-  for (const PairChoice& c : chosen) {
+  for (const FramePairChoice& c : chosen) {
     for (const size_t i : {c.reference, c.target}) {
       if (frame_slot.emplace(i, static_cast<int>(frame_index.size())).second)
         frame_index.push_back(i);
@@ -329,7 +270,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
     }
   });
   std::vector<FramePair> pairs;
-  for (const PairChoice& c : chosen) {
+  for (const FramePairChoice& c : chosen) {
     const int j = frame_slot[c.reference], k = frame_slot[c.target];
     bool ok = true;
     for (const int s : {j, k}) {
@@ -426,11 +367,12 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
     const AlignmentFrame& fj = frames[pair.reference];
     const AlignmentFrame& fk = frames[pair.target];
     const Pose k_from_j = fk.world_from_vehicle.inverse() * fj.world_from_vehicle;
-    const cv::Mat before = OverlayPanel(fj.grey, fk.grey, *camera, calib.VehicleFromCamera(),
-                                        calib.road_plane, calib.grid, k_from_j, "before");
+    const cv::Mat before =
+        AlignmentOverlayPanel(fj.grey, fk.grey, *camera, calib.VehicleFromCamera(),
+                              calib.road_plane, calib.grid, k_from_j, "before");
     const cv::Mat after =
-        OverlayPanel(fj.grey, fk.grey, *camera, result.refined.VehicleFromCamera(),
-                     result.refined.road_plane, calib.grid, k_from_j, "after");
+        AlignmentOverlayPanel(fj.grey, fk.grey, *camera, result.refined.VehicleFromCamera(),
+                              result.refined.road_plane, calib.grid, k_from_j, "after");
     cv::Mat both;
     cv::hconcat(
         std::vector<cv::Mat>{before, cv::Mat(before.rows, 4, CV_8UC3, cv::Scalar(255, 255, 255)),
