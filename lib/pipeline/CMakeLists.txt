@@ -6,6 +6,7 @@ set(BIPM_PIPELINE_SOURCES
   synth.cc
   ipm.cc
   ipm_shards.cc
+  ipm_bench.cc
   demosaic_frames.cc
   calibrate.cc
   eval.cc
@@ -26,6 +27,7 @@ if(CMAKE_UNITY_BUILD)
   set_target_properties(bipm_pipeline PROPERTIES UNITY_BUILD_MODE GROUP)
   set_source_files_properties(synth.cc PROPERTIES UNITY_GROUP synth)
   set_source_files_properties(ipm.cc ipm_shards.cc PROPERTIES UNITY_GROUP ipm)
+  set_source_files_properties(ipm_bench.cc PROPERTIES UNITY_GROUP ipm_bench)
   set_source_files_properties(demosaic_frames.cc PROPERTIES UNITY_GROUP demosaic)
   set_source_files_properties(calibrate.cc PROPERTIES UNITY_GROUP calibrate)
   set_source_files_properties(eval.cc eval_results.cc eval_report.cc eval_shards.cc merge.cc

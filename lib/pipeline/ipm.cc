@@ -21,6 +21,7 @@
 #include "core/log.h"
 #include "core/parallel.h"
 #include "core/progress.h"
+#include "pipeline/ipm_bench.h"
 #include "pipeline/ipm_shards.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
@@ -126,58 +127,9 @@ IpmSummary RunIpm(const IpmOptions& options) {
   const int levels = options.sampling.anti_alias ? map.levels_needed : 1;
 
   if (options.bench) {
-    // Sequential, one thread per stage, so the figures are per-frame costs.
-    BevMapOptions point_options = options.sampling;
-    point_options.anti_alias = false;
-    const BevSamplingMap point_map = rig.Mapper(calib, calib.grid, point_options)->Map();
-    cv::Matx33d hm;
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) hm(i, j) = summary.image_from_bev(i, j);
-    double decode = 0, ipm = 0, point = 0, two_step = 0;
-    int timed = 0;
-    const int threads_before = GetThreadCount();
-    SetThreadCount(1);
-    {
-      // A pair map as label stitching asks for it: frame j 3 m ahead, turned.
-      BevSamplingMap pair_map;
-      const Pose j_from_i = PoseFromXyzRpy(-3.0, 0.2, 0.0, 0.0, 0.0, 0.02);
-      const Clock::time_point t0 = Clock::now();
-      for (int k = 0; k < 20; ++k) mapper->MapPair(j_from_i, &pair_map);
-      summary.map_pair_ms = 1e3 * SecondsSince(t0) / 20;
-    }
-    for (size_t f = block_begin; f < block_end; ++f) {
-      const int64_t ts = frames[f];
-      cv::Mat raw;
-      Clock::time_point t0 = Clock::now();
-      try {
-        raw = LoadBayerImage(traversal.ImagePath(stream, ts), pattern, calib.demosaic,
-                             calib.image_width, calib.image_height);
-      } catch (const Error& e) {
-        summary.failures.push_back(e.what());
-        continue;
-      }
-      decode += SecondsSince(t0);
-      cv::Mat bev;
-      t0 = Clock::now();
-      SampleBev(RawPyramid(raw, levels), map, &bev);
-      ipm += SecondsSince(t0);
-      t0 = Clock::now();
-      SampleBev(RawPyramid(raw, 1), point_map, &bev);
-      point += SecondsSince(t0);
-      t0 = Clock::now();
-      cv::warpPerspective(camera->Undistort(raw), bev, hm, cv::Size(map.cols, map.rows),
-                          cv::INTER_LINEAR | cv::WARP_INVERSE_MAP);
-      two_step += SecondsSince(t0);
-      ++timed;
-    }
-    SetThreadCount(threads_before);
-    if (timed > 0) {
-      summary.decode_ms = 1e3 * decode / timed;
-      summary.ipm_ms = 1e3 * ipm / timed;
-      summary.point_ipm_ms = 1e3 * point / timed;
-      summary.undistort_warp_ms = 1e3 * two_step / timed;
-    }
-    summary.frames_written = 0;
+    IpmBenchSetup setup{rig,       calib,  options.sampling, *mapper,     map,
+                        traversal, stream, frames,           block_begin, block_end};
+    BenchIpm(setup, &summary);
     summary.seconds = SecondsSince(run_start);
     return summary;
   }

@@ -14,7 +14,8 @@
 // merge DIR` checks the shards and writes homographies.csv and ipm.yaml with
 // FinalizeIpmOutput, the function an unsharded run ends with (same bytes; see
 // pipeline/ipm_shards.h). The pure IPM maths is lib/bev's (homography.h,
-// sampling_map.h, sampler.h); this runner composes it with the I/O.
+// sampling_map.h, sampler.h); this runner composes it with the I/O, and
+// --bench times it (pipeline/ipm_bench.h).
 #pragma once
 
 #include <Eigen/Core>
