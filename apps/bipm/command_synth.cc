@@ -1,13 +1,12 @@
 // `bipm synth`: render a synthetic RobotCar traversal with exact ground truth;
 // `bipm synth-gt`: render the true BEV (or marking mask) of one of its frames.
 #include <iostream>
-#include <opencv2/imgcodecs.hpp>
 
 #include "command.h"
 #include "core/error.h"
 #include "core/files.h"
 #include "pipeline/synth.h"
-#include "synth/ground_truth.h"
+#include "pipeline/synth_gt.h"
 
 namespace bipm::app {
 namespace {
@@ -116,32 +115,24 @@ Command RegisterSynthGt(CLI::App& parent) {
   SetExample(
       c, "bipm synth-gt data/synth_demo --frame 100 --out bev_100.png --grid 4 29.6 -6.4 6.4 0.05");
   return {c, [cli] {
-            BevGrid grid;
+            SynthGtImageOptions options;
+            options.traversal = cli->traversal;
+            options.out = cli->out;
+            options.frame = cli->frame;
+            options.supersample = cli->supersample;
             if (!cli->grid.empty()) {
-              grid.x_min = cli->grid[0];
-              grid.x_max = cli->grid[1];
-              grid.y_min = cli->grid[2];
-              grid.y_max = cli->grid[3];
-              grid.resolution = cli->grid[4];
+              options.grid.x_min = cli->grid[0];
+              options.grid.x_max = cli->grid[1];
+              options.grid.y_min = cli->grid[2];
+              options.grid.y_max = cli->grid[3];
+              options.grid.resolution = cli->grid[4];
             }
-            grid.Validate();
-            const SynthGroundTruth gt = LoadSynthGroundTruth(cli->traversal);
-            BIPM_CHECK(static_cast<size_t>(cli->frame) < gt.timestamps.size(), "synth-gt: frame ",
-                       cli->frame, " out of range (", gt.timestamps.size(), " frames)");
-            cv::Mat image;
-            if (cli->objects) {
-              image = RenderGroundTruthObjectBev(gt, cli->frame, gt.road_plane, grid);
-            } else if (cli->mask) {
-              image = RenderGroundTruthMarkingBev(gt, cli->frame, gt.road_plane, grid,
-                                                  cli->supersample);
-            } else {
-              image = RenderGroundTruthBev(gt, cli->frame, gt.road_plane, grid, cli->supersample);
-            }
-            std::vector<uint8_t> bytes;
-            BIPM_CHECK(cv::imencode(".png", image, bytes), "cannot encode ", cli->out);
-            WriteFileAtomic(cli->out, bytes.data(), bytes.size());
-            std::cout << "synth-gt: wrote " << cli->out << " (" << image.cols << "x" << image.rows
-                      << ")\n";
+            options.image = cli->objects ? SynthGtImageOptions::Image::kObjects
+                            : cli->mask  ? SynthGtImageOptions::Image::kMarkings
+                                         : SynthGtImageOptions::Image::kAlbedo;
+            const SynthGtImageSummary summary = RunSynthGtImage(options);
+            std::cout << "synth-gt: wrote " << cli->out << " (" << summary.cols << "x"
+                      << summary.rows << ")\n";
           }};
 }
 

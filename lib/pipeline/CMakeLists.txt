@@ -1,9 +1,10 @@
-# The pipeline layer: the runners of the stages (bipm synth, ipm, demosaic,
+# The pipeline layer: the runners of the stages (bipm synth, synth-gt, ipm, demosaic,
 # calibrate, eval, merge). Each reads its inputs, composes the algorithms of
 # the layers below, writes its outputs and shard records; it may include
 # every lower library.
 set(BIPM_PIPELINE_SOURCES
   synth.cc
+  synth_gt.cc
   ipm.cc
   ipm_shards.cc
   ipm_bench.cc
@@ -25,7 +26,7 @@ bipm_add_library(NAME pipeline
 # anonymous namespace) never meet in one translation unit.
 if(CMAKE_UNITY_BUILD)
   set_target_properties(bipm_pipeline PROPERTIES UNITY_BUILD_MODE GROUP)
-  set_source_files_properties(synth.cc PROPERTIES UNITY_GROUP synth)
+  set_source_files_properties(synth.cc synth_gt.cc PROPERTIES UNITY_GROUP synth)
   set_source_files_properties(ipm.cc ipm_shards.cc PROPERTIES UNITY_GROUP ipm)
   set_source_files_properties(ipm_bench.cc PROPERTIES UNITY_GROUP ipm_bench)
   set_source_files_properties(demosaic_frames.cc PROPERTIES UNITY_GROUP demosaic)

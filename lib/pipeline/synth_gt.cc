@@ -1,0 +1,36 @@
+#include "pipeline/synth_gt.h"
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/error.h"
+#include "core/files.h"
+#include "synth/ground_truth.h"
+
+namespace bipm {
+
+SynthGtImageSummary RunSynthGtImage(const SynthGtImageOptions& options) {
+  const BevGrid& grid = options.grid;
+  grid.Validate();
+  const SynthGroundTruth gt = LoadSynthGroundTruth(options.traversal);
+  BIPM_CHECK(static_cast<size_t>(options.frame) < gt.timestamps.size(), "synth-gt: frame ",
+             options.frame, " out of range (", gt.timestamps.size(), " frames)");
+  cv::Mat image;
+  switch (options.image) {
+    case SynthGtImageOptions::Image::kObjects:
+      image = RenderGroundTruthObjectBev(gt, options.frame, gt.road_plane, grid);
+      break;
+    case SynthGtImageOptions::Image::kMarkings:
+      image =
+          RenderGroundTruthMarkingBev(gt, options.frame, gt.road_plane, grid, options.supersample);
+      break;
+    case SynthGtImageOptions::Image::kAlbedo:
+      image = RenderGroundTruthBev(gt, options.frame, gt.road_plane, grid, options.supersample);
+      break;
+  }
+  std::vector<uint8_t> bytes;
+  BIPM_CHECK(cv::imencode(".png", image, bytes), "cannot encode ", options.out.string());
+  WriteFileAtomic(options.out, bytes.data(), bytes.size());
+  return {image.cols, image.rows};
+}
+
+}  // namespace bipm
