@@ -1,6 +1,6 @@
 // `bipm calibrate` on synthetic traversals (lib/synth) with exact ground
 // truth: a start 0.15 m and 2 degrees off must come back to the true plane.
-#include "calib/calibrate.h"
+#include "pipeline/calibrate.h"
 
 #include <gtest/gtest.h>
 
@@ -14,9 +14,9 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "dataset/pairs.h"
+#include "pipeline/synth.h"
 #include "robotcar/image.h"
 #include "synth/ground_truth.h"
-#include "synth/synth.h"
 #include "testing/test_util.h"
 
 namespace bipm {
