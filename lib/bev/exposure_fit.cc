@@ -244,6 +244,32 @@ std::vector<cv::Vec3d> ChainedModes(const std::vector<Obs>& obs, int views, int 
   return gain;
 }
 
+// Graduated: the exposures start at the chained modes and the shared terms
+// at zero, and are held there while the first, wide Tukey weights set the
+// occluded samples aside (else the shared terms and then the exposures bend
+// to explain them); then the shared terms are freed (unless hold_shared),
+// then the exposures, with weights at the residuals' own spread.
+void FitRounds(const Layout& layout, const ExposureFitOptions& options,
+               const std::vector<cv::Vec3d>& start, bool hold_shared, std::vector<Obs>* obs,
+               ExposureModel* model) {
+  for (int it = 0; it < options.iterations; ++it) {
+    Apply(SolveShared(*obs, layout, options.haze_prior, it < 2 ? &start : nullptr,
+                      hold_shared || it < 1),
+          layout, obs, model);
+    if (it + 1 < options.iterations)
+      Reweight(it == 0 ? options.tukey_first_floor : options.tukey_floor, options, obs);
+  }
+}
+
+// Whether the shared terms are ones a lens and the air can produce.
+bool Plausible(const ExposureModel& model, const ExposureFitOptions& options) {
+  const double corner = model.LogVignetting(1.0), half = model.LogVignetting(0.5);
+  if (!(std::min(corner, half) >= -options.max_corner_vignetting)) return false;
+  for (int k = 0; k < 3; ++k)
+    if (!(std::abs(model.beta[k]) <= options.max_haze_slope)) return false;
+  return true;
+}
+
 }  // namespace
 
 ExposureModel FitExposureModel(const std::vector<ExposureObservation>& observations, int views,
@@ -254,17 +280,12 @@ ExposureModel FitExposureModel(const std::vector<ExposureObservation>& observati
   model.observations_used = static_cast<int>(obs.size());
   if (obs.empty() || views < 1) return model;
   const Layout layout{views, options.fit_vignetting, options.fit_haze};
-  // Graduated: the exposures start at the chained modes and the shared
-  // terms at zero, and are held there while the first, wide Tukey weights
-  // set the occluded samples aside (else the shared terms and then the
-  // exposures bend to explain them); then the shared terms are freed, then
-  // the exposures, with weights at the residuals' own spread.
   const std::vector<cv::Vec3d> start = ChainedModes(obs, views, cells);
-  for (int it = 0; it < options.iterations; ++it) {
-    Apply(SolveShared(obs, layout, options.haze_prior, it < 2 ? &start : nullptr, it < 1), layout,
-          &obs, &model);
-    if (it + 1 < options.iterations)
-      Reweight(it == 0 ? options.tukey_first_floor : options.tukey_floor, options, &obs);
+  FitRounds(layout, options, start, false, &obs, &model);
+  if (!Plausible(model, options)) {
+    for (Obs& o : obs) o.w[0] = o.w[1] = o.w[2] = 1.0;
+    FitRounds(layout, options, start, true, &obs, &model);
+    model.shared_held = true;
   }
   // Views without a usable observation keep the previous view's exposure.
   std::vector<uint8_t> view_seen(views, 0), cell_used(cells, 0);

@@ -53,6 +53,14 @@ struct ExposureFitOptions {
   // drive a slope is nearly a linear drift of the exposures, so without it
   // the split between the two is decided by noise.
   double haze_prior = 1e4;
+  // The shared terms a lens and the air can produce: at most this much log
+  // darkening at the image corners (r2 = 1) and this haze slope (1/m, per
+  // channel). A fit beyond them has bent vignetting and haze into an
+  // exposure drift around an occluder (a bus stopped ahead of a braking car
+  // fitted 1.57 and 0.11/m, its exposures drifting 1.7 log units); it is
+  // fitted again with those terms held at zero.
+  double max_corner_vignetting = 1.0;
+  double max_haze_slope = 0.01;
   // Samples outside [min_level, max_level] carry noise or no ratio information.
   float min_level = 8.f;
   float max_level = 247.f;
@@ -62,6 +70,7 @@ struct ExposureModel {
   std::vector<cv::Vec3d> log_gain;  // e_k per view and channel (e_0 = 0)
   double b1 = 0.0, b2 = 0.0;        // vignetting, log domain
   cv::Vec3d beta{0, 0, 0};          // haze slope per channel (1/m)
+  bool shared_held = false;         // the shared terms were implausible, held at 0
   int cells_used = 0;               // cells seen by at least two views
   int observations_used = 0;
   // Factor that undoes view k's exposure (per channel) and the vignetting at

@@ -112,7 +112,30 @@ TEST(FitExposureModel, RecoversExposuresVignettingAndHaze) {
     EXPECT_LT(MaxGainError(m, d), 0.01) << "seed " << seed;
     EXPECT_NEAR(m.LogVignetting(1.0), kB1 + kB2, 0.01) << "seed " << seed;
     EXPECT_NEAR(m.beta[0], kBeta[0], 2e-4) << "seed " << seed;
+    EXPECT_FALSE(m.shared_held) << "seed " << seed;
   }
+}
+
+// A fit whose shared terms no lens or air could produce is done again with
+// them held at zero: here the true vignetting is beyond a tightened bound,
+// so the terms are held and the exposures absorb what they can of it, while
+// the unguarded fit (bounds wide open) recovers everything.
+TEST(FitExposureModel, SharedTermsBeyondTheirBoundsAreHeldAtZero) {
+  const Drive d = MakeDrive(1, false);
+  ExposureFitOptions tight;
+  tight.max_corner_vignetting = 0.5 * std::abs(kB1 + kB2);
+  const ExposureModel held = FitExposureModel(d.observations, kViews, kRows * kCols, tight);
+  EXPECT_TRUE(held.shared_held);
+  EXPECT_LT(std::abs(held.LogVignetting(1.0)), 1e-4);  // held by a stiff prior
+  EXPECT_LT(std::abs(held.beta[1]), 1e-6);
+  EXPECT_GT(MaxGainError(held, d), 0.01);  // the vignetting leaks into them
+  EXPECT_LT(MaxGainError(held, d), 0.15);
+  ExposureFitOptions open;
+  open.max_corner_vignetting = 1e9;
+  open.max_haze_slope = 1e9;
+  const ExposureModel free = FitExposureModel(d.observations, kViews, kRows * kCols, open);
+  EXPECT_FALSE(free.shared_held);
+  EXPECT_LT(MaxGainError(free, d), 0.01);
 }
 
 // A bus ahead hides about a sixth of most views. Its cells disagree with the
