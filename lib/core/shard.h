@@ -8,6 +8,8 @@
 // list exactly once, and differ in size by at most one item.
 #pragma once
 
+#include <yaml-cpp/yaml.h>
+
 #include <cstddef>
 #include <cstdint>
 #include <filesystem>
@@ -46,14 +48,65 @@ struct ShardSpec {
 inline constexpr const char* kShardsDir = ".shards";
 std::string ShardRecordName(const ShardSpec& shard);
 
-// What checking the N shard records of one output found (each command's
-// merger fills it; `bipm merge` reports it).
+// The "format" of a shard record. Records of older versions (line-based,
+// first line "bipm-<stage>-shard 1") are refused: re-run the shard.
+inline constexpr const char* kShardRecordFormat = "bipm-shard-record 2";
+
+// The record of one shard, the same for every stage (pairs, ipm, eval): a
+// YAML map (yaml-cpp) of the common fields, the stage's payload, and a last
+// "complete: true" (a cut file is detected). See docs/cluster.md.
+struct ShardRecord {
+  std::string stage;  // "pairs", "ipm", "eval"
+  ShardSpec shard;    // K/N
+  // Hash of the whole work list and of the options it was made with: shards
+  // of other inputs or options have another one.
+  std::string digest;
+  int64_t begin = 0, end = 0;  // the shard's block [begin, end) of the work list
+  int64_t items = 0;           // items of the whole work list
+  // Files the shard wrote, relative to the output directory; the merge checks
+  // that each is there.
+  std::vector<std::string> files;
+  // What only the stage's merger reads (a YAML map, or null).
+  YAML::Node payload;
+
+  std::string ToYaml() const;
+  // Throws InputError naming `source`: not YAML, an older record format,
+  // a field missing or of the wrong type, a cut file, an inconsistent block.
+  static ShardRecord Parse(const std::string& text, const std::string& source);
+};
+
+// Writes `record` to out/.shards/<K>-of-<N>.txt (atomic).
+void WriteShardRecord(const std::filesystem::path& out, const ShardRecord& record);
+
+// What checking the N shard records of one output found (`bipm merge`
+// reports it).
 struct ShardMergeResult {
   int64_t items = 0;                  // items of the whole work list (0 when unknown)
   bool complete = false;              // every shard present, consistent, its files there
   std::vector<int> resubmit;          // shards to run again, sorted
   std::vector<std::string> problems;  // one line each, naming the shard
+
+  // Adds the problem line "shard k/n: <problem>" and k to resubmit (sorted,
+  // each shard once).
+  void Fail(int k, int n, const std::string& problem);
 };
+
+// The stage of the first of `paths` that parses as a shard record, else the
+// stage an older record names on its first line; "" when none does.
+std::string ShardRecordsStage(const std::map<int, std::filesystem::path>& paths);
+
+// The block check of the N shards of output `out` (`paths`: K -> record
+// file) of stage `stage`, before any stage-specific check: every record
+// present and parsable, of `stage` and of its own K/N, with the digest most
+// records agree on, its range the block ShardSpec{K, N}.Range(items) of the
+// same work list (so the ranges tile [0, items) exactly), every file it
+// lists present under `out`. records[k] is the record of shard k, or empty
+// when that shard fails (it is then in result.resubmit, with its problem).
+// result.complete is left false: the stage's merger sets it.
+ShardMergeResult CheckShardBlock(const std::filesystem::path& out, int n,
+                                 const std::map<int, std::filesystem::path>& paths,
+                                 const std::string& stage,
+                                 std::vector<std::optional<ShardRecord>>* records);
 
 // Reads the records of shards 0..n-1 (`paths`: shard -> record file) with
 // parse(text, path, k) -> Record (a type with a `digest` field, the hash of the
