@@ -92,9 +92,9 @@ ShardRecord ShardRecord::Parse(const std::string& text, const std::string& sourc
   std::smatch m;
   const std::string first = text.substr(0, text.find('\n'));
   if (std::regex_match(first, m, OldFormat())) {
-    throw InputError(source, 1,
-                     Concat("a ", m[1].str(), " shard record of an older bipm version ('", first,
-                            "'): re-run this shard"));
+    throw InputError(
+        source, 1,
+        Concat("shard record of an older bipm version ('", first, "'): re-run this shard"));
   }
   YAML::Node root;
   try {

@@ -108,44 +108,6 @@ ShardMergeResult CheckShardBlock(const std::filesystem::path& out, int n,
                                  const std::string& stage,
                                  std::vector<std::optional<ShardRecord>>* records);
 
-// Reads the records of shards 0..n-1 (`paths`: shard -> record file) with
-// parse(text, path, k) -> Record (a type with a `digest` field, the hash of the
-// work list and options it was made from). A missing or unparsable record
-// leaves records[k] empty and adds a problem naming the shard. Returns the
-// digest most records agree on ("" when there is none): a record with another
-// one was made from other inputs or options.
-template <typename Record, typename Parse>
-std::string ReadShardRecords(int n, const std::map<int, std::filesystem::path>& paths, Parse parse,
-                             std::vector<std::optional<Record>>* records,
-                             std::vector<std::string>* problems) {
-  records->assign(n, std::nullopt);
-  std::map<std::string, int> votes;
-  for (int k = 0; k < n; ++k) {
-    const auto it = paths.find(k);
-    if (it == paths.end()) {
-      problems->push_back(
-          Concat("shard ", k, "/", n, ": no shard record (not run, still running, or failed)"));
-      continue;
-    }
-    try {
-      (*records)[k] = parse(ReadFileToString(it->second), it->second.string(), k);
-      ++votes[(*records)[k]->digest];
-    } catch (const Error& e) {
-      problems->push_back(Concat("shard ", k, "/", n, ": ", e.what()));
-      (*records)[k].reset();
-    }
-  }
-  std::string digest;
-  int most = 0;
-  for (const auto& [d, count] : votes) {
-    if (count > most) {
-      digest = d;
-      most = count;
-    }
-  }
-  return digest;
-}
-
 // Parses "K/N" (decimal, no spaces). Throws Error with the text on failure.
 ShardSpec ParseShard(const std::string& text);
 

@@ -16,8 +16,6 @@
 namespace bipm {
 namespace {
 
-constexpr const char* kPairsFormat = "bipm-pairs-shard 1";
-
 std::string Hex(uint64_t value) {
   char buffer[17];
   std::snprintf(buffer, sizeof(buffer), "%016llx", static_cast<unsigned long long>(value));
@@ -48,74 +46,68 @@ std::string PairsWorkListDigest::Finish(const std::string& dataset_yaml_template
   return Hex(Fnv1a64(dataset_yaml_template.data(), dataset_yaml_template.size(), hash_));
 }
 
-std::string FormatShardRecord(const PairsShardRecord& r) {
-  std::string out =
-      Concat(kPairsFormat, "\nshard ", r.shard.index, " ", r.shard.count, "\nrange ", r.begin, " ",
-             r.end, " ", r.total, "\ndigest ", r.digest, "\nitems ", r.items.size(), "\n");
-  for (const auto& [id, hash] : r.items) out += Concat(id, " ", hash, "\n");
-  const std::vector<std::string> lines = SplitString(r.dataset_yaml_template, '\n');
-  // SplitString keeps the empty field after a final newline; the template
-  // always ends with one, so that field is not a line.
-  const size_t count = lines.empty() ? 0 : lines.size() - 1;
-  out += Concat("dataset_yaml ", count, "\n");
-  for (size_t i = 0; i < count; ++i) out += lines[i] + "\n";
-  return out + "end\n";
+ShardRecord ToShardRecord(const PairsShardRecord& r) {
+  ShardRecord out;
+  out.stage = kPairsStage;
+  out.shard = r.shard;
+  out.digest = r.digest;
+  out.begin = static_cast<int64_t>(r.begin);
+  out.end = static_cast<int64_t>(r.end);
+  out.items = static_cast<int64_t>(r.total);
+  // No files: an item's files are listed in its own record (.items/<id>.json),
+  // which the merge reads to check the item's hash and files.
+  YAML::Node items(YAML::NodeType::Sequence);
+  for (const auto& [id, hash] : r.items) {
+    YAML::Node item(YAML::NodeType::Sequence);
+    item.push_back(id);
+    item.push_back(hash);
+    item.SetStyle(YAML::EmitterStyle::Flow);
+    items.push_back(item);
+  }
+  out.payload["items"] = items;
+  out.payload["dataset_yaml"] = r.dataset_yaml_template;
+  return out;
+}
+
+PairsShardRecord FromShardRecord(const ShardRecord& record, const std::string& source) {
+  if (record.stage != kPairsStage) {
+    throw InputError(source, Concat("a shard record of ", record.stage, ", not of pairs"));
+  }
+  PairsShardRecord r;
+  r.shard = record.shard;
+  r.begin = static_cast<uint64_t>(record.begin);
+  r.end = static_cast<uint64_t>(record.end);
+  r.total = static_cast<uint64_t>(record.items);
+  r.digest = record.digest;
+  const YAML::Node& payload = record.payload;
+  try {
+    if (!payload.IsMap() || !payload["items"].IsSequence() || !payload["dataset_yaml"]) {
+      throw InputError(source, "pairs shard record without payload 'items' and 'dataset_yaml'");
+    }
+    r.items.reserve(payload["items"].size());
+    for (const YAML::Node& item : payload["items"]) {
+      if (!item.IsSequence() || item.size() != 2) {
+        throw InputError(source, item.Mark().line + 1, "expected an item [id, hash]");
+      }
+      r.items.emplace_back(item[0].as<std::string>(), item[1].as<std::string>());
+    }
+    r.dataset_yaml_template = payload["dataset_yaml"].as<std::string>();
+  } catch (const YAML::Exception& e) {
+    throw InputError(source, e.mark.line + 1, Concat("bad pairs payload: ", e.msg));
+  }
+  if (r.end - r.begin != r.items.size()) {
+    throw InputError(
+        source, Concat("range [", r.begin, ", ", r.end, ") but ", r.items.size(), " items listed"));
+  }
+  return r;
+}
+
+std::string FormatShardRecord(const PairsShardRecord& record) {
+  return ToShardRecord(record).ToYaml();
 }
 
 PairsShardRecord ParseShardRecord(const std::string& text, const std::string& source) {
-  std::vector<std::string> lines = SplitString(text, '\n');
-  size_t at = 0;
-  auto next = [&]() -> const std::string& {
-    if (at >= lines.size()) throw InputError(source, static_cast<int>(at), "record is cut short");
-    return lines[at++];
-  };
-  auto fields = [&](const std::string& key, size_t n) {
-    const std::string& line = next();
-    std::vector<std::string> f = SplitString(line, ' ');
-    if (f.size() != n + 1 || f[0] != key) {
-      throw InputError(source, static_cast<int>(at),
-                       Concat("expected '", key, "' with ", n, " values, got '", line, "'"));
-    }
-    return f;
-  };
-  auto number = [&](const std::string& field) {
-    int64_t value = 0;
-    if (!ParseInt64(field, &value) || value < 0) {
-      throw InputError(source, static_cast<int>(at), Concat("bad number '", field, "'"));
-    }
-    return value;
-  };
-  PairsShardRecord r;
-  if (next() != kPairsFormat) {
-    throw InputError(source, 1, Concat("not a pairs shard record (expected '", kPairsFormat, "')"));
-  }
-  auto f = fields("shard", 2);
-  r.shard.index = static_cast<int>(number(f[1]));
-  r.shard.count = static_cast<int>(number(f[2]));
-  f = fields("range", 3);
-  r.begin = number(f[1]);
-  r.end = number(f[2]);
-  r.total = number(f[3]);
-  r.digest = fields("digest", 1)[1];
-  const int64_t items = number(fields("items", 1)[1]);
-  if (items > static_cast<int64_t>(lines.size()))
-    throw InputError(source, at, "record is cut short");
-  r.items.reserve(items);
-  for (int64_t i = 0; i < items; ++i) {
-    f = SplitString(next(), ' ');
-    if (f.size() != 2 || f[0].empty() || f[1].empty()) {
-      throw InputError(source, static_cast<int>(at), "expected '<id> <hash>'");
-    }
-    r.items.emplace_back(f[0], f[1]);
-  }
-  const int64_t yaml_lines = number(fields("dataset_yaml", 1)[1]);
-  for (int64_t i = 0; i < yaml_lines; ++i) r.dataset_yaml_template += next() + "\n";
-  if (next() != "end") throw InputError(source, static_cast<int>(at), "expected 'end'");
-  if (r.shard.count < 1 || r.shard.index >= r.shard.count || r.begin > r.end || r.end > r.total ||
-      r.end - r.begin != r.items.size()) {
-    throw InputError(source, 2, "inconsistent shard, range and item count");
-  }
-  return r;
+  return FromShardRecord(ShardRecord::Parse(text, source), source);
 }
 
 std::string SplitCountPlaceholder(const std::string& split) {
@@ -222,54 +214,24 @@ std::map<int, std::map<int, fs::path>> FindShardRecords(const fs::path& dataset)
   return found;
 }
 
-std::string FirstLine(const fs::path& path) {
-  const std::string text = ReadFileToString(path);
-  return text.substr(0, text.find('\n'));
-}
-
 MergeSummary MergePairsShards(const MergeOptions& options, int n,
                               const std::map<int, fs::path>& paths) {
   MergeSummary summary;
-  summary.kind = "pairs";
+  summary.kind = kPairsStage;
   summary.shards = n;
-  std::set<int> resubmit;
-  std::vector<std::optional<PairsShardRecord>> records;
-  // The digest most shards agree on is the work list; a shard with another
-  // one ran with other inputs or options (or before they changed).
-  const std::string digest = ReadShardRecords(
-      n, paths,
-      [n](const std::string& text, const std::string& path, int k) {
-        PairsShardRecord record = ParseShardRecord(text, path);
-        if (record.shard.index != k || record.shard.count != n) {
-          throw InputError(path, 2, "record names another shard");
-        }
-        return record;
-      },
-      &records, &summary.problems);
-  for (int k = 0; k < n; ++k)
-    if (!records[k]) resubmit.insert(k);
-  uint64_t total = 0;
+  std::vector<std::optional<ShardRecord>> blocks;
+  ShardMergeResult block = CheckShardBlock(options.dataset, n, paths, kPairsStage, &blocks);
+  std::vector<std::optional<PairsShardRecord>> records(n);
   for (int k = 0; k < n; ++k) {
-    if (!records[k]) continue;
-    if (records[k]->digest != digest) {
-      summary.problems.push_back(Concat("shard ", k, "/", n, ": made from other inputs or options ",
-                                        "(work list ", records[k]->digest, ", the others' ", digest,
-                                        ")"));
-      resubmit.insert(k);
-      records[k].reset();
-      continue;
-    }
-    total = records[k]->total;
-    const auto [begin, end] = ShardSpec{k, n}.Range(total);
-    if (records[k]->begin != begin || records[k]->end != end) {
-      summary.problems.push_back(Concat("shard ", k, "/", n, ": range [", records[k]->begin, ", ",
-                                        records[k]->end, ") is not the block [", begin, ", ", end,
-                                        ") of ", total, " items"));
-      resubmit.insert(k);
-      records[k].reset();
+    if (!blocks[k]) continue;
+    try {
+      records[k] = FromShardRecord(*blocks[k], paths.at(k).string());
+    } catch (const Error& e) {
+      block.Fail(k, n, e.what());
     }
   }
-  summary.items = static_cast<int64_t>(total);
+  const uint64_t total = static_cast<uint64_t>(block.items);
+  summary.items = block.items;
 
   // Every planned item committed with the planned hash and all its files.
   const DatasetWriter writer(options.dataset);
@@ -307,12 +269,11 @@ MergeSummary MergePairsShards(const MergeOptions& options, int n,
   }
   for (const auto& [k, states] : bad) {
     for (const auto& [s, entry] : states) {
-      summary.problems.push_back(Concat("shard ", k, "/", n, ": ", entry.first, " items ", kWhat[s],
-                                        " (first: ", entry.second, ")"));
+      block.Fail(k, n, Concat(entry.first, " items ", kWhat[s], " (first: ", entry.second, ")"));
     }
-    resubmit.insert(k);
   }
-  summary.resubmit.assign(resubmit.begin(), resubmit.end());
+  summary.problems = block.problems;
+  summary.resubmit = block.resubmit;
   if (!summary.resubmit.empty()) return summary;
 
   // All shards agree: check that their blocks are the whole work list, each
@@ -324,7 +285,7 @@ MergeSummary MergePairsShards(const MergeOptions& options, int n,
     unique.insert(item->first);
   }
   if (planned.size() != total || unique.size() != total ||
-      check.Finish(records[0]->dataset_yaml_template) != digest) {
+      check.Finish(records[0]->dataset_yaml_template) != records[0]->digest) {
     summary.problems.push_back(Concat("the shards' items (", planned.size(), ", ", unique.size(),
                                       " distinct) are not the work list of ", total,
                                       " items they were planned from"));
@@ -363,26 +324,25 @@ MergeSummary MergeShards(const MergeOptions& options,
   static const std::map<int, fs::path> kNone;
   const auto it = found.find(n);
   const std::map<int, fs::path>& paths = it == found.end() ? kNone : it->second;
-  std::string format = kPairsFormat;
-  if (!paths.empty()) format = FirstLine(paths.begin()->second);
-  if (format == kPairsFormat) return MergePairsShards(options, n, paths);
-  const auto merger = mergers.find(format);
-  if (merger != mergers.end()) {
-    const ShardMergeResult result = merger->second(options.dataset, n, paths, options.check_only);
-    MergeSummary summary;
-    // "bipm-ipm-shard 1" -> "ipm"
-    const size_t dash = format.find('-'), second = format.find('-', dash + 1);
-    summary.kind = format.substr(dash + 1, second - dash - 1);
-    summary.shards = n;
-    summary.items = result.items;
-    summary.complete = result.complete;
-    summary.written = result.complete && !options.check_only;
-    summary.resubmit = result.resubmit;
-    summary.problems = result.problems;
-    return summary;
+  // The stage the records are of; without a readable record, the pairs
+  // merger names every shard's problem.
+  std::string stage = ShardRecordsStage(paths);
+  if (stage.empty() || stage == kPairsStage) return MergePairsShards(options, n, paths);
+  const auto merger = mergers.find(stage);
+  if (merger == mergers.end()) {
+    throw InputError(paths.begin()->second.string(),
+                     Concat("shard record of unknown stage '", stage, "'"));
   }
-  throw InputError(paths.begin()->second.string(), 1,
-                   Concat("unknown shard record '", format, "'"));
+  const ShardMergeResult result = merger->second(options.dataset, n, paths, options.check_only);
+  MergeSummary summary;
+  summary.kind = stage;
+  summary.shards = n;
+  summary.items = result.items;
+  summary.complete = result.complete;
+  summary.written = result.complete && !options.check_only;
+  summary.resubmit = result.resubmit;
+  summary.problems = result.problems;
+  return summary;
 }
 
 }  // namespace bipm

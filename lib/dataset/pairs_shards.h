@@ -1,12 +1,13 @@
 // Sharded `bipm pairs` runs and `bipm merge`.
 //
 // A shard run (`--shard K/N`) writes only its own items and, after the last
-// of them is committed, a shard record DATASET/.shards/K-of-N.txt: the shard's
-// block of the work list (ids and hashes), the size and digest of the whole
-// work list, and the dataset.yaml template. The dataset-level files
+// of them is committed, a shard record DATASET/.shards/K-of-N.txt
+// (core/shard.h's ShardRecord of stage "pairs"): the shard's block of the
+// work list, the size and digest of the whole work list and, as its payload,
+// the block's ids and hashes and the dataset.yaml template. The dataset-level files
 // (manifest.csv, manifest.jsonl, labels.geojson, dataset.yaml) and the removal
 // of stale items are left to `bipm merge`, which checks that every shard's
-// record is there and agrees with the others, that every item is committed
+// record is there and agrees with the others (CheckShardBlock), that every item is committed
 // with the planned hash and files, and then calls FinalizePairsDataset: the
 // very function an unsharded run ends with, so both give the same bytes.
 #pragma once
@@ -27,6 +28,9 @@ namespace bipm {
 
 namespace fs = std::filesystem;
 
+// The stage of pairs shard records.
+inline constexpr const char* kPairsStage = "pairs";
+
 struct PairsShardRecord {
   ShardSpec shard;
   uint64_t begin = 0, end = 0;  // the shard's block [begin, end) of the work list
@@ -36,10 +40,15 @@ struct PairsShardRecord {
   std::string dataset_yaml_template;                       // see FillPairsDatasetYaml
 };
 
-// Line-based text (ids and hashes hold no spaces; the template is stored as a
-// counted block of lines), ending with "end" so a cut file is detected.
+// The ShardRecord of stage "pairs": payload "items" ([id, hash] of the
+// block, in order) and "dataset_yaml" (the template). No files: each item's
+// files are in its own record, which the merge checks.
+ShardRecord ToShardRecord(const PairsShardRecord& record);
+// Throws InputError naming `source` unless `record` is a pairs record.
+PairsShardRecord FromShardRecord(const ShardRecord& record, const std::string& source);
+// ToShardRecord(record).ToYaml(), and its inverse (throws InputError naming
+// `source`).
 std::string FormatShardRecord(const PairsShardRecord& record);
-// Throws InputError naming `source` and the line.
 PairsShardRecord ParseShardRecord(const std::string& text, const std::string& source);
 
 // Incremental digest of the work list: every id in order, then the template.
@@ -98,7 +107,7 @@ struct MergeSummary {
   std::string ToString() const;
 };
 
-// The merger of one kind of shard record (its first line): checks the N
+// The merger of one stage's shard records (ShardRecord::stage): checks the N
 // records (K -> path) of `out` and, when complete and not check_only, writes
 // the output's aggregate files.
 using ShardMerger = std::function<ShardMergeResult(
@@ -106,7 +115,7 @@ using ShardMerger = std::function<ShardMergeResult(
 
 // Checks the shards of an output directory and, when complete, writes its
 // aggregate files (unless check_only): pairs datasets here, other kinds
-// through `mergers` (first line of the record -> merger; lib/pipeline's
+// through `mergers` (stage of the records -> merger; lib/pipeline's
 // MergeStageShards passes the ipm and eval ones, their runners being above
 // this layer). An incomplete output is not an exception: see
 // summary.complete and summary.resubmit. Throws Error when there is nothing

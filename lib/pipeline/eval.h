@@ -37,8 +37,8 @@ struct EvalOptions {
 
 EvalSummary RunEval(const EvalOptions& options);
 
-// First line of an eval shard record.
-inline constexpr const char* kEvalShardFormat = "bipm-eval-shard 1";
+// The stage of eval shard records (core/shard.h's ShardRecord).
+inline constexpr const char* kEvalStage = "eval";
 // Checks the N eval shard records (K -> path) of `out` and, when complete and
 // not check_only, writes the aggregate files with the function an unsharded
 // run ends with: metrics.csv and bands.csv are byte-identical to an unsharded

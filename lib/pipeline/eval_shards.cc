@@ -50,188 +50,103 @@ std::string OptionsDigest(const EvalOptions& o, const std::vector<std::string>& 
   return buffer;
 }
 
-// One "pair" line: id, then its values, band values and marking counts,
-// each list preceded by its length.
-std::string PairLine(const EvalRecord& record) {
-  std::string out = Concat(record.id, " values ", record.values.size());
-  for (const auto& [key, v] : record.values) out += Concat(" ", key, " ", Exact(v));
-  out += Concat(" bands ", record.band_values.size());
-  for (const auto& [key, values] : record.band_values) {
-    out += Concat(" ", key, " ", values.size());
-    for (double v : values) out += " " + Exact(v);
+// One evaluated pair as the payload holds it: its values, band values and
+// marking counts, every double exact.
+YAML::Node PairNode(const EvalRecord& record) {
+  YAML::Node node;
+  node["id"] = record.id;
+  YAML::Node values(YAML::NodeType::Map);
+  for (const auto& [key, v] : record.values) values[key] = Exact(v);
+  node["values"] = values;
+  YAML::Node bands(YAML::NodeType::Map);
+  for (const auto& [key, list] : record.band_values) {
+    YAML::Node band(YAML::NodeType::Sequence);
+    for (double v : list) band.push_back(Exact(v));
+    band.SetStyle(YAML::EmitterStyle::Flow);
+    bands[key] = band;
   }
-  out += Concat(" marks ", record.marks.size());
+  node["bands"] = bands;
+  YAML::Node marks(YAML::NodeType::Sequence);
   for (const auto& kind : record.marks) {
-    out += Concat(" ", kind.size());
-    for (const MarkingCounts& c : kind) out += Concat(" ", c.tp, " ", c.fp, " ", c.fn);
+    YAML::Node counts(YAML::NodeType::Sequence);
+    for (const MarkingCounts& c : kind) {
+      YAML::Node triple(YAML::NodeType::Sequence);
+      triple.push_back(c.tp);
+      triple.push_back(c.fp);
+      triple.push_back(c.fn);
+      counts.push_back(triple);
+    }
+    counts.SetStyle(YAML::EmitterStyle::Flow);
+    marks.push_back(counts);
   }
-  return out + "\n";
+  node["marks"] = marks;
+  return node;
+}
+
+// The inverse of PairNode.
+std::shared_ptr<EvalRecord> ParsePairNode(const YAML::Node& node, const std::string& source) {
+  auto record = std::make_shared<EvalRecord>();
+  record->id = node["id"].as<std::string>();
+  for (const auto& entry : node["values"]) {
+    record->values[entry.first.as<std::string>()] =
+        ParseExact(entry.second.as<std::string>(), source);
+  }
+  for (const auto& entry : node["bands"]) {
+    std::vector<double>& values = record->band_values[entry.first.as<std::string>()];
+    for (const YAML::Node& v : entry.second)
+      values.push_back(ParseExact(v.as<std::string>(), source));
+  }
+  for (const YAML::Node& kind : node["marks"]) {
+    std::vector<MarkingCounts>& counts = record->marks.emplace_back();
+    for (const YAML::Node& triple : kind) {
+      if (!triple.IsSequence() || triple.size() != 3) {
+        throw InputError(source, triple.Mark().line + 1, "expected marking counts [tp, fp, fn]");
+      }
+      MarkingCounts c;
+      c.tp = triple[0].as<int64_t>();
+      c.fp = triple[1].as<int64_t>();
+      c.fn = triple[2].as<int64_t>();
+      counts.push_back(c);
+    }
+  }
+  return record;
 }
 
 struct EvalShardRecord {
   EvalOptions options;
-  int64_t begin = 0, end = 0, total = 0, skipped = 0;
-  std::string digest;
+  int64_t skipped = 0;
   double wall = 0, network = 0;
   std::vector<std::shared_ptr<EvalRecord>> items;
 };
 
-// The lines of a record, read in order; errors name the line just read.
-class RecordLines {
- public:
-  RecordLines(const std::string& text, const std::string& source)
-      : lines_(SplitString(text, '\n')), source_(source) {}
-
-  const std::string& Next() {
-    if (at_ >= lines_.size()) throw Fail("record is cut short");
-    return lines_[at_++];
-  }
-  // The rest of the next line, which must be "<key> ...".
-  std::string Value(const std::string& key) {
-    const std::string& line = Next();
-    if (line.compare(0, key.size() + 1, key + " ") != 0) {
-      throw Fail(Concat("expected '", key, "'"));
-    }
-    return line.substr(key.size() + 1);
-  }
-  // The n integers of the next line "<key> i1 ... in".
-  std::vector<int64_t> Ints(const std::string& key, size_t n) {
-    const std::vector<std::string> f = SplitString(Value(key), ' ');
-    std::vector<int64_t> v(n);
-    if (f.size() != n) throw Fail("wrong field count");
-    for (size_t i = 0; i < n; ++i) {
-      if (!ParseInt64(f[i], &v[i])) throw Fail("bad number");
-    }
-    return v;
-  }
-  InputError Fail(const std::string& what) const {
-    return InputError(source_, static_cast<int64_t>(at_), what);
-  }
-  const std::string& source() const { return source_; }
-
- private:
-  std::vector<std::string> lines_;
-  std::string source_;
-  size_t at_ = 0;
-};
-
-// The fields of one pair line, read in order.
-class PairFields {
- public:
-  PairFields(const std::string& line, const RecordLines& lines)
-      : fields_(SplitString(line, ' ')), lines_(lines) {}
-
-  const std::string& Next() {
-    if (i_ >= fields_.size()) throw lines_.Fail("pair line cut short");
-    return fields_[i_++];
-  }
-  int64_t Count() {
-    int64_t n = 0;
-    if (!ParseInt64(Next(), &n) || n < 0 || n > 100000) throw lines_.Fail("bad count");
-    return n;
-  }
-  double Number() { return ParseExact(Next(), lines_.source()); }
-  void Expect(const std::string& word) {
-    if (Next() != word) throw lines_.Fail(Concat("expected ", word));
-  }
-  bool done() const { return i_ == fields_.size(); }
-
- private:
-  std::vector<std::string> fields_;
-  const RecordLines& lines_;
-  size_t i_ = 0;
-};
-
-// The inverse of PairLine.
-std::shared_ptr<EvalRecord> ParsePairLine(const std::string& line, const RecordLines& lines) {
-  PairFields f(line, lines);
-  auto record = std::make_shared<EvalRecord>();
-  record->id = f.Next();
-  f.Expect("values");
-  for (int64_t n = f.Count(), k = 0; k < n; ++k) {
-    const std::string key = f.Next();
-    record->values[key] = f.Number();
-  }
-  f.Expect("bands");
-  for (int64_t n = f.Count(), k = 0; k < n; ++k) {
-    const std::string key = f.Next();
-    std::vector<double>& values = record->band_values[key];
-    for (int64_t m = f.Count(), b = 0; b < m; ++b) values.push_back(f.Number());
-  }
-  f.Expect("marks");
-  for (int64_t n = f.Count(), k = 0; k < n; ++k) {
-    std::vector<MarkingCounts>& kind = record->marks.emplace_back();
-    for (int64_t m = f.Count(), b = 0; b < m; ++b) {
-      MarkingCounts c;
-      if (!ParseInt64(f.Next(), &c.tp) || !ParseInt64(f.Next(), &c.fp) ||
-          !ParseInt64(f.Next(), &c.fn)) {
-        throw lines.Fail("bad marking counts");
-      }
-      kind.push_back(c);
-    }
-  }
-  if (!f.done()) throw lines.Fail("trailing fields");
-  return record;
-}
-
-// The header lines up to "pairs": block, digest, counts, timing, options.
-void ParseRecordHeader(RecordLines& lines, EvalShardRecord* r) {
-  if (lines.Next() != kEvalShardFormat)
-    throw InputError(lines.source(), 1, "not an eval shard record");
-  auto v = lines.Ints("shard", 2);
-  r->options.shard = ShardSpec{static_cast<int>(v[0]), static_cast<int>(v[1])};
-  v = lines.Ints("range", 3);
-  r->begin = v[0], r->end = v[1], r->total = v[2];
-  r->digest = lines.Value("digest");
-  r->skipped = lines.Ints("skipped", 1)[0];
-  {
-    const std::vector<std::string> f = SplitString(lines.Value("seconds"), ' ');
-    if (f.size() != 2) throw lines.Fail("bad seconds");
-    r->wall = ParseExact(f[0], lines.source());
-    r->network = ParseExact(f[1], lines.source());
-  }
-  r->options.model = lines.Value("model");
-  r->options.dataset = lines.Value("dataset");
-  r->options.split = lines.Value("split");
-  v = lines.Ints("numbers", 6);
-  r->options.max_pairs = static_cast<int>(v[0]);
-  r->options.bands = static_cast<int>(v[1]);
-  r->options.paint_threshold = static_cast<int>(v[2]);
-  r->options.paint_contrast = static_cast<int>(v[3]);
-  r->options.report_images = static_cast<int>(v[4]);
-  r->options.pipeline_tokens = static_cast<int>(v[5]);
-}
-
-EvalShardRecord ParseEvalShardRecord(const std::string& text, const std::string& source) {
-  RecordLines lines(text, source);
+// The eval payload of a record checked by CheckShardBlock.
+EvalShardRecord ParseEvalPayload(const ShardRecord& record, const std::string& source) {
   EvalShardRecord r;
-  ParseRecordHeader(lines, &r);
-  const int64_t pairs = lines.Ints("pairs", 1)[0];
-  for (int64_t p = 0; p < pairs; ++p) {
-    const std::string& line = lines.Next();
-    r.items.push_back(ParsePairLine(line, lines));
-  }
-  if (lines.Next() != "end") throw lines.Fail("expected 'end'");
-  r.options.shard = ShardSpec();
-  return r;
-}
-
-// Why shard k of n cannot be merged ("" when it can): another run's record,
-// another block, or images missing from out.
-std::string ShardProblem(const fs::path& out, int k, int n, const EvalShardRecord& r,
-                         const std::string& digest) {
-  const auto [begin, end] = ShardSpec{k, n}.Range(static_cast<size_t>(r.total));
-  if (r.digest != digest) return "made from other inputs or options";
-  if (r.begin != static_cast<int64_t>(begin) || r.end != static_cast<int64_t>(end)) {
-    return "record names another block of the pairs";
-  }
-  for (const auto& item : r.items) {
-    if (!fs::is_regular_file(out / "pairs" / (item->id + ".png")) ||
-        !fs::is_regular_file(out / "generated" / (item->id + ".png"))) {
-      return Concat("images of pair ", item->id, " missing");
+  const YAML::Node& p = record.payload;
+  try {
+    if (!p.IsMap() || !p["options"].IsMap() || !p["pairs"].IsSequence()) {
+      throw InputError(source, "eval shard record without payload 'options' and 'pairs'");
     }
+    r.skipped = p["skipped"].as<int64_t>();
+    const auto seconds = p["seconds"].as<std::vector<std::string>>();
+    if (seconds.size() != 2) throw InputError(source, "'seconds' is not [wall, network]");
+    r.wall = ParseExact(seconds[0], source);
+    r.network = ParseExact(seconds[1], source);
+    const YAML::Node& o = p["options"];
+    r.options.model = o["model"].as<std::string>();
+    r.options.dataset = o["dataset"].as<std::string>();
+    r.options.split = o["split"].as<std::string>();
+    r.options.max_pairs = o["max_pairs"].as<int>();
+    r.options.bands = o["bands"].as<int>();
+    r.options.paint_threshold = o["paint_threshold"].as<int>();
+    r.options.paint_contrast = o["paint_contrast"].as<int>();
+    r.options.report_images = o["report_images"].as<int>();
+    r.options.pipeline_tokens = o["pipeline_tokens"].as<int>();
+    for (const YAML::Node& pair : p["pairs"]) r.items.push_back(ParsePairNode(pair, source));
+  } catch (const YAML::Exception& e) {
+    throw InputError(source, e.mark.line + 1, Concat("bad eval payload: ", e.msg));
   }
-  return "";
+  return r;
 }
 
 // The result files of the merged shards, as an unsharded run writes them
@@ -255,46 +170,63 @@ void WriteMergedResults(const fs::path& out, const EvalShardRecord& first,
 
 }  // namespace
 
-// Line based: header lines, one "pair" line per evaluated pair, "end".
+// A ShardRecord of stage "eval": files generated/<id>.png and pairs/<id>.png
+// of each evaluated pair; payload its skipped count, timing ("seconds":
+// wall, network), options and evaluated pairs.
 void WriteEvalShardRecord(const EvalOptions& o, const std::vector<std::string>& ids,
                           const std::vector<std::shared_ptr<EvalRecord>>& records, int skipped,
                           double wall, double network_seconds) {
   const auto [begin, end] = o.shard.Range(ids.size());
-  std::string out =
-      Concat(kEvalShardFormat, "\nshard ", o.shard.index, " ", o.shard.count, "\nrange ", begin,
-             " ", end, " ", ids.size(), "\ndigest ", OptionsDigest(o, ids), "\nskipped ", skipped,
-             "\nseconds ", Exact(wall), " ", Exact(network_seconds), "\nmodel ", o.model.string(),
-             "\ndataset ", o.dataset.string(), "\nsplit ", o.split, "\nnumbers ", o.max_pairs, " ",
-             o.bands, " ", o.paint_threshold, " ", o.paint_contrast, " ", o.report_images, " ",
-             o.pipeline_tokens, "\npairs ", records.size(), "\n");
-  for (const auto& record : records) out += PairLine(*record);
-  out += "end\n";
-  CreateDirectories(o.out / kShardsDir);
-  WriteFileAtomic(o.out / ShardRecordName(o.shard), out);
+  ShardRecord r;
+  r.stage = kEvalStage;
+  r.shard = o.shard;
+  r.digest = OptionsDigest(o, ids);
+  r.begin = static_cast<int64_t>(begin);
+  r.end = static_cast<int64_t>(end);
+  r.items = static_cast<int64_t>(ids.size());
+  r.payload["skipped"] = skipped;
+  YAML::Node seconds(YAML::NodeType::Sequence);
+  seconds.push_back(Exact(wall));
+  seconds.push_back(Exact(network_seconds));
+  seconds.SetStyle(YAML::EmitterStyle::Flow);
+  r.payload["seconds"] = seconds;
+  YAML::Node options;
+  options["model"] = o.model.string();
+  options["dataset"] = o.dataset.string();
+  options["split"] = o.split;
+  options["max_pairs"] = o.max_pairs;
+  options["bands"] = o.bands;
+  options["paint_threshold"] = o.paint_threshold;
+  options["paint_contrast"] = o.paint_contrast;
+  options["report_images"] = o.report_images;
+  options["pipeline_tokens"] = o.pipeline_tokens;
+  r.payload["options"] = options;
+  YAML::Node pairs(YAML::NodeType::Sequence);
+  for (const auto& record : records) {
+    r.files.push_back("generated/" + record->id + ".png");
+    r.files.push_back("pairs/" + record->id + ".png");
+    pairs.push_back(PairNode(*record));
+  }
+  r.payload["pairs"] = pairs;
+  WriteShardRecord(o.out, r);
 }
 
 ShardMergeResult MergeEvalShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
                                  bool check_only) {
-  ShardMergeResult result;
-  std::vector<std::optional<EvalShardRecord>> records;
-  const std::string digest = ReadShardRecords(
-      n, paths,
-      [](const std::string& text, const std::string& path, int) {
-        return ParseEvalShardRecord(text, path);
-      },
-      &records, &result.problems);
+  std::vector<std::optional<ShardRecord>> blocks;
+  ShardMergeResult result = CheckShardBlock(out, n, paths, kEvalStage, &blocks);
+  std::vector<std::optional<EvalShardRecord>> records(n);
   std::vector<std::shared_ptr<EvalRecord>> done;
   EvalRunFacts facts;
   for (int k = 0; k < n; ++k) {
-    const std::string problem =
-        records[k] ? ShardProblem(out, k, n, *records[k], digest) : std::string();
-    if (!records[k] || !problem.empty()) {
-      if (!problem.empty()) result.problems.push_back(Concat("shard ", k, "/", n, ": ", problem));
-      result.resubmit.push_back(k);
+    if (!blocks[k]) continue;
+    try {
+      records[k] = ParseEvalPayload(*blocks[k], paths.at(k).string());
+    } catch (const Error& e) {
+      result.Fail(k, n, e.what());
       continue;
     }
     const EvalShardRecord& r = *records[k];
-    result.items = r.total;
     facts.skipped += static_cast<int>(r.skipped);
     facts.wall_seconds += r.wall;
     facts.network_seconds += r.network;

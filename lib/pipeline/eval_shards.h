@@ -1,6 +1,7 @@
 // The shard records of `bipm eval --shard K/N` (OUT/.shards/K-of-N.txt) and
-// their merge (MergeEvalShards, declared in pipeline/eval.h). A record holds
-// every evaluated pair's figures exactly (hex floats), so the merged
+// their merge (MergeEvalShards, declared in pipeline/eval.h). A record (a
+// ShardRecord of stage "eval", core/shard.h) holds in its payload every
+// evaluated pair's figures exactly (hex floats), so the merged
 // metrics.csv and bands.csv equal an unsharded run's. Internal to lib/pipeline.
 #pragma once
 

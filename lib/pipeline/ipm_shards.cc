@@ -7,56 +7,59 @@
 
 namespace bipm {
 
-std::string FormatIpmShardRecord(const IpmShardRecord& r) {
-  std::string out =
-      Concat(kIpmShardFormat, "\nshard ", r.shard.index, " ", r.shard.count, "\nrange ", r.begin,
-             " ", r.end, " ", r.total, "\ndigest ", r.digest, "\nrows ", r.rows.size(), "\n");
-  for (const auto& row : r.rows) out += row + "\n";
-  std::vector<std::string> lines = SplitString(r.yaml_template, '\n');
-  if (!lines.empty() && lines.back().empty()) lines.pop_back();
-  out += Concat("ipm_yaml ", lines.size(), "\n");
-  for (const auto& line : lines) out += line + "\n";
-  return out + "end\n";
+ShardRecord ToShardRecord(const IpmShardRecord& r) {
+  ShardRecord out;
+  out.stage = kIpmStage;
+  out.shard = r.shard;
+  out.digest = r.digest;
+  out.begin = r.begin;
+  out.end = r.end;
+  out.items = r.total;
+  YAML::Node rows(YAML::NodeType::Sequence);
+  for (const std::string& row : r.rows) {
+    const std::string ts = row.substr(0, row.find(','));
+    out.files.push_back("ipm/" + ts + ".png");
+    out.files.push_back("mask/" + ts + ".png");
+    rows.push_back(row);
+  }
+  // Only shard 0 writes it (core/shard.h: shards write disjoint files).
+  if (r.shard.index == 0) out.files.push_back("density.png");
+  out.payload["rows"] = rows;
+  out.payload["ipm_yaml"] = r.yaml_template;
+  return out;
 }
 
-IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& source) {
-  const std::vector<std::string> lines = SplitString(text, '\n');
-  size_t at = 0;
-  auto next = [&]() -> const std::string& {
-    if (at >= lines.size())
-      throw InputError(source, static_cast<int64_t>(at), "record is cut short");
-    return lines[at++];
-  };
-  auto numbers = [&](const std::string& key, size_t n) {
-    const std::vector<std::string> f = SplitString(next(), ' ');
-    std::vector<int64_t> values(n);
-    if (f.size() != n + 1 || f[0] != key) {
-      throw InputError(source, static_cast<int64_t>(at), Concat("expected '", key, "'"));
-    }
-    for (size_t i = 0; i < n; ++i) {
-      if (!ParseInt64(f[i + 1], &values[i]) || values[i] < 0) {
-        throw InputError(source, static_cast<int64_t>(at), Concat("bad number '", f[i + 1], "'"));
-      }
-    }
-    return values;
-  };
-  IpmShardRecord r;
-  if (next() != kIpmShardFormat) throw InputError(source, 1, "not an ipm shard record");
-  auto v = numbers("shard", 2);
-  r.shard = ShardSpec{static_cast<int>(v[0]), static_cast<int>(v[1])};
-  v = numbers("range", 3);
-  r.begin = v[0], r.end = v[1], r.total = v[2];
-  {
-    const std::vector<std::string> f = SplitString(next(), ' ');
-    if (f.size() != 2 || f[0] != "digest") throw InputError(source, 4, "expected 'digest'");
-    r.digest = f[1];
+IpmShardRecord IpmShardRecordFrom(const ShardRecord& record, const std::string& source) {
+  if (record.stage != kIpmStage) {
+    throw InputError(source, Concat("a shard record of ", record.stage, ", not of ipm"));
   }
-  const int64_t rows = numbers("rows", 1)[0];
-  for (int64_t i = 0; i < rows; ++i) r.rows.push_back(next());
-  const int64_t yaml_lines = numbers("ipm_yaml", 1)[0];
-  for (int64_t i = 0; i < yaml_lines; ++i) r.yaml_template += next() + "\n";
-  if (next() != "end") throw InputError(source, static_cast<int64_t>(at), "expected 'end'");
+  IpmShardRecord r;
+  r.shard = record.shard;
+  r.begin = record.begin;
+  r.end = record.end;
+  r.total = record.items;
+  r.digest = record.digest;
+  const YAML::Node& payload = record.payload;
+  try {
+    if (!payload.IsMap() || !payload["rows"].IsSequence() || !payload["ipm_yaml"]) {
+      throw InputError(source, "ipm shard record without payload 'rows' and 'ipm_yaml'");
+    }
+    r.rows = payload["rows"].as<std::vector<std::string>>();
+    r.yaml_template = payload["ipm_yaml"].as<std::string>();
+  } catch (const YAML::Exception& e) {
+    throw InputError(source, e.mark.line + 1, Concat("bad ipm payload: ", e.msg));
+  }
+  if (static_cast<int64_t>(r.rows.size()) != r.end - r.begin) {
+    throw InputError(
+        source, Concat("range [", r.begin, ", ", r.end, ") but ", r.rows.size(), " rows listed"));
+  }
   return r;
+}
+
+std::string FormatIpmShardRecord(const IpmShardRecord& r) { return ToShardRecord(r).ToYaml(); }
+
+IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& source) {
+  return IpmShardRecordFrom(ShardRecord::Parse(text, source), source);
 }
 
 void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows,
@@ -75,50 +78,18 @@ void FinalizeIpmOutput(const fs::path& out, const std::vector<std::string>& rows
 
 ShardMergeResult MergeIpmShards(const fs::path& out, int n, const std::map<int, fs::path>& paths,
                                 bool check_only) {
-  ShardMergeResult result;
-  std::vector<std::optional<IpmShardRecord>> records;
-  const std::string digest = ReadShardRecords(
-      n, paths,
-      [](const std::string& text, const std::string& path, int) {
-        return ParseIpmShardRecord(text, path);
-      },
-      &records, &result.problems);
+  std::vector<std::optional<ShardRecord>> blocks;
+  ShardMergeResult result = CheckShardBlock(out, n, paths, kIpmStage, &blocks);
+  std::vector<std::optional<IpmShardRecord>> records(n);
   std::vector<std::string> rows;
   for (int k = 0; k < n; ++k) {
-    if (!records[k]) {
-      result.resubmit.push_back(k);
-      continue;
+    if (!blocks[k]) continue;
+    try {
+      records[k] = IpmShardRecordFrom(*blocks[k], paths.at(k).string());
+      rows.insert(rows.end(), records[k]->rows.begin(), records[k]->rows.end());
+    } catch (const Error& e) {
+      result.Fail(k, n, e.what());
     }
-    const IpmShardRecord& r = *records[k];
-    std::string problem;
-    const auto [begin, end] = ShardSpec{k, n}.Range(static_cast<size_t>(r.total));
-    if (r.digest != digest) {
-      problem = "made from other inputs or options";
-    } else if (r.shard.index != k || r.shard.count != n || r.begin != static_cast<int64_t>(begin) ||
-               r.end != static_cast<int64_t>(end)) {
-      problem = "record names another block of the frames";
-    } else {
-      result.items = r.total;
-      int64_t missing = 0;
-      std::string first;
-      for (const auto& row : r.rows) {
-        const std::string ts = row.substr(0, row.find(','));
-        std::error_code ec;
-        if (!fs::is_regular_file(out / "ipm" / (ts + ".png"), ec) ||
-            !fs::is_regular_file(out / "mask" / (ts + ".png"), ec)) {
-          if (missing++ == 0) first = ts;
-        }
-      }
-      if (missing > 0)
-        problem = Concat(missing, " frames with images missing (first: ", first, ")");
-      if (k == 0 && !fs::is_regular_file(out / "density.png")) problem = "density.png missing";
-    }
-    if (!problem.empty()) {
-      result.problems.push_back(Concat("shard ", k, "/", n, ": ", problem));
-      result.resubmit.push_back(k);
-      continue;
-    }
-    rows.insert(rows.end(), r.rows.begin(), r.rows.end());
   }
   if (!result.resubmit.empty()) return result;
   result.complete = true;

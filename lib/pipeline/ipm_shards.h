@@ -12,8 +12,8 @@
 
 namespace bipm {
 
-// First line of an ipm shard record.
-inline constexpr const char* kIpmShardFormat = "bipm-ipm-shard 1";
+// The stage of ipm shard records.
+inline constexpr const char* kIpmStage = "ipm";
 
 // Stands for frames_written in the ipm.yaml template until the output is
 // finalized (the count of the whole output, not of one shard).
@@ -21,7 +21,9 @@ inline constexpr const char* kFramesWrittenPlaceholder = "{{bipm:ipm:frames_writ
 
 // An ipm shard's record: its block, the digest of the whole frame list and
 // the ipm.yaml template (so shards of other inputs are told apart), its rows
-// of homographies.csv. Line based, ending in "end" (a cut file is detected).
+// of homographies.csv. Stored as a ShardRecord of stage "ipm" (core/shard.h):
+// files ipm/<ts>.png and mask/<ts>.png of each row (shard 0 also
+// density.png), payload "rows" and "ipm_yaml" (the template).
 struct IpmShardRecord {
   ShardSpec shard;
   int64_t begin = 0, end = 0, total = 0;
@@ -30,8 +32,11 @@ struct IpmShardRecord {
   std::string yaml_template;
 };
 
+ShardRecord ToShardRecord(const IpmShardRecord& r);
+// Throws InputError naming `source` unless `record` is an ipm record.
+IpmShardRecord IpmShardRecordFrom(const ShardRecord& record, const std::string& source);
+// ToShardRecord(r).ToYaml() and its inverse (throws InputError naming `source`).
 std::string FormatIpmShardRecord(const IpmShardRecord& r);
-// Throws InputError naming `source` and the line.
 IpmShardRecord ParseIpmShardRecord(const std::string& text, const std::string& source);
 
 // The end of a complete IPM output, sharded or not: homographies.csv (header

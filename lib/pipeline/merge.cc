@@ -6,8 +6,7 @@
 namespace bipm {
 
 MergeSummary MergeStageShards(const MergeOptions& options) {
-  return MergeShards(options,
-                     {{kIpmShardFormat, MergeIpmShards}, {kEvalShardFormat, MergeEvalShards}});
+  return MergeShards(options, {{kIpmStage, MergeIpmShards}, {kEvalStage, MergeEvalShards}});
 }
 
 }  // namespace bipm

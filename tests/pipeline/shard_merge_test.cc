@@ -13,6 +13,7 @@
 #include "dataset/pairs.h"
 #include "dataset/pairs_manifest.h"
 #include "pipeline/ipm.h"
+#include "pipeline/ipm_shards.h"
 #include "pipeline/merge.h"
 #include "pipeline/synth.h"
 #include "testing/test_util.h"
@@ -148,6 +149,13 @@ TEST(ShardRecordTest, FormatParseRoundTripAndCutFileDetected) {
   EXPECT_EQ(back.items, r.items);
   EXPECT_THROW(ParseShardRecord(text.substr(0, text.size() - 4), "r.txt"), InputError);
   EXPECT_THROW(ParseShardRecord(text.substr(0, text.size() / 2), "r.txt"), InputError);
+  // A record of the line-based format of older versions: re-run the shard.
+  try {
+    ParseShardRecord("bipm-pairs-shard 1\nshard 1 3\nrange 2 4 7\n", "r.txt");
+    ADD_FAILURE() << "an older record parsed";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("re-run this shard"), std::string::npos) << e.what();
+  }
 }
 
 TEST_F(ShardMergeTest, ShardsInAnyOrderWithAReRunMergeToTheSingleRunBytes) {
@@ -321,12 +329,16 @@ TEST_F(ShardMergeTest, IpmShardsMergeToTheSingleRunBytes) {
   frames += RunIpm(options).frames_written;
   EXPECT_EQ(frames, 7);
   // An image lost after the shard finished: merge names its shard.
-  const std::string lost = ReadFileToString(Out("ipm_sharded") / ".shards/2-of-3.txt");
-  const size_t row = lost.find("rows ");
-  const std::string ts = lost.substr(lost.find('\n', row) + 1, 16);
+  const fs::path lost = Out("ipm_sharded") / ".shards/2-of-3.txt";
+  const IpmShardRecord record = ParseIpmShardRecord(ReadFileToString(lost), lost.string());
+  ASSERT_FALSE(record.rows.empty());
+  const std::string ts = record.rows.front().substr(0, record.rows.front().find(','));
   ASSERT_TRUE(fs::remove(Out("ipm_sharded") / "mask" / (ts + ".png"))) << ts;
   merge = Merge(Out("ipm_sharded"));
   EXPECT_EQ(merge.resubmit, std::vector<int>{2}) << merge.ToString();
+  EXPECT_NE(merge.ToString().find("shard 2/3: 1 files missing (first: mask/" + ts + ".png)"),
+            std::string::npos)
+      << merge.ToString();
   options.shard = ShardSpec{2, kShards};
   RunIpm(options);
   merge = Merge(Out("ipm_sharded"));
