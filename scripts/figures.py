@@ -92,6 +92,9 @@ def lq_summary(run_dir, command):
             d = ("%+.2f | %+.2f" % (near - first_number(plain[0]), far - first_number(plain[3]))
                  if plain and method.startswith("bipm pairs") else " | ")
             out.append("| %s %s | %s | %.2f | %.2f | %s |" % (res, variant, method, near, far, d))
+    # The checks the table does not show already (the per-row band and
+    # coverage checks are in the verbatim report).
+    checks = [c for c in checks if not re.search(r"\] bipm pairs [\w-]+: (far band|coverage)", c)]
     out.append("")
     out += ["```"] + checks + ["```"]
     return "\n".join(out) + "\n"
