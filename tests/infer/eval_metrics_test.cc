@@ -4,7 +4,10 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <random>
+#include <vector>
 
 namespace bipm {
 namespace {
@@ -84,6 +87,88 @@ TEST(EvalMetrics, PsnrPerBandNeedsGroundTruthAndCoverage) {
   EXPECT_EQ(without.band_values.count("generated.psnr"), 0u);
   EXPECT_EQ(without.band_values.count("ipm.psnr"), 0u);
   EXPECT_EQ(without.band_values.count("generated.sharpness"), 1u);
+}
+
+TEST(EvalMetrics, MeanL1OverTheMaskByHand) {
+  const BandPair p = MakeBandPair();
+  EvalRecord record;
+  MeasurePair(p.images, p.settings, &record);
+  // 8 cells off by 5 and 6 covered cells off by 10 in every channel.
+  EXPECT_NEAR(record.values.at("generated_vs_gt.l1"), (8 * 5.0 + 6 * 10.0) / 14, 1e-12);
+  // One channel off by 20 on the 6 covered cells of band 0, exact in band 1.
+  EXPECT_NEAR(record.values.at("label_vs_gt.l1"), 6 * 20.0 / (3 * 14), 1e-12);
+  EXPECT_EQ(record.values.at("ipm_vs_gt.l1"), 0.0);
+}
+
+// SSIM as Wang et al. (2004) define it, written out: per pixel, the means,
+// variances and covariance under a normalised 11x11 Gaussian window (sigma
+// 1.5), the image mirrored at its edges (edge pixel repeated), K1 0.01, K2
+// 0.03, L 255; the mean of the map over the mask.
+double ReferenceSsim(const std::vector<double>& x, const std::vector<double>& y, int rows, int cols,
+                     const cv::Mat& mask) {
+  double w[11], total = 0.0;
+  for (int k = 0; k < 11; ++k) total += w[k] = std::exp(-(k - 5) * (k - 5) / (2 * 1.5 * 1.5));
+  for (double& v : w) v /= total;
+  auto mirror = [](int i, int n) {
+    while (i < 0 || i >= n) i = i < 0 ? -i - 1 : 2 * n - i - 1;
+    return i;
+  };
+  const double c1 = (0.01 * 255) * (0.01 * 255), c2 = (0.03 * 255) * (0.03 * 255);
+  double sum = 0.0;
+  int n = 0;
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      if (!mask.at<uint8_t>(r, c)) continue;
+      double mx = 0, my = 0, xx = 0, yy = 0, xy = 0;
+      for (int i = -5; i <= 5; ++i) {
+        for (int j = -5; j <= 5; ++j) {
+          const int k = mirror(r + i, rows) * cols + mirror(c + j, cols);
+          const double g = w[i + 5] * w[j + 5];
+          mx += g * x[k], my += g * y[k];
+          xx += g * x[k] * x[k], yy += g * y[k] * y[k], xy += g * x[k] * y[k];
+        }
+      }
+      const double sxx = xx - mx * mx, syy = yy - my * my, sxy = xy - mx * my;
+      sum += (2 * mx * my + c1) * (2 * sxy + c2) / ((mx * mx + my * my + c1) * (sxx + syy + c2));
+      ++n;
+    }
+  }
+  return sum / n;
+}
+
+// Grey images (B = G = R, so the grey conversion is exact), a textured
+// ground truth and a noisy, dimmed copy, half the grid covered.
+TEST(EvalMetrics, SsimMatchesTheDefinitionWrittenOut) {
+  const int rows = 24, cols = 20;
+  std::mt19937 rng(7);
+  std::uniform_int_distribution<int> level(20, 235), noise(-12, 12);
+  std::vector<double> x(rows * cols), y(rows * cols);
+  BandPair p = MakeBandPair();
+  EvalImages& im = p.images;
+  im.gt.create(rows, cols, CV_8UC3);
+  im.generated.create(rows, cols, CV_8UC3);
+  im.mask = cv::Mat(rows, cols, CV_8U, cv::Scalar(0));
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const int a = (r / 3 + c / 4) % 2 ? level(rng) : 128;
+      const int b = std::clamp(static_cast<int>(0.8 * a) + noise(rng), 0, 255);
+      im.gt.at<cv::Vec3b>(r, c) = cv::Vec3b(a, a, a);
+      im.generated.at<cv::Vec3b>(r, c) = cv::Vec3b(b, b, b);
+      x[r * cols + c] = b, y[r * cols + c] = a;
+      if (c < cols / 2 + r / 4) im.mask.at<uint8_t>(r, c) = 255;
+    }
+  }
+  im.ipm = im.gt.clone();
+  im.label = im.gt.clone();
+  im.front = cv::Mat(rows, cols, CV_8UC3, cv::Scalar(50, 50, 50));
+  p.settings.bands = MakeEvalBands(rows, 2);
+  EvalRecord record;
+  MeasurePair(im, p.settings, &record);
+  const double expected = ReferenceSsim(x, y, rows, cols, im.mask);
+  EXPECT_GT(expected, 0.2);  // a real, partial similarity
+  EXPECT_LT(expected, 0.95);
+  EXPECT_NEAR(record.values.at("generated_vs_gt.ssim"), expected, 1e-6);
+  EXPECT_NEAR(record.values.at("ipm_vs_gt.ssim"), 1.0, 1e-12);
 }
 
 }  // namespace
