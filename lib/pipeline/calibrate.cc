@@ -202,32 +202,24 @@ std::string CalibrateReportYaml(const CalibrateOptions& options, const Calibrate
   return out.str();
 }
 
-CalibrateResult Calibrate(const CalibrateOptions& options_in) {
-  const auto start_time = std::chrono::steady_clock::now();
-  options_in.Validate();
-  CalibrateOptions options = options_in;
-  CalibrateResult result;
-  result.initial = LoadCalibration(options.calibration);
-  const Calibration& calib = result.initial;
+namespace {
 
-  OpenTraversalOptions open_options;
-  open_options.read_ins = false;
-  open_options.read_gps = false;
-  const Traversal traversal = OpenTraversal(options.traversal, open_options);
-  BIPM_CHECK(traversal.vo && !traversal.vo->trajectory.empty(),
-             "calibrate: ", traversal.root.string(),
-             " has no usable vo/vo.csv; the ego-motion is needed to determine the road plane");
-  const VoData& vo = *traversal.vo;
-  const CameraStream& stream = traversal.RequireCamera(calib.camera_dir);
-
+// Frames of the camera in [start, end] with a VO pose.
+std::vector<int64_t> CandidateFrames(const CameraStream& stream, const VoData& vo,
+                                     const CalibrateOptions& options, const std::string& camera) {
   std::vector<int64_t> candidates;
   for (const int64_t ts : stream.timestamps) {
     if (options.start != 0 && ts < options.start) continue;
     if (options.end != 0 && ts > options.end) continue;
     if (vo.trajectory.Covers(ts)) candidates.push_back(ts);
   }
-  BIPM_CHECK(candidates.size() >= 2, "calibrate: only ", candidates.size(), " frame(s) of ",
-             calib.camera_dir, " with VO in the range; too few frames to determine the plane");
+  BIPM_CHECK(candidates.size() >= 2, "calibrate: only ", candidates.size(), " frame(s) of ", camera,
+             " with VO in the range; too few frames to determine the plane");
+  return candidates;
+}
+
+std::vector<FramePairChoice> ChoosePairs(const std::vector<int64_t>& candidates, const VoData& vo,
+                                         const CalibrateOptions& options) {
   FramePairSelection selection;
   selection.frames = options.frames;
   selection.min_baseline = options.min_baseline;
@@ -242,12 +234,16 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   BIPM_CHECK(static_cast<int>(chosen.size()) >= options.photometric.min_pairs, "calibrate: only ",
              chosen.size(), " frame pair(s) with enough motion (need ",
              options.photometric.min_pairs, "): too few frames to determine the plane");
+  return chosen;
+}
 
-  const Rig rig = OpenRig(calib, traversal.root, options.models_dir);
-  const std::shared_ptr<CameraModel>& camera = rig.camera;
-  const BayerPattern pattern = rig.bayer;
-
-  // Load every frame the pairs need once, in parallel; a bad image drops its pairs.
+// The frames the chosen pairs need, each loaded once, in parallel, and the
+// pairs whose two images loaded (a bad image drops its pairs, with a
+// warning); their timestamps go to result->pairs.
+void LoadPairs(const std::vector<FramePairChoice>& chosen, const std::vector<int64_t>& candidates,
+               const Traversal& traversal, const CameraStream& stream, const Calibration& calib,
+               const Rig& rig, std::vector<AlignmentFrame>* frames, std::vector<FramePair>* pairs,
+               CalibrateResult* result) {
   std::map<size_t, int> frame_slot;
   std::vector<size_t> frame_index;
   for (const FramePairChoice& c : chosen) {
@@ -256,52 +252,53 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
         frame_index.push_back(i);
     }
   }
-  std::vector<AlignmentFrame> frames(frame_index.size());
+  frames->assign(frame_index.size(), AlignmentFrame());
   std::vector<std::string> load_errors(frame_index.size());
   tbb::parallel_for(size_t{0}, frame_index.size(), [&](size_t s) {
     const int64_t ts = candidates[frame_index[s]];
-    frames[s].timestamp = ts;
-    frames[s].world_from_vehicle = *vo.trajectory.At(ts);
+    (*frames)[s].timestamp = ts;
+    (*frames)[s].world_from_vehicle = *traversal.vo->trajectory.At(ts);
     try {
-      frames[s].grey =
-          LoadUndistortedGrey(traversal.ImagePath(stream, ts), pattern, calib, *camera);
+      (*frames)[s].grey =
+          LoadUndistortedGrey(traversal.ImagePath(stream, ts), rig.bayer, calib, *rig.camera);
     } catch (const Error& e) {
       load_errors[s] = e.what();
     }
   });
-  std::vector<FramePair> pairs;
   for (const FramePairChoice& c : chosen) {
     const int j = frame_slot[c.reference], k = frame_slot[c.target];
     bool ok = true;
     for (const int s : {j, k}) {
       if (!load_errors[s].empty()) {
-        LogWarning("calibrate: frame ", frames[s].timestamp, " skipped: ", load_errors[s]);
+        LogWarning("calibrate: frame ", (*frames)[s].timestamp, " skipped: ", load_errors[s]);
         ok = false;
       }
     }
     if (!ok) continue;
-    pairs.push_back({j, k});
-    result.pairs.emplace_back(frames[j].timestamp, frames[k].timestamp);
+    pairs->push_back({j, k});
+    result->pairs.emplace_back((*frames)[j].timestamp, (*frames)[k].timestamp);
   }
   // The aligner checks every frame's size, so give the unusable ones a blank image.
-  for (auto& frame : frames) {
+  for (auto& frame : *frames) {
     if (frame.grey.empty())
-      frame.grey = cv::Mat::zeros(camera->height(), camera->width(), CV_32FC1);
+      frame.grey = cv::Mat::zeros(rig.camera->height(), rig.camera->width(), CV_32FC1);
   }
-  const double load_seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
-  LogInfo("calibrate: ", pairs.size(), " frame pairs (", frames.size(), " images) from ",
-          candidates.size(), " frames of ", calib.camera_dir, "; opened and loaded in ",
-          Fixed(load_seconds, 2), " s");
+}
 
-  AlignmentCamera align_camera;
-  align_camera.K = camera->K();
-  align_camera.image_from_camera = camera->image_from_camera();
-  align_camera.vehicle_from_camera = calib.VehicleFromCamera();
-  align_camera.width = camera->width();
-  align_camera.height = camera->height();
-  align_camera.usable_mask = UsableMask(rig);
+AlignmentCamera MakeAlignmentCamera(const Rig& rig, const Calibration& calib) {
+  AlignmentCamera camera;
+  camera.K = rig.camera->K();
+  camera.image_from_camera = rig.camera->image_from_camera();
+  camera.vehicle_from_camera = calib.VehicleFromCamera();
+  camera.width = rig.camera->width();
+  camera.height = rig.camera->height();
+  camera.usable_mask = UsableMask(rig);
+  return camera;
+}
 
+// The alignment's options: threads, yaw, and pyramid levels down to an
+// image about 80 pixels wide unless given.
+PhotometricOptions ResolvePhotometric(const CalibrateOptions& options, const CameraModel& camera) {
   PhotometricOptions photometric = options.photometric;
   photometric.threads = options.threads > 0 ? options.threads : GetThreadCount();
   photometric.estimate_yaw = options.estimate_yaw;
@@ -309,39 +306,39 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
     photometric.pyramid_levels = options.pyramid_levels;
   } else {
     photometric.pyramid_levels = 1;
-    while (photometric.pyramid_levels < 6 &&
-           (camera->width() >> photometric.pyramid_levels) >= 80) {
+    while (photometric.pyramid_levels < 6 && (camera.width() >> photometric.pyramid_levels) >= 80) {
       ++photometric.pyramid_levels;
     }
   }
   photometric.finest_level = std::min(photometric.finest_level, photometric.pyramid_levels - 1);
-  options.photometric = photometric;
+  return photometric;
+}
 
-  PlaneParameters initial;
-  initial.plane = calib.road_plane;
-  result.alignment = AlignRoadPlane(frames, pairs, align_camera, initial, photometric);
-  const PhotometricResult& a = result.alignment;
-  LogInfo("calibrate: alignment took ", Fixed(a.seconds, 2), " s");
-  if (!a.success) {
-    throw Error(Concat("calibrate: ", a.failure, "; no file written"));
-  }
-
-  result.refined = calib;
-  result.refined.road_plane.height = RoundTo(a.final.plane.height, 1e-6);
-  result.refined.road_plane.pitch = RoundTo(a.final.plane.pitch, 1e-8);
-  result.refined.road_plane.roll = RoundTo(a.final.plane.roll, 1e-8);
+// The calibration with the fitted plane (and yaw), rounded for the file.
+Calibration RefinedCalibration(const Calibration& calib, const PhotometricResult& a,
+                               const CalibrateOptions& options) {
+  Calibration refined = calib;
+  refined.road_plane.height = RoundTo(a.final.plane.height, 1e-6);
+  refined.road_plane.pitch = RoundTo(a.final.plane.pitch, 1e-8);
+  refined.road_plane.roll = RoundTo(a.final.plane.roll, 1e-8);
   if (options.estimate_yaw) {
-    result.refined.vehicle_from_camera[5] =
-        RoundTo(result.refined.vehicle_from_camera[5] + a.final.yaw_offset, 1e-8);
+    refined.vehicle_from_camera[5] =
+        RoundTo(refined.vehicle_from_camera[5] + a.final.yaw_offset, 1e-8);
   }
-  MakePathsAbsoluteIfMoved(&result.refined, options.output);
-  result.refined.Validate();
+  MakePathsAbsoluteIfMoved(&refined, options.output);
+  refined.Validate();
+  return refined;
+}
 
+// The comment at the top of the refined calibration file.
+std::string RefinedComment(const CalibrateOptions& options, const CalibrateResult& result,
+                           const std::string& camera) {
+  const PhotometricResult& a = result.alignment;
   std::ostringstream comment;
   comment << "Refined by bipm calibrate (photometric road-plane alignment, Ceres)\n"
           << "traversal: " << PathString(options.traversal) << "\n"
           << "initial calibration: " << PathString(options.calibration) << "\n"
-          << "frames: " << pairs.size() << " pairs of " << calib.camera_dir << " between "
+          << "frames: " << result.pairs.size() << " pairs of " << camera << " between "
           << result.pairs.front().first << " and " << result.pairs.back().second << "\n"
           << "cost: initial " << Fixed(a.initial_cost, 6) << ", final " << Fixed(a.final_cost, 6)
           << " (" << a.num_residuals << " road pixels; rms grey " << Fixed(a.initial_rms, 5)
@@ -358,35 +355,87 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
             << " deg, added to camera.vehicle_from_camera yaw)";
   }
   comment << "\nreport: " << options.ReportPath().filename().string();
+  return comment.str();
+}
+
+// The middle pair: before (initial plane) | after (refined plane), as PNG.
+void WriteOverlay(const std::vector<AlignmentFrame>& frames, const std::vector<FramePair>& pairs,
+                  const CameraModel& camera, const CalibrateOptions& options,
+                  CalibrateResult* result) {
+  const Calibration& calib = result->initial;
+  const FramePair& pair = pairs[pairs.size() / 2];
+  const AlignmentFrame& fj = frames[pair.reference];
+  const AlignmentFrame& fk = frames[pair.target];
+  const Pose k_from_j = fk.world_from_vehicle.inverse() * fj.world_from_vehicle;
+  const cv::Mat before = AlignmentOverlayPanel(fj.grey, fk.grey, camera, calib.VehicleFromCamera(),
+                                               calib.road_plane, calib.grid, k_from_j, "before");
+  const cv::Mat after =
+      AlignmentOverlayPanel(fj.grey, fk.grey, camera, result->refined.VehicleFromCamera(),
+                            result->refined.road_plane, calib.grid, k_from_j, "after");
+  cv::Mat both;
+  cv::hconcat(
+      std::vector<cv::Mat>{before, cv::Mat(before.rows, 4, CV_8UC3, cv::Scalar(255, 255, 255)),
+                           after},
+      both);
+  std::vector<uint8_t> png;
+  BIPM_CHECK(cv::imencode(".png", both, png), "calibrate: cannot encode the overlay image");
+  result->overlay = options.OverlayPath();
+  WriteFileAtomic(result->overlay, png.data(), png.size());
+}
+
+double SecondsSince(std::chrono::steady_clock::time_point start) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
+CalibrateResult Calibrate(const CalibrateOptions& options_in) {
+  const auto start_time = std::chrono::steady_clock::now();
+  options_in.Validate();
+  CalibrateOptions options = options_in;
+  CalibrateResult result;
+  result.initial = LoadCalibration(options.calibration);
+  const Calibration& calib = result.initial;
+
+  OpenTraversalOptions open_options;
+  open_options.read_ins = false;
+  open_options.read_gps = false;
+  const Traversal traversal = OpenTraversal(options.traversal, open_options);
+  BIPM_CHECK(traversal.vo && !traversal.vo->trajectory.empty(),
+             "calibrate: ", traversal.root.string(),
+             " has no usable vo/vo.csv; the ego-motion is needed to determine the road plane");
+  const CameraStream& stream = traversal.RequireCamera(calib.camera_dir);
+  const std::vector<int64_t> candidates =
+      CandidateFrames(stream, *traversal.vo, options, calib.camera_dir);
+  const std::vector<FramePairChoice> chosen = ChoosePairs(candidates, *traversal.vo, options);
+
+  const Rig rig = OpenRig(calib, traversal.root, options.models_dir);
+  std::vector<AlignmentFrame> frames;
+  std::vector<FramePair> pairs;
+  LoadPairs(chosen, candidates, traversal, stream, calib, rig, &frames, &pairs, &result);
+  LogInfo("calibrate: ", pairs.size(), " frame pairs (", frames.size(), " images) from ",
+          candidates.size(), " frames of ", calib.camera_dir, "; opened and loaded in ",
+          Fixed(SecondsSince(start_time), 2), " s");
+
+  options.photometric = ResolvePhotometric(options, *rig.camera);
+  PlaneParameters initial;
+  initial.plane = calib.road_plane;
+  result.alignment =
+      AlignRoadPlane(frames, pairs, MakeAlignmentCamera(rig, calib), initial, options.photometric);
+  const PhotometricResult& a = result.alignment;
+  LogInfo("calibrate: alignment took ", Fixed(a.seconds, 2), " s");
+  if (!a.success) {
+    throw Error(Concat("calibrate: ", a.failure, "; no file written"));
+  }
+  result.refined = RefinedCalibration(calib, a, options);
 
   result.output = options.output;
   result.report = options.ReportPath();
-  if (options.write_overlay) {
-    // The middle pair: before (initial plane) | after (refined plane).
-    const FramePair& pair = pairs[pairs.size() / 2];
-    const AlignmentFrame& fj = frames[pair.reference];
-    const AlignmentFrame& fk = frames[pair.target];
-    const Pose k_from_j = fk.world_from_vehicle.inverse() * fj.world_from_vehicle;
-    const cv::Mat before =
-        AlignmentOverlayPanel(fj.grey, fk.grey, *camera, calib.VehicleFromCamera(),
-                              calib.road_plane, calib.grid, k_from_j, "before");
-    const cv::Mat after =
-        AlignmentOverlayPanel(fj.grey, fk.grey, *camera, result.refined.VehicleFromCamera(),
-                              result.refined.road_plane, calib.grid, k_from_j, "after");
-    cv::Mat both;
-    cv::hconcat(
-        std::vector<cv::Mat>{before, cv::Mat(before.rows, 4, CV_8UC3, cv::Scalar(255, 255, 255)),
-                             after},
-        both);
-    std::vector<uint8_t> png;
-    BIPM_CHECK(cv::imencode(".png", both, png), "calibrate: cannot encode the overlay image");
-    result.overlay = options.OverlayPath();
-    WriteFileAtomic(result.overlay, png.data(), png.size());
-  }
+  if (options.write_overlay) WriteOverlay(frames, pairs, *rig.camera, options, &result);
   WriteFileAtomic(result.report, CalibrateReportYaml(options, result));
-  SaveCalibration(options.output, result.refined, comment.str());
-  result.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start_time).count();
+  SaveCalibration(options.output, result.refined,
+                  RefinedComment(options, result, calib.camera_dir));
+  result.seconds = SecondsSince(start_time);
   LogInfo("calibrate: height ", Fixed(a.initial.plane.height, 4), " -> ",
           Fixed(a.final.plane.height, 4), " m, pitch ", Fixed(a.initial.plane.pitch / kDeg, 3),
           " -> ", Fixed(a.final.plane.pitch / kDeg, 3), " deg, roll ",
