@@ -8,6 +8,7 @@
 #include <limits>
 
 #include "core/error.h"
+#include "synth/story.h"
 #include "synth/synth_random.h"
 #include "synth/traffic.h"
 
@@ -184,123 +185,19 @@ void SynthScene::BuildObjects() {
     BuildRandomTraffic();
     return;
   }
-  const uint64_t seed = options_.seed;
-  const double W = options_.road.lane_width;
-  const double v_max = std::max(options_.drive.speed_start, options_.drive.speed_end);
-  const Eigen::Vector3f car_colours[] = {{0.15f, 0.15f, 0.70f}, {0.65f, 0.30f, 0.12f},
-                                         {0.62f, 0.62f, 0.60f}, {0.85f, 0.85f, 0.85f},
-                                         {0.08f, 0.08f, 0.09f}, {0.20f, 0.35f, 0.15f}};
-  // First time the ego's camera reaches arc length s (the drive never reverses).
-  auto time_at = [&](double s) {
-    double lo = 0, hi = options_.DurationSeconds() + 60.0;
-    if (DriveS(lo) >= s) return lo;
-    for (int it = 0; it < 60; ++it) {
-      const double mid = 0.5 * (lo + hi);
-      (DriveS(mid) >= s ? hi : lo) = mid;
-    }
-    return hi;
-  };
-  const double line = s_stop_ + 7.0;  // the stop line (SynthWorld::AddMarkings)
-  // Crossing traffic crosses the ego's lane `lead` metres ahead of the ego, so
-  // it covers a road cell for a fraction of a second of the views that cell
-  // gets (minority of the future views of every label), unlike traffic ahead.
-  auto crossing = [&](SynthObject* o, double s, double t_cross, double vd) {
-    o->s0 = s;
-    o->vs = 0;
-    o->vd = vd;
-    o->d0 = d_from_ - vd * t_cross;
-  };
-  int same = 0, oncoming = 0, cyclists = 0, crossings = 0;
-  for (int i = 0; i < options_.objects.count; ++i) {
-    auto u = [&](int k) { return HashUniform(seed, 500 + i, k); };
-    SynthObject o;
-    // 0 car ahead, 1 oncoming, 2 cyclist crossing at the zebra, 3 pedestrian
-    // on the crossing while the ego waits, 4 pedestrian crossing on the
-    // approach, 5 oncoming, 6 car crossing at a junction, 7 oncoming; then
-    // 8.. cyclist in the cycle lane, crossing pedestrian, car ahead, crossing
-    // car, oncoming, in turn.
-    static const int kRoles[] = {0, 1, 2, 3, 4, 1, 6, 1};
-    static const int kLaterRoles[] = {7, 4, 0, 6, 1};
-    const int role = i < 8 ? kRoles[i] : kLaterRoles[(i - 8) % 5];
-    if (role == 3) {
-      // A pedestrian on the crossing while the ego waits at the stop line.
-      o.kind = SynthObject::Kind::kPedestrian;
-      o.length = 0.5;
-      o.width = 0.5;
-      o.height = 1.75;
-      o.s0 = s_stop_ + 7.0 + 3.5;
-      o.vd = -1.3;
-      o.d0 = W + 2.0 - o.vd * t_stop_;
-      o.colour_bgr = {0.25f, 0.18f, 0.15f};
-    } else if (role == 1) {
-      o.kind = u(0) < 0.3 ? SynthObject::Kind::kVan : SynthObject::Kind::kCar;
-      o.d0 = world_->oncoming_lane_d();
-      o.vs = -(9.0 + 4.0 * u(1));
-      // Meets the ego while it moves (never at the stop, where a standing
-      // view would be the only near one of the cells the car passes).
-      static const double kMeet[] = {0.18, 0.62, 0.85, 0.28, 0.75};
-      const double t_meet = (kMeet[oncoming++ % 5] + 0.04 * u(2)) * options_.DurationSeconds();
-      o.s0 = DriveS(t_meet) - o.vs * t_meet;
-    } else if (role == 7) {
-      // In the cycle lane, slower than the ego: overtaken.
-      o.kind = SynthObject::Kind::kCyclist;
-      o.d0 = world_->cycle_lane_d();
-      o.vs = 4.0 + u(1);
-      o.s0 = 12.0 + 30.0 * cyclists++ + 5.0 * u(2);
-      o.length = 1.8;
-      o.width = 0.6;
-      o.height = 1.7;
-      o.colour_bgr = {0.10f, 0.75f, 0.85f};
-    } else if (role == 2) {
-      // Across the zebra from the kerb, while the ego is 14 m before it.
-      o.kind = SynthObject::Kind::kCyclist;
-      o.length = 1.8;
-      o.width = 0.6;
-      o.height = 1.7;
-      o.colour_bgr = {0.10f, 0.75f, 0.85f};
-      const double s = line + 3.5 + 0.5 * u(2);
-      crossing(&o, s, time_at(s - 14.0), 4.5 + u(1));
-    } else if (role == 4 || role == 6) {
-      // Crossing the road between the start and the stop: pedestrians from
-      // alternate sides, cars at a junction (faster, so they clear a cell quickly).
-      const int k = crossings++;
-      const double fraction = std::fmod(0.45 + 0.3 * k, 0.9) + 0.05;  // of the approach
-      const double lead = role == 4 ? 16.0 : 12.0;
-      const double s = DriveS(fraction * t_stop_) + lead + u(2);
-      const double side = k % 2 == 0 ? -1.0 : 1.0;  // -1: from the right
-      if (role == 4) {
-        o.kind = SynthObject::Kind::kPedestrian;
-        o.length = 0.5;
-        o.width = 0.5;
-        o.height = 1.75;
-        o.colour_bgr = {0.20f, 0.22f, 0.45f};
-        crossing(&o, s, time_at(s - lead), side * (1.4 + 0.3 * u(1)));
-      } else {
-        o.kind = SynthObject::Kind::kCar;
-        crossing(&o, s, time_at(s - lead), -side * (10.0 + 2.0 * u(1)));
-      }
-    } else {
-      // Same direction, ahead and faster than the ego: never caught up.
-      const bool inner = same % 2 == 0;
-      o.kind = u(0) < 0.25 ? SynthObject::Kind::kVan : SynthObject::Kind::kCar;
-      o.d0 = inner ? world_->inner_lane_d() : world_->kerbside_lane_d();
-      o.vs = v_max + (inner ? 3.0 : 1.5);
-      o.s0 = 16.0 + 25.0 * (same / 2) + 6.0 * u(2) + (inner ? 4.0 : 0.0);
-      ++same;
-    }
-    if (o.kind == SynthObject::Kind::kCar) {
-      o.length = 4.3 + 0.4 * u(3);
-      o.width = 1.8;
-      o.height = 1.45;
-      o.colour_bgr = car_colours[static_cast<int>(u(4) * 6) % 6];
-    } else if (o.kind == SynthObject::Kind::kVan) {
-      o.length = 5.5;
-      o.width = 2.0;
-      o.height = 2.4;
-      o.colour_bgr = {0.88f, 0.88f, 0.86f};
-    }
-    objects_.push_back(o);
-  }
+  StoryRoad road;
+  road.duration = options_.DurationSeconds();
+  road.v_max = std::max(options_.drive.speed_start, options_.drive.speed_end);
+  road.lane_width = options_.road.lane_width;
+  road.s_stop = s_stop_;
+  road.t_stop = t_stop_;
+  road.d_from = d_from_;
+  road.oncoming_d = world_->oncoming_lane_d();
+  road.inner_d = world_->inner_lane_d();
+  road.kerbside_d = world_->kerbside_lane_d();
+  road.cycle_d = world_->cycle_lane_d();
+  road.drive_s = [this](double t) { return DriveS(t); };
+  objects_ = StoryObjects(road, options_.seed, options_.objects.count);
 }
 
 void SynthScene::BuildRandomTraffic() {
