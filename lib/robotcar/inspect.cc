@@ -210,6 +210,143 @@ void InspectOptions::Validate() const {
   }
 }
 
+namespace {
+
+// The timestamps of one pose source.
+struct PoseTimes {
+  std::vector<int64_t> vo, ins, gps;
+};
+
+// What VO, INS and GPS hold.
+PoseTimes ReportSources(const Traversal& traversal, TraversalReport* report) {
+  PoseTimes times;
+  if (traversal.vo) times.vo = traversal.vo->trajectory.timestamps();
+  if (traversal.ins) times.ins = traversal.ins->trajectory.timestamps();
+  if (traversal.gps) {
+    for (const auto& row : traversal.gps->rows) times.gps.push_back(row.timestamp);
+  }
+  report->vo =
+      SourceReport("VO", traversal.root / "vo" / "vo.csv", times.vo, traversal.vo.has_value());
+  if (traversal.vo) {
+    report->vo.chain_breaks = traversal.vo->break_rows.size();
+    report->vo.rows = traversal.vo->rows.size();  // CSV rows; the trajectory has one pose more
+  }
+  report->ins =
+      SourceReport("INS", traversal.root / "gps" / "ins.csv", times.ins, traversal.ins.has_value());
+  if (traversal.ins) {
+    report->ins.rows_not_good = traversal.ins->rows_not_good;
+    report->ins.note = traversal.ins_extrinsics_applied
+                           ? "poses of the vehicle (extrinsics/ins.txt applied)"
+                           : "poses of the INS itself (no --extrinsics-dir)";
+  }
+  report->gps =
+      SourceReport("GPS", traversal.root / "gps" / "gps.csv", times.gps, traversal.gps.has_value());
+  return times;
+}
+
+// Frame count, span, rate and the gaps of more than gap_factor periods.
+void FrameTiming(const CameraStream& stream, const InspectOptions& options, CameraReport* camera,
+                 std::vector<Problem>* problems) {
+  camera->frames = stream.timestamps.size();
+  if (!stream.timestamps.empty()) {
+    camera->first_timestamp = stream.timestamps.front();
+    camera->last_timestamp = stream.timestamps.back();
+  }
+  camera->median_period_us = MedianPeriod(stream.timestamps);
+  if (camera->median_period_us > 0) camera->frame_rate_hz = 1e6 / camera->median_period_us;
+  const std::string source_file =
+      stream.timestamps_file.empty() ? stream.image_dir.string() : stream.timestamps_file.string();
+  for (size_t i = 1; i < stream.timestamps.size(); ++i) {
+    const int64_t period = stream.timestamps[i] - stream.timestamps[i - 1];
+    if (camera->median_period_us > 0 && period > options.gap_factor * camera->median_period_us) {
+      camera->gaps.push_back({stream.timestamps[i - 1], stream.timestamps[i]});
+      AddProblem(problems, source_file, 0,
+                 Concat(stream.camera_dir, ": gap of ", FormatSeconds(period), " between frames ",
+                        stream.timestamps[i - 1], " and ", stream.timestamps[i], " (about ",
+                        std::llround(static_cast<double>(period) / camera->median_period_us) - 1,
+                        " frames missing)"));
+    }
+  }
+}
+
+void CheckExtrinsics(const InspectOptions& options, const CameraStream& stream,
+                     CameraReport* camera, std::vector<Problem>* problems) {
+  if (options.extrinsics_dir.empty()) {
+    camera->extrinsics_status = "not checked (no --extrinsics-dir)";
+    return;
+  }
+  const fs::path file = options.extrinsics_dir / ExtrinsicsFileForCamera(stream.camera_dir);
+  try {
+    ReadExtrinsics(file);
+    camera->extrinsics_status = file.string() + " read";
+  } catch (const InputError& e) {
+    std::string message = e.what();
+    AddProblem(problems, e.file(), e.line(),
+               message.substr(std::min(message.size(), message.find(": ") + 2)));
+    camera->extrinsics_status = file.string() + " unusable";
+  }
+}
+
+// The share of the frames each pose source covers; the frames inside VO breaks.
+void PoseCoverage(const Traversal& traversal, const CameraStream& stream, const PoseTimes& times,
+                  CameraReport* camera) {
+  if (!times.vo.empty()) {
+    camera->vo_coverage = CoveredFraction(stream.timestamps, times.vo.front(), times.vo.back());
+    for (size_t index : traversal.vo->break_rows) {
+      const auto& rows = traversal.vo->rows;
+      const int64_t begin = rows[index - 1].source_timestamp, end = rows[index].source_timestamp;
+      camera->frames_in_vo_breaks +=
+          std::lower_bound(stream.timestamps.begin(), stream.timestamps.end(), end) -
+          std::upper_bound(stream.timestamps.begin(), stream.timestamps.end(), begin);
+    }
+  }
+  if (!times.ins.empty()) {
+    camera->ins_coverage = CoveredFraction(stream.timestamps, times.ins.front(), times.ins.back());
+  }
+  if (!times.gps.empty()) {
+    camera->gps_coverage = CoveredFraction(stream.timestamps, times.gps.front(), times.gps.back());
+  }
+}
+
+CameraReport InspectCamera(const Traversal& traversal, const CameraStream& stream,
+                           const PoseTimes& times, const InspectOptions& options,
+                           std::vector<Problem>* problems) {
+  CameraReport camera;
+  camera.camera_dir = stream.camera_dir;
+  camera.image_dir = stream.image_dir;
+  camera.timestamps_source =
+      stream.timestamps_file.empty() ? "directory listing" : stream.timestamps_file.string();
+  camera.bayer_pattern = BayerPatternName(DefaultBayerPattern(stream.camera_dir));
+  camera.model_name = SdkModelNameForCamera(stream.camera_dir);
+  FrameTiming(stream, options, &camera, problems);
+  CheckImages(options, traversal, stream, &camera, problems);
+  CheckModel(options, &camera, problems);
+  CheckExtrinsics(options, stream, &camera, problems);
+  PoseCoverage(traversal, stream, times, &camera);
+  return camera;
+}
+
+// What makes the traversal unusable: no camera (or not the one asked for),
+// or a camera none of whose images exists.
+void FatalProblems(const Traversal& traversal, const InspectOptions& options,
+                   TraversalReport* report) {
+  if (traversal.cameras.empty()) {
+    report->fatal.push_back(
+        "no cameras found (looked for stereo.timestamps with stereo/centre|left|right and "
+        "mono_left|mono_right|mono_rear with their .timestamps)");
+  } else if (report->cameras.empty()) {
+    report->fatal.push_back("camera '" + options.camera + "' not found in this traversal");
+  }
+  for (const auto& camera : report->cameras) {
+    if (camera.frames > 0 && camera.images_missing == camera.frames) {
+      report->fatal.push_back(camera.camera_dir + ": none of the " + Concat(camera.frames) +
+                              " listed images exists");
+    }
+  }
+}
+
+}  // namespace
+
 TraversalReport InspectTraversal(const InspectOptions& options) {
   options.Validate();
   OpenTraversalOptions open_options;
@@ -220,94 +357,13 @@ TraversalReport InspectTraversal(const InspectOptions& options) {
   report.root = traversal.root;
   report.options = options;
   report.problems = traversal.problems;
-
-  std::vector<int64_t> vo_times, ins_times, gps_times;
-  if (traversal.vo) vo_times = traversal.vo->trajectory.timestamps();
-  if (traversal.ins) ins_times = traversal.ins->trajectory.timestamps();
-  if (traversal.gps) {
-    for (const auto& row : traversal.gps->rows) gps_times.push_back(row.timestamp);
-  }
-  report.vo =
-      SourceReport("VO", traversal.root / "vo" / "vo.csv", vo_times, traversal.vo.has_value());
-  if (traversal.vo) {
-    report.vo.chain_breaks = traversal.vo->break_rows.size();
-    report.vo.rows = traversal.vo->rows.size();  // CSV rows; the trajectory has one pose more
-  }
-  report.ins =
-      SourceReport("INS", traversal.root / "gps" / "ins.csv", ins_times, traversal.ins.has_value());
-  if (traversal.ins) {
-    report.ins.rows_not_good = traversal.ins->rows_not_good;
-    report.ins.note = traversal.ins_extrinsics_applied
-                          ? "poses of the vehicle (extrinsics/ins.txt applied)"
-                          : "poses of the INS itself (no --extrinsics-dir)";
-  }
-  report.gps =
-      SourceReport("GPS", traversal.root / "gps" / "gps.csv", gps_times, traversal.gps.has_value());
+  const PoseTimes times = ReportSources(traversal, &report);
 
   std::string camera_filter = options.camera;
   while (!camera_filter.empty() && camera_filter.back() == '/') camera_filter.pop_back();
   for (const auto& stream : traversal.cameras) {
     if (!camera_filter.empty() && stream.camera_dir != camera_filter) continue;
-    CameraReport camera;
-    camera.camera_dir = stream.camera_dir;
-    camera.image_dir = stream.image_dir;
-    camera.timestamps_source =
-        stream.timestamps_file.empty() ? "directory listing" : stream.timestamps_file.string();
-    camera.frames = stream.timestamps.size();
-    camera.bayer_pattern = BayerPatternName(DefaultBayerPattern(stream.camera_dir));
-    camera.model_name = SdkModelNameForCamera(stream.camera_dir);
-    if (!stream.timestamps.empty()) {
-      camera.first_timestamp = stream.timestamps.front();
-      camera.last_timestamp = stream.timestamps.back();
-    }
-    camera.median_period_us = MedianPeriod(stream.timestamps);
-    if (camera.median_period_us > 0) camera.frame_rate_hz = 1e6 / camera.median_period_us;
-    const std::string source_file = stream.timestamps_file.empty()
-                                        ? stream.image_dir.string()
-                                        : stream.timestamps_file.string();
-    for (size_t i = 1; i < stream.timestamps.size(); ++i) {
-      const int64_t period = stream.timestamps[i] - stream.timestamps[i - 1];
-      if (camera.median_period_us > 0 && period > options.gap_factor * camera.median_period_us) {
-        camera.gaps.push_back({stream.timestamps[i - 1], stream.timestamps[i]});
-        AddProblem(&report.problems, source_file, 0,
-                   Concat(stream.camera_dir, ": gap of ", FormatSeconds(period), " between frames ",
-                          stream.timestamps[i - 1], " and ", stream.timestamps[i], " (about ",
-                          std::llround(static_cast<double>(period) / camera.median_period_us) - 1,
-                          " frames missing)"));
-      }
-    }
-    CheckImages(options, traversal, stream, &camera, &report.problems);
-    CheckModel(options, &camera, &report.problems);
-    if (options.extrinsics_dir.empty()) {
-      camera.extrinsics_status = "not checked (no --extrinsics-dir)";
-    } else {
-      const fs::path file = options.extrinsics_dir / ExtrinsicsFileForCamera(stream.camera_dir);
-      try {
-        ReadExtrinsics(file);
-        camera.extrinsics_status = file.string() + " read";
-      } catch (const InputError& e) {
-        std::string message = e.what();
-        AddProblem(&report.problems, e.file(), e.line(),
-                   message.substr(std::min(message.size(), message.find(": ") + 2)));
-        camera.extrinsics_status = file.string() + " unusable";
-      }
-    }
-    if (!vo_times.empty()) {
-      camera.vo_coverage = CoveredFraction(stream.timestamps, vo_times.front(), vo_times.back());
-      for (size_t index : traversal.vo->break_rows) {
-        const auto& rows = traversal.vo->rows;
-        const int64_t begin = rows[index - 1].source_timestamp, end = rows[index].source_timestamp;
-        camera.frames_in_vo_breaks +=
-            std::lower_bound(stream.timestamps.begin(), stream.timestamps.end(), end) -
-            std::upper_bound(stream.timestamps.begin(), stream.timestamps.end(), begin);
-      }
-    }
-    if (!ins_times.empty()) {
-      camera.ins_coverage = CoveredFraction(stream.timestamps, ins_times.front(), ins_times.back());
-    }
-    if (!gps_times.empty()) {
-      camera.gps_coverage = CoveredFraction(stream.timestamps, gps_times.front(), gps_times.back());
-    }
+    CameraReport camera = InspectCamera(traversal, stream, times, options, &report.problems);
     if (camera.frames > 0) {
       if (report.cameras.empty() || camera.first_timestamp < report.first_timestamp) {
         report.first_timestamp = camera.first_timestamp;
@@ -316,19 +372,7 @@ TraversalReport InspectTraversal(const InspectOptions& options) {
     }
     report.cameras.push_back(std::move(camera));
   }
-  if (traversal.cameras.empty()) {
-    report.fatal.push_back(
-        "no cameras found (looked for stereo.timestamps with stereo/centre|left|right and "
-        "mono_left|mono_right|mono_rear with their .timestamps)");
-  } else if (report.cameras.empty()) {
-    report.fatal.push_back("camera '" + options.camera + "' not found in this traversal");
-  }
-  for (const auto& camera : report.cameras) {
-    if (camera.frames > 0 && camera.images_missing == camera.frames) {
-      report.fatal.push_back(camera.camera_dir + ": none of the " + Concat(camera.frames) +
-                             " listed images exists");
-    }
-  }
+  FatalProblems(traversal, options, &report);
   return report;
 }
 
