@@ -295,10 +295,11 @@ std::vector<Candidate> SelectCandidates(const TraversalContext& context, int i,
     if (t_j - t_i > budget) break;
     if (static_cast<int>(j) - i >= kNoProvenance) break;
     if (!vo.Continuous(t_i, t_j)) break;
-    const std::optional<Pose> i_from_j = options.poses == "ins"
-                                             ? context.traversal.ins->trajectory.Relative(t_i, t_j)
-                                             : vo.trajectory.Relative(t_i, t_j);
+    std::optional<Pose> i_from_j = options.poses == "ins"
+                                       ? context.traversal.ins->trajectory.Relative(t_i, t_j)
+                                       : vo.trajectory.Relative(t_i, t_j);
     if (!i_from_j) break;
+    if (options.pose_model == "planar") i_from_j = PlanarMotion(*i_from_j, calib.road_plane);
     const Eigen::Vector3d camera_in_road =
         road_from_vehicle * (*i_from_j * vehicle_from_camera).translation();
     if (camera_in_road.x() > calib.grid.x_max) break;  // nothing of grid i ahead any more

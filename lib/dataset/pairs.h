@@ -73,6 +73,14 @@ struct PairsOptions {
   // Default vo until refinement measures better than VO on exact VO too
   // (docs/pairs.md, "Pose refinement": it does not yet).
   std::string poses = "vo";
+  // How a relative pose places view j: "planar" (along the road plane only:
+  // x, y and yaw, with the calibration's height, pitch and roll for every
+  // frame; geometry/road_plane.h PlanarMotion) or "full" (the source's six
+  // degrees of freedom). Planar is the default: a VO chain's pitch and height
+  // drift cost 4-8 dB in the far band at realistic VO error (docs/pairs.md),
+  // while what it gives up, the body's own pitch and heave on the suspension,
+  // the calibration's plane of frame i ignores as well.
+  std::string pose_model = "planar";
   PoseRefineOptions refine;
 
   int stride = 1;                             // a label at every stride-th frame
@@ -155,6 +163,11 @@ struct PairsOptions {
               .Check([](const std::string& p) {
                 BIPM_CHECK(p == "vo" || p == "ins" || p == "refined",
                            "must be vo, ins or refined, got '", p, "'");
+              }));
+    visit(Field("pose_model", pose_model,
+                "Relative poses along the road plane (planar: x, y, yaw) or as given (full)")
+              .Check([](const std::string& m) {
+                BIPM_CHECK(m == "planar" || m == "full", "must be planar or full, got '", m, "'");
               }));
     refine.VisitFields(visit);
     visit(Field("stride", stride, "A label at every N-th frame")

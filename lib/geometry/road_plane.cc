@@ -13,6 +13,18 @@ Pose RoadPlane::RoadFromVehicle() const {
   return pose;
 }
 
+Pose PlanarMotion(const Pose& vehicle_i_from_vehicle_j, const RoadPlane& plane) {
+  const Pose road_from_vehicle = plane.RoadFromVehicle();
+  const Pose road_i_from_road_j =
+      road_from_vehicle * vehicle_i_from_vehicle_j * road_from_vehicle.inverse();
+  const Eigen::Matrix3d& r = road_i_from_road_j.linear();
+  Pose in_plane = Pose::Identity();
+  in_plane.linear() = RotationZ(std::atan2(r(1, 0), r(0, 0)));
+  in_plane.translation() = Eigen::Vector3d(road_i_from_road_j.translation().x(),
+                                           road_i_from_road_j.translation().y(), 0.0);
+  return road_from_vehicle.inverse() * in_plane * road_from_vehicle;
+}
+
 void RoadPlane::Validate() const {
   BIPM_CHECK(std::isfinite(height) && height > 0.05 && height < 20.0,
              "road plane: height must be in (0.05, 20) m, got ", height);

@@ -24,6 +24,14 @@ struct RoadPlane {
   void Validate() const;
 };
 
+// vehicle_i_from_vehicle_j restricted to a motion along the road plane: x, y
+// and yaw in the road frame, with height, pitch and roll as the plane says.
+// Both frames stand on the same plane, which every label frame assumes
+// already; a VO chain's out-of-plane errors (pitch and height drift) would
+// stretch a far view's cells along the road (a 0.05 deg tilt moves a cell
+// 10 m off by 6 cm), so they are removed rather than trusted.
+Pose PlanarMotion(const Pose& vehicle_i_from_vehicle_j, const RoadPlane& plane);
+
 // BEV grid in the road frame. Row 0 is the far edge, columns increase to the
 // vehicle's right; cell (r, c) is centred on the road point
 //   x = x_max - (r + 0.5) * resolution,  y = y_min + (c + 0.5) * resolution.

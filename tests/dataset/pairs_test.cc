@@ -384,47 +384,86 @@ TEST_F(PairsSynthTest, PoseSourcesAreComparedOverEachLabelWindow) {
   }
 }
 
-TEST_F(PairsSynthTest, StitchedLabelBeatsIpmInTheFarHalf) {
-  PairsOptions options = Options(Clean(), Out("quality"));
-  options.stride = 4;
-  const PairsSummary summary = RunPairs(options);
-  ASSERT_GT(summary.written, 3) << summary.ToString();
-  const SynthGroundTruth gt = LoadSynthGroundTruth(Clean());
-  const Calibration calib = LoadCalibration(kCalib);
-  ErrorSum ipm_far, label_far, ipm_near, label_near;
+// PSNR against the ground truth of the labels with a future, in the far and
+// near half of the grid, of the label (B) and of frame i's IPM, over the
+// cells both cover.
+struct HalfPsnr {
+  ErrorSum label_far, label_near, ipm_far, ipm_near;
   int labels = 0;
-  for (const PairRecord& r : ReadManifest(options.out)) {
+};
+
+HalfPsnr ScoreHalves(const fs::path& dataset) {
+  HalfPsnr score;
+  for (const PairRecord& r : ReadManifest(dataset)) {
     if (r.status != "ok" || r.frames_considered < 12) continue;  // labels with a future
-    ++labels;
-    const cv::Mat truth = Grey(Read(options.out, r, "gt"));
-    const cv::Mat label = Grey(Read(options.out, r, "B"));
-    const cv::Mat ipm = Grey(Read(options.out, r, "ipm"));
-    const cv::Mat mask = Read(options.out, r, "mask", cv::IMREAD_GRAYSCALE);
-    const cv::Mat ipm_bgr = Read(options.out, r, "ipm");
+    ++score.labels;
+    const cv::Mat truth = Grey(Read(dataset, r, "gt"));
+    const cv::Mat label = Grey(Read(dataset, r, "B"));
+    const cv::Mat ipm = Grey(Read(dataset, r, "ipm"));
+    const cv::Mat mask = Read(dataset, r, "mask", cv::IMREAD_GRAYSCALE);
+    const cv::Mat ipm_bgr = Read(dataset, r, "ipm");
     for (int row = 0; row < truth.rows; ++row)
       for (int col = 0; col < truth.cols; ++col) {
         const cv::Vec3b v = ipm_bgr.at<cv::Vec3b>(row, col);
         if (mask.at<uint8_t>(row, col) == 0 || (v[0] == 0 && v[1] == 0 && v[2] == 0)) continue;
         const double t = truth.at<double>(row, col);
         const double el = label.at<double>(row, col) - t, ei = ipm.at<double>(row, col) - t;
-        ErrorSum& l = row < truth.rows / 2 ? label_far : label_near;
-        ErrorSum& i = row < truth.rows / 2 ? ipm_far : ipm_near;
+        ErrorSum& l = row < truth.rows / 2 ? score.label_far : score.label_near;
+        ErrorSum& i = row < truth.rows / 2 ? score.ipm_far : score.ipm_near;
         l.squared += el * el;
         ++l.cells;
         i.squared += ei * ei;
         ++i.cells;
       }
   }
-  ASSERT_GE(labels, 3);
+  return score;
+}
+
+TEST_F(PairsSynthTest, StitchedLabelBeatsIpmInTheFarHalf) {
+  PairsOptions options = Options(Clean(), Out("quality"));
+  options.stride = 4;
+  const PairsSummary summary = RunPairs(options);
+  ASSERT_GT(summary.written, 3) << summary.ToString();
+  const HalfPsnr s = ScoreHalves(options.out);
+  ASSERT_GE(s.labels, 3);
   std::printf(
       "far half: label %.2f dB, IPM %.2f dB (gain %.2f dB); near half: label %.2f dB, IPM %.2f "
       "dB\n",
-      label_far.Psnr(), ipm_far.Psnr(), label_far.Psnr() - ipm_far.Psnr(), label_near.Psnr(),
-      ipm_near.Psnr());
-  EXPECT_GT(label_far.Psnr() - ipm_far.Psnr(), 3.0);
-  EXPECT_GT(label_near.Psnr(), ipm_near.Psnr() - 0.5);
-  (void)gt;
-  (void)calib;
+      s.label_far.Psnr(), s.ipm_far.Psnr(), s.label_far.Psnr() - s.ipm_far.Psnr(),
+      s.label_near.Psnr(), s.ipm_near.Psnr());
+  EXPECT_GT(s.label_far.Psnr() - s.ipm_far.Psnr(), 3.0);
+  EXPECT_GT(s.label_near.Psnr(), s.ipm_near.Psnr() - 0.5);
+}
+
+// A VO chain whose rotation drifts (0.03 deg per frame on each axis, the
+// strong level's) tilts the far views: their cells land a cell or more off
+// along the road. The planar pose model keeps only the drift's yaw (left to
+// pose refinement): measured 27.8 dB exact, 23.4 full, 25.5 planar.
+TEST_F(PairsSynthTest, PlanarPosesCureAVoChainsPitchDrift) {
+  const fs::path drifting = Rendered("rotation_drift", [] {
+    SynthOptions o = CleanOptions(36);
+    o.vo.level = "custom";
+    o.vo.rotation_noise = 0.03 * M_PI / 180.0;
+    return o;
+  });
+  auto far_psnr = [&](const fs::path& traversal, const std::string& model,
+                      const std::string& name) {
+    PairsOptions options = Options(traversal, Out(name));
+    options.stride = 4;
+    options.pose_model = model;
+    options.outputs = "B,mask,ipm,gt";
+    RunPairs(options);
+    const HalfPsnr s = ScoreHalves(options.out);
+    EXPECT_GE(s.labels, 3) << name;
+    return s.label_far.Psnr();
+  };
+  const double exact = far_psnr(Clean(), "planar", "drift_exact");
+  const double full = far_psnr(drifting, "full", "drift_full");
+  const double planar = far_psnr(drifting, "planar", "drift_planar");
+  std::printf("far half: exact VO %.2f dB; drifting VO full %.2f dB, planar %.2f dB\n", exact, full,
+              planar);
+  EXPECT_GT(planar - full, 1.0);
+  EXPECT_LT(planar, exact);  // the yaw drift is still there
 }
 
 // Moving-object pixels in the labels: cells at least `min_x` metres ahead

@@ -223,11 +223,12 @@ void Mutate(const OptionField<T>& f) {
       candidate = static_cast<T>(hi);
     v = candidate;
   } else if constexpr (std::is_same_v<T, std::string>) {
-    // The string fields: poses (a name), outputs (names) and splits.
+    // The string fields: poses and pose_model (names), outputs (names) and splits.
     const std::string key = f.key;
-    v = key == "poses"     ? (v == "vo" ? "refined" : "vo")
-        : key == "outputs" ? "B,mask"
-                           : "train=0.5,test=0.5";
+    v = key == "poses"        ? (v == "vo" ? "refined" : "vo")
+        : key == "pose_model" ? (v == "planar" ? "full" : "planar")
+        : key == "outputs"    ? "B,mask"
+                              : "train=0.5,test=0.5";
   } else if constexpr (std::is_same_v<T, fs::path>) {
     v = "elsewhere";
   } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 
 #include "core/error.h"
@@ -58,6 +59,54 @@ TEST(BevGrid, AbsurdSizeRefused) {
   BevGrid grid;
   grid.resolution = 1e-5;
   EXPECT_THROW(grid.Validate(), Error);
+}
+
+// A motion along a tilted road plane: x, y and yaw in the road frame.
+Pose AlongThePlane(const RoadPlane& plane, double x, double y, double yaw) {
+  const Pose road_i_from_road_j = PoseFromXyzRpy(x, y, 0.0, 0.0, 0.0, yaw);
+  return plane.VehicleFromRoad() * road_i_from_road_j * plane.RoadFromVehicle();
+}
+
+TEST(PlanarMotion, KeepsAMotionAlongThePlane) {
+  const RoadPlane plane{1.6, -2.0 * M_PI / 180.0, 0.4 * M_PI / 180.0};
+  const Pose motion = AlongThePlane(plane, 12.5, -0.8, 0.07);
+  const Pose planar = PlanarMotion(motion, plane);
+  EXPECT_LT((planar.matrix() - motion.matrix()).norm(), 1e-12);
+}
+
+// The out-of-plane part of a VO step (pitch, roll, height) is removed. What
+// a stitcher sees of it: a road point of frame i is looked up along the ray
+// from vehicle j through where the motion puts it, and that ray meets the
+// road at a point that should be the road point itself.
+TEST(PlanarMotion, RemovesPitchRollAndHeightDrift) {
+  const RoadPlane plane{1.6, -2.0 * M_PI / 180.0, 0.0};
+  const Pose truth = AlongThePlane(plane, 20.0, 0.5, -0.03);
+  // VO drift in the vehicle frame of j: 0.1 deg nose-up, 0.05 deg roll, 3 cm down.
+  const Pose drift = PoseFromXyzRpy(0.0, 0.0, 0.03, 0.05 * M_PI / 180.0, 0.1 * M_PI / 180.0, 0.0);
+  const Pose vo = truth * drift;
+  const Pose planar = PlanarMotion(vo, plane);
+  const Pose road_from_vehicle = plane.RoadFromVehicle();
+  auto misplaced = [&](const Pose& i_from_j, const Eigen::Vector3d& p_in_road_i) {
+    const Eigen::Vector3d p_in_vehicle_i = road_from_vehicle.inverse() * p_in_road_i;
+    const Eigen::Vector3d looked_up = i_from_j.inverse() * p_in_vehicle_i;  // in vehicle j
+    const Eigen::Vector3d ray = road_from_vehicle.linear() * looked_up;     // in road j
+    const Eigen::Vector3d origin = road_from_vehicle.translation();
+    const Eigen::Vector3d hit = origin - origin.z() / ray.z() * ray;  // z_road = 0
+    const Eigen::Vector3d truth_in_road_j = road_from_vehicle * (truth.inverse() * p_in_vehicle_i);
+    return (hit - truth_in_road_j).norm();
+  };
+  double worst_vo = 0.0, worst_planar = 0.0;
+  for (const double x : {24.0, 30.0, 36.0})  // 4-16 m ahead of frame j
+    for (const double y : {-5.0, 0.0, 5.0}) {
+      worst_vo = std::max(worst_vo, misplaced(vo, {x, y, 0.0}));
+      worst_planar = std::max(worst_planar, misplaced(planar, {x, y, 0.0}));
+    }
+  EXPECT_GT(worst_vo, 0.1);
+  // Left: the in-plane shift of a pitch about the vehicle origin, 1.6 m
+  // above the road (1.6 m * 0.1 deg = 3 mm).
+  EXPECT_LT(worst_planar, 0.004);
+  const Pose twice = PlanarMotion(planar, plane);
+  EXPECT_LT((twice.matrix() - planar.matrix()).norm(), 1e-12);
 }
 
 }  // namespace
