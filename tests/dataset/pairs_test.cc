@@ -146,26 +146,6 @@ struct ErrorSum {
   }
 };
 
-// Every file under a directory, relative path -> bytes.
-std::map<std::string, std::string> Tree(const fs::path& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file())
-      files[fs::relative(entry.path(), root).string()] = ReadFileToString(entry.path());
-  }
-  return files;
-}
-
-void ExpectSameTree(const fs::path& a, const fs::path& b) {
-  const auto ta = Tree(a), tb = Tree(b);
-  ASSERT_EQ(ta.size(), tb.size());
-  for (const auto& [name, bytes] : ta) {
-    auto it = tb.find(name);
-    ASSERT_NE(it, tb.end()) << name;
-    EXPECT_TRUE(it->second == bytes) << name << " differs";
-  }
-}
-
 // The default window runs until no later frame sees any cell of the grid:
 // checked against every cell of the grid projected with the camera model
 // (not the mapper's lattice), frame by frame, with every frame accepted.
@@ -681,7 +661,7 @@ TEST_F(PairsSynthTest, OutputsChooseTheImagesAndResumeFollowsThem) {
   EXPECT_EQ(ImagesOnDisk(options.out).size(), 2u * first.written);
   EXPECT_NE(ReadFileToString(options.out / "dataset.yaml").find("outputs: \"B,mask\""),
             std::string::npos);
-  const auto labels_only = Tree(options.out);
+  const auto labels_only = testing::FileTree(options.out);
 
   // The same outputs again: everything kept.
   PairsSummary again = RunPairs(options);
@@ -705,8 +685,8 @@ TEST_F(PairsSynthTest, OutputsChooseTheImagesAndResumeFollowsThem) {
   PairsOptions fresh = options;
   fresh.out = Out("outputs_fresh");
   RunPairs(fresh);
-  ExpectSameTree(fresh.out, options.out);
-  const auto all = Tree(options.out);
+  testing::ExpectSameTree(fresh.out, options.out);
+  const auto all = testing::FileTree(options.out);
   for (const auto& [name, bytes] : labels_only) {
     if (fs::path(name).extension() == ".png") {
       EXPECT_TRUE(bytes == all.at(name)) << name;
@@ -838,7 +818,7 @@ TEST_F(PairsSynthTest, ThreadsOneAndTwoGiveIdenticalBytes) {
   SetThreadCount(2);
   RunPairs(options);
   SetThreadCount(0);
-  ExpectSameTree(Out("threads1"), Out("threads2"));
+  testing::ExpectSameTree(Out("threads1"), Out("threads2"));
 }
 
 TEST_F(PairsSynthTest, ResumeAfterKillGivesIdenticalBytesAndRegeneratesChangedItems) {
@@ -875,7 +855,7 @@ TEST_F(PairsSynthTest, ResumeAfterKillGivesIdenticalBytesAndRegeneratesChangedIt
   EXPECT_FALSE(fs::exists(killed / "manifest.csv"));
   ASSERT_EQ(testing::RunCommand(base + " --out " + killed.string(), &log), 0) << log;
   EXPECT_NE(log.find("kept"), std::string::npos);
-  ExpectSameTree(Out("uninterrupted"), killed);
+  testing::ExpectSameTree(Out("uninterrupted"), killed);
 
   // Nothing to do the second time.
   ASSERT_EQ(testing::RunCommand(base + " --out " + killed.string() + " --dry-run", &log), 0) << log;

@@ -28,28 +28,6 @@ constexpr int kShards = 3;
 // Two traversals of kFrames frames, a label every kStride frames.
 constexpr int kItems = 2 * kFrames / kStride;
 
-std::map<std::string, std::string> Tree(const fs::path& root) {
-  std::map<std::string, std::string> files;
-  for (const auto& entry : fs::recursive_directory_iterator(root)) {
-    if (entry.is_regular_file())
-      files[fs::relative(entry.path(), root).string()] = ReadFileToString(entry.path());
-  }
-  return files;
-}
-
-void ExpectSameTree(const fs::path& a, const fs::path& b) {
-  const auto ta = Tree(a), tb = Tree(b);
-  std::set<std::string> names;
-  for (const auto& [name, bytes] : ta) names.insert(name);
-  for (const auto& [name, bytes] : tb) names.insert(name);
-  for (const std::string& name : names) {
-    const auto ia = ta.find(name), ib = tb.find(name);
-    ASSERT_TRUE(ia != ta.end()) << name << " only in " << b;
-    ASSERT_TRUE(ib != tb.end()) << name << " only in " << a;
-    EXPECT_TRUE(ia->second == ib->second) << name << " differs";
-  }
-}
-
 std::set<std::string> StoredIds(const fs::path& dataset) {
   std::set<std::string> ids;
   for (const auto& entry : fs::directory_iterator(dataset / ".items"))
@@ -199,7 +177,7 @@ TEST_F(ShardMergeTest, ShardsInAnyOrderWithAReRunMergeToTheSingleRunBytes) {
   EXPECT_TRUE(merge.written);
   EXPECT_EQ(merge.items, kItems);
   EXPECT_EQ(merge.shards, kShards);
-  ExpectSameTree(single, sharded);
+  testing::ExpectSameTree(single, sharded);
   // Merged: nothing left to merge.
   EXPECT_THROW(Merge(sharded), Error);
 }
@@ -256,7 +234,7 @@ TEST_F(ShardMergeTest, MergeNamesMissingStaleAndIncompleteShards) {
   for (int k : merge.resubmit) RunPairs(Options(dataset, k));
   merge = Merge(dataset);
   ASSERT_TRUE(merge.complete) << merge.ToString();
-  ExpectSameTree(Out("single"), dataset);
+  testing::ExpectSameTree(Out("single"), dataset);
 }
 
 TEST_F(ShardMergeTest, MergeRemovesItemsOfAnOlderWorkListLikeASingleRun) {
@@ -276,7 +254,7 @@ TEST_F(ShardMergeTest, MergeRemovesItemsOfAnOlderWorkListLikeASingleRun) {
   const MergeSummary merge = Merge(sharded);
   ASSERT_TRUE(merge.complete) << merge.ToString();
   EXPECT_EQ(merge.finalize.removed_stale, again.removed_stale);
-  ExpectSameTree(single, sharded);
+  testing::ExpectSameTree(single, sharded);
 }
 
 TEST_F(ShardMergeTest, MergeCommandExitCodeAndShardOptionErrors) {
@@ -299,7 +277,7 @@ TEST_F(ShardMergeTest, MergeCommandExitCodeAndShardOptionErrors) {
   EXPECT_NE(log.find("resubmit shards 1 of 3"), std::string::npos) << log;
   ASSERT_EQ(testing::RunCommand(base + " --shard 1/3 --threads 1", &log), 0) << log;
   ASSERT_EQ(testing::RunCommand(Concat(exe, " merge ", dataset.string()), &log), 0) << log;
-  ExpectSameTree(Out("single"), dataset);
+  testing::ExpectSameTree(Out("single"), dataset);
 }
 
 TEST_F(ShardMergeTest, IpmShardsMergeToTheSingleRunBytes) {
@@ -344,7 +322,7 @@ TEST_F(ShardMergeTest, IpmShardsMergeToTheSingleRunBytes) {
   merge = Merge(Out("ipm_sharded"));
   ASSERT_TRUE(merge.complete) << merge.ToString();
   EXPECT_EQ(merge.items, 7);
-  ExpectSameTree(Out("ipm_single"), Out("ipm_sharded"));
+  testing::ExpectSameTree(Out("ipm_single"), Out("ipm_sharded"));
 }
 
 }  // namespace

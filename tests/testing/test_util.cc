@@ -1,5 +1,6 @@
 #include "testing/test_util.h"
 
+#include <gtest/gtest.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -8,9 +9,11 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <set>
 #include <vector>
 
 #include "core/error.h"
+#include "core/files.h"
 
 namespace bipm::testing {
 
@@ -74,6 +77,30 @@ cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::
     }
   }
   return mosaic;
+}
+
+std::map<std::string, std::string> FileTree(const std::filesystem::path& root) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(root)) {
+    if (entry.is_regular_file()) {
+      files[std::filesystem::relative(entry.path(), root).string()] =
+          ReadFileToString(entry.path());
+    }
+  }
+  return files;
+}
+
+void ExpectSameTree(const std::filesystem::path& a, const std::filesystem::path& b) {
+  const auto ta = FileTree(a), tb = FileTree(b);
+  std::set<std::string> names;
+  for (const auto& [name, bytes] : ta) names.insert(name);
+  for (const auto& [name, bytes] : tb) names.insert(name);
+  for (const std::string& name : names) {
+    const auto ia = ta.find(name), ib = tb.find(name);
+    ASSERT_TRUE(ia != ta.end()) << name << " only in " << b;
+    ASSERT_TRUE(ib != tb.end()) << name << " only in " << a;
+    EXPECT_TRUE(ia->second == ib->second) << name << " differs";
+  }
 }
 
 }  // namespace bipm::testing

@@ -3,6 +3,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <map>
 #include <opencv2/core.hpp>
 #include <optional>
 #include <string>
@@ -41,5 +42,12 @@ int RunCommand(const std::string& command, std::string* output);
 // A mosaic whose every pixel holds the channel of `pattern` ("GBRG", ...) at
 // its position, taken from the colour (b, g, r).
 cv::Mat MakeMosaic(int width, int height, const std::string& pattern, const cv::Vec3b& bgr);
+
+// Every regular file under root: relative path -> bytes.
+std::map<std::string, std::string> FileTree(const std::filesystem::path& root);
+
+// gtest failures for every file only in a or only in b, and every file whose
+// bytes differ (byte-identical outputs across threads, shards, resumes).
+void ExpectSameTree(const std::filesystem::path& a, const std::filesystem::path& b);
 
 }  // namespace bipm::testing
