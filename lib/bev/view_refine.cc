@@ -179,6 +179,8 @@ void SampleMatched(const BevMapper& coarse, const RawPyramid& raw, const BevSamp
   }
 }
 
+constexpr const char* kOnTheBound = "on the bound";
+
 // Road point (x, y) of level-0 cell index (row, col) and back.
 struct CellFrame {
   double x_max, y_min, resolution;
@@ -419,7 +421,7 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
     std::copy(keep, keep + 3, motion);
     for (int i = 0; i < 3; ++i) {
       if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) {
-        vc.fallback = "on the bound";
+        vc.fallback = kOnTheBound;
         return out;
       }
     }
@@ -512,9 +514,15 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
                &map);
     if (match) SampleMatched(coarse, *candidate.pyramid, map, running.kernel(), &grey);
-    const Solve solve = AlignView(
+    Solve solve = AlignView(
         MakePyramid(running.grey(), running.weight(), options.levels, kMinLabelWeight),
         MakePyramid(grey, weight, options.levels, kMinWeight), frame, prediction, bounds, options);
+    if (!solve.correction.refined && options.drop_on_bound &&
+        solve.correction.fallback == kOnTheBound) {
+      solve.correction.dropped = true;
+      candidate.pyramid = nullptr;
+      ++stats.dropped;
+    }
     stats.views.push_back(solve.correction);
     if (!solve.correction.refined) {
       ++stats.fallbacks;

@@ -59,6 +59,10 @@ struct PoseRefineOptions {
   // Ill-determined beyond these standard deviations: keep VO. Defaults 0.02 m, 0.05 deg.
   double max_shift_stddev = 0.02;
   double max_yaw_stddev_deg = 0.05;
+  // A view whose correction runs into its bound has VO off by more than the
+  // bound (a glitch): it is left out of the label rather than fused at that
+  // VO pose. Default true.
+  bool drop_on_bound = true;
   void Validate() const;
   template <typename V>
   void VisitFields(V&& visit) {
@@ -89,6 +93,9 @@ struct PoseRefineOptions {
     visit(Field("refine_max_yaw_stddev_deg", max_yaw_stddev_deg,
                 "Pose refinement: largest yaw std dev accepted (deg)")
               .OpenRange(0, 5));
+    visit(Field("refine_drop_on_bound", drop_on_bound,
+                "Pose refinement: leave out a view whose correction reaches its bound")
+              .Flag("--no-refine-drop-on-bound"));
   }
 };
 
@@ -96,6 +103,7 @@ struct PoseRefineOptions {
 struct ViewCorrection {
   int frame_offset = 0;
   bool refined = false;  // false: kept its VO pose (fallback non-empty)
+  bool dropped = false;  // left out of the label (on the bound, drop_on_bound)
   std::string fallback;
   double shift = 0.0;                           // |shift| at the centroid of the cells used (m)
   double yaw = 0.0;                             // radians
@@ -107,7 +115,8 @@ struct ViewCorrection {
 struct PoseRefineStats {
   std::vector<ViewCorrection> views;  // views 1.. of the label
   int refined = 0;
-  int fallbacks = 0;
+  int fallbacks = 0;                         // not refined, dropped ones included
+  int dropped = 0;                           // of them, left out of the label (pyramid set to null)
   double mean_shift = 0.0, max_shift = 0.0;  // over refined views (m)
   double max_yaw = 0.0;                      // radians
   double mean_final_cost = 0.0;              // per cell, over refined views
@@ -122,6 +131,7 @@ Pose ApplyRoadCorrection(const Pose& vehicle_j_from_vehicle_i, const RoadPlane& 
                          double tx, double ty);
 
 // Refines candidates[1..] in place; candidates[0] (frame i) is the anchor.
+// A view dropped on its bound gets a null pyramid (the builder skips it).
 // coarse: a mapper of RefineGrid(label grid) with the label's camera, plane
 // and sampling options.
 PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandidate>* candidates,

@@ -90,8 +90,9 @@ std::string PairsSummary::ToString() const {
       << ", cache peak " << cache_peak << " frames; " << time << " s";
   if (refine_views + refine_fallbacks > 0) {
     std::snprintf(time, sizeof(time), "%.4f", refine_max_shift);
-    out << "\n  pose refinement: " << refine_views << " views refined, " << refine_fallbacks
-        << " kept VO; largest shift " << time << " m";
+    out << "\n  pose refinement: " << refine_views << " views refined, "
+        << refine_fallbacks - refine_dropped << " kept VO, " << refine_dropped
+        << " left out (VO beyond the bound); largest shift " << time << " m";
   }
   if (source_compared > 0) {
     char figures[128];
@@ -718,12 +719,16 @@ void PairsRun::RefinePoses(const Item& item, std::vector<LabelCandidate>* views,
   const PoseRefineStats refine = RefineViewPoses(*context.refine_mapper, views, options_.refine);
   record->refine_views = refine.refined;
   record->refine_fallbacks = refine.fallbacks;
+  record->refine_dropped = refine.dropped;
   record->refine_mean_shift = refine.mean_shift;
   record->refine_max_shift = refine.max_shift;
   record->refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
   record->refine_final_cost = refine.mean_final_cost;
   for (const ViewCorrection& v : refine.views) {
-    if (!v.refined) LogDebug(item.id, ": view +", v.frame_offset, " kept VO: ", v.fallback);
+    if (!v.refined) {
+      LogDebug(item.id, ": view +", v.frame_offset,
+               v.dropped ? " left out: " : " kept VO: ", v.fallback);
+    }
   }
 }
 
@@ -1047,6 +1052,7 @@ PairsSummary PairsRun::Run() {
     if (item.action == Item::Action::kKeep || item.record.status != "ok") continue;
     summary_.refine_views += item.record.refine_views;
     summary_.refine_fallbacks += item.record.refine_fallbacks;
+    summary_.refine_dropped += item.record.refine_dropped;
     summary_.refine_max_shift = std::max(summary_.refine_max_shift, item.record.refine_max_shift);
     if (item.record.source_gap_m >= 0.0) {
       const double scale = item.record.source_scale;

@@ -52,24 +52,24 @@ std::string JsonEscape(const std::string& text) {
 std::string FormatRecordJson(const PairRecord& r) {
   std::string files;
   for (const auto& file : r.files) files += (files.empty() ? "" : ",") + Quote(file);
-  return Concat("{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
-                ",\"timestamp\":", r.timestamp, ",\"frame_index\":", r.frame_index,
-                ",\"split\":", Quote(r.split), ",\"status\":", Quote(r.status),
-                ",\"reason\":", Quote(r.reason), ",\"frames_considered\":", r.frames_considered,
-                ",\"frames_used\":", r.frames_used, ",\"frames_missing\":", r.frames_missing,
-                ",\"coverage\":", Number(r.coverage, 6),
-                ",\"mean_density\":", Number(r.mean_density, 6), ",\"poses\":", Quote(r.poses),
-                ",\"refine_views\":", r.refine_views, ",\"refine_fallbacks\":", r.refine_fallbacks,
-                ",\"refine_mean_shift\":", Number(r.refine_mean_shift, 6),
-                ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
-                ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
-                ",\"refine_final_cost\":", Number(r.refine_final_cost, 9),
-                ",\"source_gap_m\":", Number(r.source_gap_m, 6),
-                ",\"source_scale\":", Number(r.source_scale, 6),
-                ",\"has_position\":", r.has_position ? "true" : "false",
-                ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
-                ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files,
-                "]}");
+  return Concat(
+      "{\"id\":", Quote(r.id), ",\"traversal\":", Quote(r.traversal),
+      ",\"timestamp\":", r.timestamp, ",\"frame_index\":", r.frame_index,
+      ",\"split\":", Quote(r.split), ",\"status\":", Quote(r.status),
+      ",\"reason\":", Quote(r.reason), ",\"frames_considered\":", r.frames_considered,
+      ",\"frames_used\":", r.frames_used, ",\"frames_missing\":", r.frames_missing,
+      ",\"coverage\":", Number(r.coverage, 6), ",\"mean_density\":", Number(r.mean_density, 6),
+      ",\"poses\":", Quote(r.poses), ",\"refine_views\":", r.refine_views,
+      ",\"refine_fallbacks\":", r.refine_fallbacks, ",\"refine_dropped\":", r.refine_dropped,
+      ",\"refine_mean_shift\":", Number(r.refine_mean_shift, 6),
+      ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
+      ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
+      ",\"refine_final_cost\":", Number(r.refine_final_cost, 9),
+      ",\"source_gap_m\":", Number(r.source_gap_m, 6),
+      ",\"source_scale\":", Number(r.source_scale, 6),
+      ",\"has_position\":", r.has_position ? "true" : "false",
+      ",\"latitude\":", Number(r.latitude, 9), ",\"longitude\":", Number(r.longitude, 9),
+      ",\"tile\":", Quote(r.tile), ",\"hash\":", Quote(r.hash), ",\"files\":[", files, "]}");
 }
 
 PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
@@ -94,6 +94,7 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
       r.poses = node["poses"].as<std::string>();
       r.refine_views = node["refine_views"].as<int>();
       r.refine_fallbacks = node["refine_fallbacks"].as<int>();
+      if (node["refine_dropped"]) r.refine_dropped = node["refine_dropped"].as<int>();
       r.refine_mean_shift = node["refine_mean_shift"].as<double>();
       r.refine_max_shift = node["refine_max_shift"].as<double>();
       r.refine_max_yaw_deg = node["refine_max_yaw_deg"].as<double>();
@@ -141,7 +142,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
   std::string out =
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
       "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
-      "refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,source_gap_m,"
+      "refine_dropped,refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,"
+      "source_gap_m,"
       "source_scale,files\n";
   for (const auto& r : records) {
     out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
@@ -149,8 +151,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
                   ",", r.frames_missing, ",", Number(r.coverage, 6), ",", Number(r.mean_density, 6),
                   ",", r.has_position ? Number(r.latitude, 9) : "", ",",
                   r.has_position ? Number(r.longitude, 9) : "", ",", CsvField(r.tile), ",", r.hash,
-                  ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",",
-                  Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
+                  ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",", r.refine_dropped,
+                  ",", Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
                   Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), ",",
                   Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), ",",
                   CsvField(JoinStrings(r.files, ";")), "\n");

@@ -33,6 +33,7 @@ struct PairRecord {
   std::string poses;
   int refine_views = 0;
   int refine_fallbacks = 0;
+  int refine_dropped = 0;  // of the fallbacks, views left out of the label (on the bound)
   double refine_mean_shift = 0.0, refine_max_shift = 0.0, refine_max_yaw_deg = 0.0;
   double refine_final_cost = 0.0;
   // Where gps/ins.csv and VO both cover the window: how the other pose

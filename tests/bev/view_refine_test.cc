@@ -184,19 +184,29 @@ TEST_F(ViewRefineTest, ExactViewsStayPut) {
   EXPECT_LT(worst_yaw, 0.05 * kDeg);
 }
 
+// The view is left out of the label (its pyramid nulled) unless
+// drop_on_bound is off; either way its pose is VO's, never moved further.
 TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
   const Scene& s = *scene_;
-  std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8});
-  // 0.6 m: far beyond the 0.15 m + 2 % bound of a view 2-3 m on.
-  const Pose vo = ApplyRoadCorrection(candidates[2].vehicle_j_from_vehicle_i, s.calib.road_plane,
-                                      0.0, 0.6, 0.0);
-  candidates[2].vehicle_j_from_vehicle_i = vo;
-  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
-  ASSERT_EQ(stats.views.size(), 2u);
-  EXPECT_FALSE(stats.views[1].refined);
-  EXPECT_FALSE(stats.views[1].fallback.empty());
-  EXPECT_EQ(stats.fallbacks, 1);
-  EXPECT_TRUE(candidates[2].vehicle_j_from_vehicle_i.isApprox(vo, 1e-12));
+  for (const bool drop : {true, false}) {
+    std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8});
+    // 0.6 m: far beyond the 0.15 m + 2 % bound of a view 2-3 m on.
+    const Pose vo = ApplyRoadCorrection(candidates[2].vehicle_j_from_vehicle_i, s.calib.road_plane,
+                                        0.0, 0.6, 0.0);
+    candidates[2].vehicle_j_from_vehicle_i = vo;
+    PoseRefineOptions options = TestOptions();
+    options.drop_on_bound = drop;
+    const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
+    ASSERT_EQ(stats.views.size(), 2u);
+    EXPECT_FALSE(stats.views[1].refined);
+    EXPECT_EQ(stats.views[1].fallback, "on the bound");
+    EXPECT_EQ(stats.fallbacks, 1);
+    EXPECT_TRUE(candidates[2].vehicle_j_from_vehicle_i.isApprox(vo, 1e-12));
+    EXPECT_EQ(stats.views[1].dropped, drop);
+    EXPECT_EQ(stats.dropped, drop ? 1 : 0);
+    EXPECT_EQ(candidates[2].pyramid == nullptr, drop);
+    EXPECT_NE(candidates[1].pyramid, nullptr);  // the refined view stays
+  }
 }
 
 TEST_F(ViewRefineTest, SameResultWhateverTheThreadCount) {
