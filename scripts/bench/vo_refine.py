@@ -39,11 +39,11 @@ LEVELS = {
 
 
 def render(a, seed, level, w, h):
-    work = os.path.join(a.out, "work", "s%d_%dx%d_%s" % (seed, w, h, level))
+    work = os.path.join(a.out, "work", "s%d_%dx%d_%s_ss%d" % (seed, w, h, level, a.supersample))
     trav = os.path.join(work, "trav")
     os.makedirs(work, exist_ok=True)
     opts, meta = lq.plan_scene(seed, "clean", w, h, a.label_seconds, "count")
-    opts["camera"]["supersample"] = 1
+    opts["camera"]["supersample"] = a.supersample
     opts["vo"] = dict(LEVELS[level])
     cfg = os.path.join(work, "synth_config.yaml")
     lq.write_yaml(cfg, opts)
@@ -113,6 +113,9 @@ def main():
     ap.add_argument("--labels", type=int, default=4)
     ap.add_argument("--label-seconds", type=float, default=2.0)
     ap.add_argument("--threads", type=int, default=os.cpu_count() or 2)
+    ap.add_argument("--supersample", type=int, default=2,
+                    help="rays per pixel along each axis of the rendered images (synth's default 2; "
+                    "1 is a point-sampling camera, whose aliasing biases a photometric alignment)")
     ap.add_argument("--flags", default="", help="extra bipm pairs flags for every run")
     ap.add_argument("--out", default=os.path.join(lq.REPO, "out", "vo_refine"))
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals")
@@ -123,6 +126,7 @@ def main():
     t0 = time.time()
     table = {}  # (res, row) -> list of (seed, ti, psnr list)
     stats, times, commands = {}, {}, []
+    ipm = {}  # (res, seed, ti) -> plain IPM PSNR per band
     for res in a.resolutions.split(","):
         w, h = [int(x) for x in res.split("x")]
         for seed in seeds:
@@ -160,24 +164,36 @@ def main():
                     gt_dir = os.path.join(work0, "runs", "vo")
                     g = lq.read_manifest(gt_dir)[ti]
                     gt = lq.imread(os.path.join(gt_dir, "%s_gt" % g["split"], g["id"] + ".png"))
-                    table.setdefault((res, "plain IPM"), []).append((seed, ti, lq.score(img, cov, gt)["psnr"],
-                                                                    base[ti]))
+                    ipm_psnr = lq.score(img, cov, gt)["psnr"]
+                    ipm[(res, seed, ti)] = ipm_psnr
+                    table.setdefault((res, "plain IPM"), []).append((seed, ti, ipm_psnr, base[ti]))
             if not a.keep:
                 shutil.rmtree(os.path.join(a.out, "work"), ignore_errors=True)
-    print(report(a, table, stats, times, commands, time.time() - t0))
+    print(report(a, table, stats, times, commands, ipm, time.time() - t0))
     return 0
 
 
-def report(a, table, stats, times, commands, wall):
+def below_ipm(res, entries, ipm):
+    """Labels of a row below their own plain IPM in at least one band."""
+    n = 0
+    for seed, ti, psnr, _ in entries:
+        ref_psnr = ipm.get((res, seed, ti))
+        if ref_psnr is not None and any(p < q for p, q in zip(psnr, ref_psnr) if p == p and q == q):
+            n += 1
+    return n
+
+
+def report(a, table, stats, times, commands, ipm, wall):
     commit = subprocess.run(["git", "-C", lq.REPO, "rev-parse", "--short", "HEAD"], stdout=subprocess.PIPE,
                             text=True).stdout.strip()
     bands = ["%d-%d m" % b for b in lq.BANDS]
     L = ["# VO error and pose refinement (commit %s, %.0f s)" % (commit, wall), "",
          "`scripts/bench/vo_refine.py %s`" % " ".join(sys.argv[1:]), "",
          "PSNR per band (dB, mean over labels), and in brackets the mean / worst difference "
-         "to `exact vo` of the same labels.", "",
-         "| res | row | labels | " + " | ".join(bands) + " | refined / kept VO | mean / max shift (m) | max yaw (deg) "
-         "| refine / label s per label |", "|" + "---|" * (7 + len(bands))]
+         "to `exact vo` of the same labels; below IPM: labels below their own plain IPM in at "
+         "least one band.", "",
+         "| res | row | labels | " + " | ".join(bands) + " | below IPM | refined / kept VO | mean / max shift (m) "
+         "| max yaw (deg) | refine / label s per label |", "|" + "---|" * (8 + len(bands))]
     for (res, row), entries in table.items():
         P = np.array([e[2] for e in entries], float)
         D = np.array([np.array(e[2], float) - np.array(e[3], float) for e in entries if e[3] is not None], float)
@@ -193,8 +209,9 @@ def report(a, table, stats, times, commands, wall):
         sc = ("%d / %d" % (st["views"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
               "%.3f" % st["max_yaw"]) if st else ("", "", "")
         tm = ("%.3f / %.3f" % (tt["refine"] / tt["labels"], tt["label"] / tt["labels"])) if tt and tt["labels"] else ""
-        L.append("| %s | %s | %d | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells), sc[0], sc[1],
-                                                               sc[2], tm))
+        below = "" if row == "plain IPM" else "%d" % below_ipm(res, entries, ipm)
+        L.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells), below,
+                                                                    sc[0], sc[1], sc[2], tm))
     L += ["", "Commands (first traversal):", "", "```"] + commands[:2] + ["```", ""]
     return "\n".join(L)
 
