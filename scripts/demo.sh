@@ -55,11 +55,15 @@ echo "true plane:    $(tr '\n' ' ' < "$TRAV/gt/road_plane.yaml")"
 step "bipm ipm --print-homography"
 "${BIPM[@]}" ipm "$TRAV" --calib "$OUT/refined.yaml" --print-homography
 
-step "bipm pairs: stitched labels from future frames"
+step "bipm pairs: stitched labels from future frames, VO refined on the road"
+# The demo preset's VO carries realistic error (0.5 % scale, 1 mm and
+# 0.01 deg per frame): a view 25 m on would land 2-3 cells off. Each view is
+# aligned photometrically before it is fused (--poses refined); the summary
+# prints how far the views were moved.
 STRIDE=8
 [ "$PRESET" = test ] && STRIDE=2
 time "${BIPM[@]}" pairs "$TRAV" --calib "$OUT/refined.yaml" --out "$OUT/dataset" \
-  --stride "$STRIDE" --splits train=0.7,test=0.3
+  --stride "$STRIDE" --splits train=0.7,test=0.3 --poses refined
 
 step "train a tiny Incremental Spatial Transformer generator (CPU smoke run)"
 # A real run trains 200 epochs on a GPU with VGG16 weights (README, Generator).

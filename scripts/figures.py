@@ -134,25 +134,37 @@ def window(run_dir, command):
 
 def demo(run_dir, command):
     """The demo's test split, from eval/summary.json: the band the README
-    quotes (the fourth of six, 23-30 m on the demo grid) and the whole grid."""
+    quotes (the fourth of four, 23-30 m on the demo grid) and the whole grid;
+    beside it the same labels on VO alone (vo/eval, figures.sh's demo job)."""
     s = json.load(open(os.path.join(run_dir, "eval", "summary.json")))
-    bands, agg = s["bands"], s["aggregate"]
+    vo_path = os.path.join(run_dir, "vo", "eval", "summary.json")
+    vo = json.load(open(vo_path)) if os.path.exists(vo_path) else None
     k = 3
     wall = open(os.path.join(run_dir, "wall_seconds")).read().strip()
 
-    def band(key):
-        v = bands.get(key)
+    def band(summary, key):
+        v = summary["bands"].get(key)
         return v[k] if v and len(v) > k and v[k] is not None else float("nan")
-    out = [provenance(command), "",
-           "| measure (demo, %d test pairs) | stitched label | homography IPM |" % s["pairs"], "|---|---|---|"]
-    rng = "%g-%g m" % (bands["near_m"][k], bands["far_m"][k])
-    out.append("| road-marking recall vs ground truth, %s | %s | %s |" % (
-        rng, fmt(band("label.marking_recall")), fmt(band("ipm.marking_recall"))))
-    out.append("| sharpness (gradient energy), %s | %s | %s |" % (
-        rng, fmt(band("label.sharpness"), 0), fmt(band("ipm.sharpness"), 0)))
-    out.append("| PSNR vs ground truth, %s, dB | %s | %s |" % (rng, fmt(band("label.psnr")), fmt(band("ipm.psnr"))))
-    out.append("| PSNR vs ground truth over the grid, dB | %s | %s |" % (
-        fmt(agg.get("label_vs_gt.psnr", float("nan"))), fmt(agg.get("ipm_vs_gt.psnr", float("nan")))))
+
+    def grid(summary, key):
+        return summary["aggregate"].get(key, float("nan"))
+    # Columns: the demo's labels (--poses refined), the same on VO alone, the IPM.
+    cols = [s] + ([vo] if vo else [])
+    head = "| measure (demo, %d test pairs) | stitched label (refined VO) |" % s["pairs"]
+    head += " stitched label (VO alone) |" if vo else ""
+    out = [provenance(command), "", head + " homography IPM |", "|---|" + "---|" * (len(cols) + 1)]
+    rng = "%g-%g m" % (s["bands"]["near_m"][k], s["bands"]["far_m"][k])
+
+    def row(name, values, digits=2):
+        return "| %s | %s |" % (name, " | ".join(fmt(v, digits) for v in values))
+    out.append(row("road-marking recall vs ground truth, " + rng,
+                   [band(c, "label.marking_recall") for c in cols] + [band(s, "ipm.marking_recall")]))
+    out.append(row("sharpness (gradient energy), " + rng,
+                   [band(c, "label.sharpness") for c in cols] + [band(s, "ipm.sharpness")], 0))
+    out.append(row("PSNR vs ground truth, %s, dB" % rng,
+                   [band(c, "label.psnr") for c in cols] + [band(s, "ipm.psnr")]))
+    out.append(row("PSNR vs ground truth over the grid, dB",
+                   [grid(c, "label_vs_gt.psnr") for c in cols] + [grid(s, "ipm_vs_gt.psnr")]))
     out.append("")
     out.append("Whole demo, `scripts/demo.sh` with the build already configured: %s s wall." % wall)
     return "\n".join(out) + "\n"

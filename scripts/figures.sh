@@ -83,7 +83,13 @@ job_demo() {
   BUILD_DIR="${BUILD_DIR:-build}" DEMO_OUT="$WORK/demo" scripts/demo.sh > "$WORK/demo.log" 2>&1
   end=$(date +%s)
   echo $((end - start)) > "$WORK/demo/wall_seconds"
-  block demo "$WORK/demo" "scripts/demo.sh"
+  # The problem the demo's --poses refined cures: the same labels on VO alone.
+  local bipm="${BUILD_DIR:-build}/apps/bipm"
+  "$bipm" --threads "$THREADS" pairs "$WORK/demo/traversal" --calib "$WORK/demo/refined.yaml" \
+    --out "$WORK/demo/vo/dataset" --stride 8 --splits train=0.7,test=0.3 --poses vo >> "$WORK/demo.log" 2>&1
+  "$bipm" --threads "$THREADS" eval --model "$WORK/demo/ist.onnx" --dataset "$WORK/demo/vo/dataset" \
+    --split test --out "$WORK/demo/vo/eval" >> "$WORK/demo.log" 2>&1
+  block demo "$WORK/demo" "scripts/demo.sh, then the labels again with --poses vo"
 }
 
 for job in "${ONLY[@]}"; do

@@ -270,9 +270,13 @@ void SetVoErrorLevel(const std::string& level, SynthVoOptions* vo) {
 SynthOptions SynthPreset(const std::string& name) {
   SynthOptions o;
   o.preset = name;
-  // The demo stays on exact VO until pose refinement measurably cures the
-  // realistic level (issue 16); `--vo-error realistic` shows the problem.
-  if (name == "demo") return o;
+  // The demo drives with realistic VO error (0.5 % scale, 1 mm and 0.01 deg
+  // per frame), as a real car's stereo VO is; its labels are built with the
+  // refined chain (scripts/demo.sh). Tests choose their level explicitly.
+  if (name == "demo") {
+    SetVoErrorLevel("realistic", &o.vo);
+    return o;
+  }
   if (name == "test") {
     o.camera.width = 320;
     o.camera.height = 240;

@@ -128,6 +128,10 @@ def plan_scene(seed, variant, width, height, label_seconds, traffic_key):
         "drive": d,
         "road": road,
         "objects": {},
+        # exact VO: this bench measures fusion, exposure and traffic; pose
+        # error and its refinement are vo_refine.py's (the demo preset's own
+        # default is realistic VO)
+        "vo": {"level": "exact"},
         # a finer orthophoto only sharpens the independent GT check (gt_from_orthophoto)
         "gt": dict(orthophoto_resolution=0.05),
         # a global exposure: the sudden-change gain from frame 0 with an
