@@ -76,10 +76,11 @@ struct PairsOptions {
   // How a relative pose places view j: "planar" (along the road plane only:
   // x, y and yaw, with the calibration's height, pitch and roll for every
   // frame; geometry/road_plane.h PlanarMotion) or "full" (the source's six
-  // degrees of freedom). Planar is the default: a VO chain's pitch and height
-  // drift cost 4-8 dB in the far band at realistic VO error (docs/pairs.md),
-  // while what it gives up, the body's own pitch and heave on the suspension,
-  // the calibration's plane of frame i ignores as well.
+  // degrees of freedom). Planar is the default: at realistic VO error a VO
+  // chain's pitch and height drift cost 3.0 dB in the far band on VO alone
+  // and 6.6 dB after refinement (docs/pairs.md), while what it gives up, the
+  // body's own pitch and heave on the suspension, the calibration's plane of
+  // frame i ignores as well.
   std::string pose_model = "planar";
   PoseRefineOptions refine;
 
