@@ -1,6 +1,8 @@
 #include "robotcar/ins.h"
 
 #include <cmath>
+#include <iterator>
+#include <string>
 
 #include "core/error.h"
 #include "core/files.h"
@@ -15,17 +17,30 @@ constexpr double kUtmMismatchMetres = 50.0;
 
 namespace {
 
-const std::vector<std::string>& InsNumericColumns() {
-  static const std::vector<std::string> numeric = {
-      "latitude",       "longitude",     "altitude",      "northing", "easting", "down",
-      "velocity_north", "velocity_east", "velocity_down", "roll",     "pitch",   "yaw"};
-  return numeric;
-}
+// The numeric columns of ins.csv and the InsRow field each one fills.
+struct InsNumericColumn {
+  const char* name;
+  double InsRow::*field;
+};
+constexpr InsNumericColumn kInsNumericColumns[] = {
+    {"latitude", &InsRow::latitude},
+    {"longitude", &InsRow::longitude},
+    {"altitude", &InsRow::altitude},
+    {"northing", &InsRow::northing},
+    {"easting", &InsRow::easting},
+    {"down", &InsRow::down},
+    {"velocity_north", &InsRow::velocity_north},
+    {"velocity_east", &InsRow::velocity_east},
+    {"velocity_down", &InsRow::velocity_down},
+    {"roll", &InsRow::roll},
+    {"pitch", &InsRow::pitch},
+    {"yaw", &InsRow::yaw},
+};
 
 // Where the columns of ins.csv are.
 struct InsColumns {
   size_t timestamp, status, zone;
-  std::vector<size_t> numeric;  // InsNumericColumns() order
+  std::vector<size_t> numeric;  // kInsNumericColumns order
 };
 
 // Timestamp, status and the numeric fields of one row; false (with a
@@ -33,7 +48,6 @@ struct InsColumns {
 bool ParseInsRow(const std::vector<std::string>& fields, const InsColumns& columns,
                  const std::string& file, int64_t line, InsRow* row,
                  std::vector<Problem>* problems) {
-  const std::vector<std::string>& numeric = InsNumericColumns();
   row->line = line;
   if (!ParseInt64(fields[columns.timestamp], &row->timestamp) || row->timestamp <= 0) {
     AddProblem(problems, file, line,
@@ -42,27 +56,15 @@ bool ParseInsRow(const std::vector<std::string>& fields, const InsColumns& colum
     return false;
   }
   row->status = Trim(fields[columns.status]);
-  double values[12];
-  for (size_t i = 0; i < numeric.size(); ++i) {
-    if (!ParseDouble(fields[columns.numeric[i]], &values[i])) {
+  for (size_t i = 0; i < std::size(kInsNumericColumns); ++i) {
+    const InsNumericColumn& column = kInsNumericColumns[i];
+    if (!ParseDouble(fields[columns.numeric[i]], &(row->*column.field))) {
       AddProblem(problems, file, line,
-                 "field '" + numeric[i] + "' is not a finite number ('" +
+                 std::string("field '") + column.name + "' is not a finite number ('" +
                      Trim(fields[columns.numeric[i]]) + "'); row skipped");
       return false;
     }
   }
-  row->latitude = values[0];
-  row->longitude = values[1];
-  row->altitude = values[2];
-  row->northing = values[3];
-  row->easting = values[4];
-  row->down = values[5];
-  row->velocity_north = values[6];
-  row->velocity_east = values[7];
-  row->velocity_down = values[8];
-  row->roll = values[9];
-  row->pitch = values[10];
-  row->yaw = values[11];
   return true;
 }
 
@@ -140,13 +142,13 @@ void BuildInsTrajectory(const Pose& vehicle_from_ins, InsData* data) {
 }  // namespace
 
 InsData ReadIns(const std::filesystem::path& ins_csv, const Pose& vehicle_from_ins) {
-  const std::vector<std::string>& numeric = InsNumericColumns();
   std::vector<std::string> names = {"timestamp", "ins_status", "utm_zone"};
-  names.insert(names.end(), numeric.begin(), numeric.end());
+  for (const InsNumericColumn& column : kInsNumericColumns) names.emplace_back(column.name);
   CsvReader csv(ins_csv, names);
   const std::string file = ins_csv.string();
   InsColumns columns{csv.Column("timestamp"), csv.Column("ins_status"), csv.Column("utm_zone"), {}};
-  for (const auto& name : numeric) columns.numeric.push_back(csv.Column(name));
+  for (const InsNumericColumn& column : kInsNumericColumns)
+    columns.numeric.push_back(csv.Column(column.name));
 
   InsData data;
   std::vector<std::string> fields;
