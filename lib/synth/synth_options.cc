@@ -13,86 +13,94 @@
 namespace bipm {
 namespace {
 
-// One list of (group, key, field) drives the YAML writer and reader, so the
-// two can never disagree.
+// A field's inclusive numeric range; fields without one (strings, flags,
+// seeds, or checked together with others in Validate) use kNoRange.
+struct Range {
+  double lo = 0.0, hi = 0.0;
+  bool IsSet() const { return lo < hi; }
+};
+constexpr Range kNoRange{};
+
+// One list of (group, key, field, range) drives the YAML writer and reader and
+// the range checks, so none of them can disagree or miss a field.
 template <typename Options, typename F>
 void ForEachField(Options& o, F&& f) {
-  f("", "preset", o.preset);
-  f("", "seed", o.seed);
-  f("camera", "width", o.camera.width);
-  f("camera", "height", o.camera.height);
-  f("camera", "frame_rate_hz", o.camera.frame_rate_hz);
-  f("camera", "fx", o.camera.fx);
-  f("camera", "fy", o.camera.fy);
-  f("camera", "cx", o.camera.cx);
-  f("camera", "cy", o.camera.cy);
-  f("camera", "k1", o.camera.k1);
-  f("camera", "k2", o.camera.k2);
-  f("camera", "p1", o.camera.p1);
-  f("camera", "p2", o.camera.p2);
-  f("camera", "k3", o.camera.k3);
-  f("camera", "supersample", o.camera.supersample);
-  f("mount", "height", o.mount.height);
-  f("mount", "pitch", o.mount.pitch);
-  f("mount", "roll", o.mount.roll);
-  f("drive", "frames", o.drive.frames);
-  f("drive", "start_timestamp", o.drive.start_timestamp);
-  f("drive", "chunk_frames", o.drive.chunk_frames);
-  f("drive", "speed_start", o.drive.speed_start);
-  f("drive", "speed_end", o.drive.speed_end);
-  f("drive", "brake_start_fraction", o.drive.brake_start_fraction);
-  f("drive", "brake_fraction", o.drive.brake_fraction);
-  f("drive", "stop_fraction", o.drive.stop_fraction);
-  f("drive", "accelerate_fraction", o.drive.accelerate_fraction);
-  f("drive", "lane_change_start_fraction", o.drive.lane_change_start_fraction);
-  f("drive", "lane_change_seconds", o.drive.lane_change_seconds);
-  f("road", "start_heading", o.road.start_heading);
-  f("road", "curve_radius", o.road.curve_radius);
-  f("road", "lane_width", o.road.lane_width);
-  f("road", "markings", o.road.markings);
-  f("road", "asphalt_albedo", o.road.asphalt_albedo);
-  f("road", "texture_contrast", o.road.texture_contrast);
-  f("road", "slope", o.road.slope);
-  f("road", "slope_grade", o.road.slope_grade);
-  f("road", "slope_start_fraction", o.road.slope_start_fraction);
-  f("road", "slope_length", o.road.slope_length);
-  f("objects", "count", o.objects.count);
-  f("objects", "traffic", o.objects.traffic);
-  f("lighting", "night", o.lighting.night);
-  f("lighting", "night_ambient", o.lighting.night_ambient);
-  f("lighting", "headlight_intensity", o.lighting.headlight_intensity);
-  f("lighting", "fog_distance", o.lighting.fog_distance);
-  f("lighting", "exposure_jitter", o.lighting.exposure_jitter);
-  f("lighting", "sudden_change_fraction", o.lighting.sudden_change_fraction);
-  f("lighting", "sudden_change_gain", o.lighting.sudden_change_gain);
-  f("lighting", "adaptation_frames", o.lighting.adaptation_frames);
-  f("sensor", "read_noise", o.sensor.read_noise);
-  f("sensor", "shot_noise", o.sensor.shot_noise);
-  f("sensor", "vignetting", o.sensor.vignetting);
-  f("bonnet", "enabled", o.bonnet.enabled);
-  f("bonnet", "drop", o.bonnet.drop);
-  f("bonnet", "front", o.bonnet.front);
-  f("bonnet", "curvature", o.bonnet.curvature);
-  f("bonnet", "half_width", o.bonnet.half_width);
-  f("vo", "level", o.vo.level);
-  f("vo", "translation_noise", o.vo.translation_noise);
-  f("vo", "rotation_noise", o.vo.rotation_noise);
-  f("vo", "scale_drift", o.vo.scale_drift);
-  f("vo", "yaw_drift", o.vo.yaw_drift);
-  f("vo", "glitch_probability", o.vo.glitch_probability);
-  f("vo", "glitch_translation", o.vo.glitch_translation);
-  f("vo", "glitch_rotation", o.vo.glitch_rotation);
-  f("geo", "origin_latitude", o.geo.origin_latitude);
-  f("geo", "origin_longitude", o.geo.origin_longitude);
-  f("geo", "origin_altitude", o.geo.origin_altitude);
-  f("geo", "ins_rate_hz", o.geo.ins_rate_hz);
-  f("geo", "gps_rate_hz", o.geo.gps_rate_hz);
-  f("geo", "gps_noise", o.geo.gps_noise);
-  f("geo", "ins_extrinsics", o.geo.ins_extrinsics);
-  f("gt", "orthophoto_resolution", o.gt.orthophoto_resolution);
-  f("gt", "orthophoto_margin", o.gt.orthophoto_margin);
-  f("gt", "orthophoto_supersample", o.gt.orthophoto_supersample);
-  f("gt", "rgb", o.gt.rgb);
+  f("", "preset", o.preset, kNoRange);
+  f("", "seed", o.seed, kNoRange);
+  f("camera", "width", o.camera.width, kNoRange);
+  f("camera", "height", o.camera.height, kNoRange);
+  f("camera", "frame_rate_hz", o.camera.frame_rate_hz, Range{0.5, 200});
+  f("camera", "fx", o.camera.fx, Range{0.0, 1e5});
+  f("camera", "fy", o.camera.fy, Range{0.0, 1e5});
+  f("camera", "cx", o.camera.cx, Range{0.0, 1e5});
+  f("camera", "cy", o.camera.cy, Range{0.0, 1e5});
+  f("camera", "k1", o.camera.k1, Range{-0.5, 0.5});
+  f("camera", "k2", o.camera.k2, Range{-0.5, 0.5});
+  f("camera", "p1", o.camera.p1, Range{-0.02, 0.02});
+  f("camera", "p2", o.camera.p2, Range{-0.02, 0.02});
+  f("camera", "k3", o.camera.k3, Range{-0.5, 0.5});
+  f("camera", "supersample", o.camera.supersample, Range{1, 8});
+  f("mount", "height", o.mount.height, Range{0.3, 5.0});
+  f("mount", "pitch", o.mount.pitch, Range{-0.5, 0.2});
+  f("mount", "roll", o.mount.roll, Range{-0.2, 0.2});
+  f("drive", "frames", o.drive.frames, Range{2, 200000});
+  f("drive", "start_timestamp", o.drive.start_timestamp, kNoRange);
+  f("drive", "chunk_frames", o.drive.chunk_frames, kNoRange);
+  f("drive", "speed_start", o.drive.speed_start, Range{0.5, 40});
+  f("drive", "speed_end", o.drive.speed_end, Range{0.5, 40});
+  f("drive", "brake_start_fraction", o.drive.brake_start_fraction, Range{0, 1});
+  f("drive", "brake_fraction", o.drive.brake_fraction, Range{0.01, 1});
+  f("drive", "stop_fraction", o.drive.stop_fraction, Range{0, 1});
+  f("drive", "accelerate_fraction", o.drive.accelerate_fraction, Range{0.01, 1});
+  f("drive", "lane_change_start_fraction", o.drive.lane_change_start_fraction, Range{0, 1});
+  f("drive", "lane_change_seconds", o.drive.lane_change_seconds, Range{0.1, 60});
+  f("road", "start_heading", o.road.start_heading, Range{-2 * M_PI, 2 * M_PI});
+  f("road", "curve_radius", o.road.curve_radius, Range{15, 10000});
+  f("road", "lane_width", o.road.lane_width, Range{2.5, 5});
+  f("road", "markings", o.road.markings, kNoRange);
+  f("road", "asphalt_albedo", o.road.asphalt_albedo, Range{0.02, 0.9});
+  f("road", "texture_contrast", o.road.texture_contrast, Range{0, 1});
+  f("road", "slope", o.road.slope, kNoRange);
+  f("road", "slope_grade", o.road.slope_grade, Range{-0.15, 0.15});
+  f("road", "slope_start_fraction", o.road.slope_start_fraction, Range{0, 2});
+  f("road", "slope_length", o.road.slope_length, Range{10, 1000});
+  f("objects", "count", o.objects.count, Range{0, 64});
+  f("objects", "traffic", o.objects.traffic, kNoRange);
+  f("lighting", "night", o.lighting.night, kNoRange);
+  f("lighting", "night_ambient", o.lighting.night_ambient, Range{0, 1});
+  f("lighting", "headlight_intensity", o.lighting.headlight_intensity, Range{0, 1e4});
+  f("lighting", "fog_distance", o.lighting.fog_distance, Range{0, 1e6});
+  f("lighting", "exposure_jitter", o.lighting.exposure_jitter, Range{0, 0.5});
+  f("lighting", "sudden_change_fraction", o.lighting.sudden_change_fraction, Range{0, 1});
+  f("lighting", "sudden_change_gain", o.lighting.sudden_change_gain, Range{0.05, 5});
+  f("lighting", "adaptation_frames", o.lighting.adaptation_frames, Range{0, 1e4});
+  f("sensor", "read_noise", o.sensor.read_noise, Range{0, 50});
+  f("sensor", "shot_noise", o.sensor.shot_noise, Range{0, 10});
+  f("sensor", "vignetting", o.sensor.vignetting, Range{0, 0.9});
+  f("bonnet", "enabled", o.bonnet.enabled, kNoRange);
+  f("bonnet", "drop", o.bonnet.drop, Range{0.1, 3});
+  f("bonnet", "front", o.bonnet.front, Range{0.1, 10});
+  f("bonnet", "curvature", o.bonnet.curvature, Range{0, 10});
+  f("bonnet", "half_width", o.bonnet.half_width, Range{0.1, 3});
+  f("vo", "level", o.vo.level, kNoRange);
+  f("vo", "translation_noise", o.vo.translation_noise, Range{0, 1});
+  f("vo", "rotation_noise", o.vo.rotation_noise, Range{0, 0.1});
+  f("vo", "scale_drift", o.vo.scale_drift, Range{-0.5, 0.5});
+  f("vo", "yaw_drift", o.vo.yaw_drift, Range{-0.01, 0.01});
+  f("vo", "glitch_probability", o.vo.glitch_probability, Range{0, 1});
+  f("vo", "glitch_translation", o.vo.glitch_translation, Range{0, 5});
+  f("vo", "glitch_rotation", o.vo.glitch_rotation, Range{0, 0.5});
+  f("geo", "origin_latitude", o.geo.origin_latitude, Range{-80, 84});
+  f("geo", "origin_longitude", o.geo.origin_longitude, Range{-180, 180});
+  f("geo", "origin_altitude", o.geo.origin_altitude, Range{-500, 9000});
+  f("geo", "ins_rate_hz", o.geo.ins_rate_hz, Range{1, 1000});
+  f("geo", "gps_rate_hz", o.geo.gps_rate_hz, Range{0.1, 100});
+  f("geo", "gps_noise", o.geo.gps_noise, Range{0, 100});
+  f("geo", "ins_extrinsics", o.geo.ins_extrinsics, kNoRange);
+  f("gt", "orthophoto_resolution", o.gt.orthophoto_resolution, Range{0.01, 2});
+  f("gt", "orthophoto_margin", o.gt.orthophoto_margin, Range{1, 500});
+  f("gt", "orthophoto_supersample", o.gt.orthophoto_supersample, Range{1, 8});
+  f("gt", "rgb", o.gt.rgb, kNoRange);
 }
 
 void CheckRange(double value, double lo, double hi, const char* name) {
@@ -135,116 +143,81 @@ double SynthOptions::LaneChangeSeconds() const {
   return std::max(0.0, std::min(drive.lane_change_seconds, 0.9 * remaining));
 }
 
-void SynthOptions::Validate() const {
-  BIPM_CHECK(preset == "test" || preset == "demo" || preset == "night" || preset == "dynamic" ||
-                 preset == "custom",
-             "synth option preset must be test|demo|night|dynamic|custom, got '", preset, "'");
+namespace {
+
+void CheckCamera(const SynthOptions& o) {
+  const SynthCameraOptions& camera = o.camera;
   BIPM_CHECK(camera.width >= 16 && camera.width <= 4096 && camera.width % 2 == 0,
              "synth option camera.width must be even and in [16, 4096], got ", camera.width);
   BIPM_CHECK(camera.height >= 16 && camera.height <= 4096 && camera.height % 2 == 0,
              "synth option camera.height must be even and in [16, 4096], got ", camera.height);
-  CheckRange(camera.frame_rate_hz, 0.5, 200, "camera.frame_rate_hz");
-  for (double v : {camera.fx, camera.fy, camera.cx, camera.cy}) {
-    CheckRange(v, 0.0, 1e5, "camera.fx/fy/cx/cy");
-  }
-  const auto k = Intrinsics();
+  const auto k = o.Intrinsics();
   BIPM_CHECK(k[2] > 0 && k[2] < camera.width - 1 && k[3] > 0 && k[3] < camera.height - 1,
              "synth option camera.cx/cy must lie inside the image");
-  for (double v : {camera.k1, camera.k2, camera.k3}) CheckRange(v, -0.5, 0.5, "camera.k1/k2/k3");
-  for (double v : {camera.p1, camera.p2}) CheckRange(v, -0.02, 0.02, "camera.p1/p2");
   // The lens must stay monotonic out to the image corners, or a raw pixel has no ray.
-  {
-    const double rx = std::max(k[2], camera.width - 1 - k[2]) / k[0];
-    const double ry = std::max(k[3], camera.height - 1 - k[3]) / k[1];
-    const double r2max = (rx * rx + ry * ry) * 1.3;
-    for (int i = 0; i <= 100; ++i) {
-      const double r2 = r2max * i / 100.0;
-      const double slope =
-          1 + 3 * camera.k1 * r2 + 5 * camera.k2 * r2 * r2 + 7 * camera.k3 * r2 * r2 * r2;
-      BIPM_CHECK(slope > 0.2, "synth option camera.k1/k2/k3: the lens folds back inside the image");
-    }
+  const double rx = std::max(k[2], camera.width - 1 - k[2]) / k[0];
+  const double ry = std::max(k[3], camera.height - 1 - k[3]) / k[1];
+  const double r2max = (rx * rx + ry * ry) * 1.3;
+  for (int i = 0; i <= 100; ++i) {
+    const double r2 = r2max * i / 100.0;
+    const double slope =
+        1 + 3 * camera.k1 * r2 + 5 * camera.k2 * r2 * r2 + 7 * camera.k3 * r2 * r2 * r2;
+    BIPM_CHECK(slope > 0.2, "synth option camera.k1/k2/k3: the lens folds back inside the image");
   }
-  BIPM_CHECK(camera.supersample >= 1 && camera.supersample <= 8,
-             "synth option camera.supersample must be in [1, 8], got ", camera.supersample);
-  CheckRange(mount.height, 0.3, 5.0, "mount.height");
-  CheckRange(mount.pitch, -0.5, 0.2, "mount.pitch");
-  CheckRange(mount.roll, -0.2, 0.2, "mount.roll");
-  BIPM_CHECK(drive.frames >= 2 && drive.frames <= 200000,
-             "synth option drive.frames must be in [2, 200000], got ", drive.frames);
+}
+
+void CheckDriveSchedule(const SynthOptions& o) {
+  const SynthDriveOptions& drive = o.drive;
   BIPM_CHECK(drive.start_timestamp >= 0 && drive.start_timestamp < (int64_t{1} << 60),
              "synth option drive.start_timestamp must be >= 0");
   BIPM_CHECK(drive.chunk_frames >= 1, "synth option drive.chunk_frames must be >= 1");
-  CheckRange(drive.speed_start, 0.5, 40, "drive.speed_start");
-  CheckRange(drive.speed_end, 0.5, 40, "drive.speed_end");
-  CheckRange(drive.brake_start_fraction, 0, 1, "drive.brake_start_fraction");
-  CheckRange(drive.brake_fraction, 0.01, 1, "drive.brake_fraction");
-  CheckRange(drive.stop_fraction, 0, 1, "drive.stop_fraction");
-  CheckRange(drive.accelerate_fraction, 0.01, 1, "drive.accelerate_fraction");
   BIPM_CHECK(
       drive.brake_start_fraction + drive.brake_fraction + drive.stop_fraction +
               drive.accelerate_fraction <=
           1.0 + 1e-9,
       "synth options drive.*_fraction: brake start + brake + stop + accelerate must be <= 1");
-  CheckRange(drive.lane_change_start_fraction, 0, 1, "drive.lane_change_start_fraction");
-  CheckRange(drive.lane_change_seconds, 0.1, 60, "drive.lane_change_seconds");
-  {
-    // Lateral motion while standing still would need a sideways-sliding car.
-    const double stop0 = drive.brake_start_fraction + drive.brake_fraction;
-    const double stop1 = stop0 + drive.stop_fraction;
-    const double lc0 = drive.lane_change_start_fraction;
-    const double lc1 = lc0 + LaneChangeSeconds() / DurationSeconds();
-    BIPM_CHECK(lc1 <= stop0 + 1e-9 || lc0 >= stop1 - 1e-9 || drive.stop_fraction == 0.0,
-               "synth options drive.lane_change_*: the lane change overlaps the stop");
-  }
-  CheckRange(road.start_heading, -2 * M_PI, 2 * M_PI, "road.start_heading");
-  CheckRange(road.curve_radius, 15, 10000, "road.curve_radius");
-  CheckRange(road.lane_width, 2.5, 5, "road.lane_width");
-  CheckRange(road.asphalt_albedo, 0.02, 0.9, "road.asphalt_albedo");
-  CheckRange(road.texture_contrast, 0, 1, "road.texture_contrast");
-  CheckRange(road.slope_grade, -0.15, 0.15, "road.slope_grade");
-  CheckRange(road.slope_start_fraction, 0, 2, "road.slope_start_fraction");
-  CheckRange(road.slope_length, 10, 1000, "road.slope_length");
-  BIPM_CHECK(objects.count >= 0 && objects.count <= 64,
-             "synth option objects.count must be in [0, 64], got ", objects.count);
-  BIPM_CHECK(objects.traffic == "story" || objects.traffic == "random",
-             "synth option objects.traffic must be story|random, got '", objects.traffic, "'");
-  CheckRange(lighting.night_ambient, 0, 1, "lighting.night_ambient");
-  CheckRange(lighting.headlight_intensity, 0, 1e4, "lighting.headlight_intensity");
-  CheckRange(lighting.fog_distance, 0, 1e6, "lighting.fog_distance");
-  CheckRange(lighting.exposure_jitter, 0, 0.5, "lighting.exposure_jitter");
-  CheckRange(lighting.sudden_change_fraction, 0, 1, "lighting.sudden_change_fraction");
-  CheckRange(lighting.sudden_change_gain, 0.05, 5, "lighting.sudden_change_gain");
-  CheckRange(lighting.adaptation_frames, 0, 1e4, "lighting.adaptation_frames");
-  CheckRange(sensor.read_noise, 0, 50, "sensor.read_noise");
-  CheckRange(sensor.shot_noise, 0, 10, "sensor.shot_noise");
-  CheckRange(sensor.vignetting, 0, 0.9, "sensor.vignetting");
-  CheckRange(bonnet.drop, 0.1, 3, "bonnet.drop");
-  CheckRange(bonnet.front, 0.1, 10, "bonnet.front");
-  CheckRange(bonnet.curvature, 0, 10, "bonnet.curvature");
-  CheckRange(bonnet.half_width, 0.1, 3, "bonnet.half_width");
-  CheckRange(vo.translation_noise, 0, 1, "vo.translation_noise");
-  CheckRange(vo.rotation_noise, 0, 0.1, "vo.rotation_noise");
-  CheckRange(vo.scale_drift, -0.5, 0.5, "vo.scale_drift");
-  CheckRange(vo.yaw_drift, -0.01, 0.01, "vo.yaw_drift");
-  BIPM_CHECK(vo.level == "exact" || vo.level == "realistic" || vo.level == "strong" ||
-                 vo.level == "custom",
-             "synth option vo.level must be exact|realistic|strong|custom, got '", vo.level, "'");
-  CheckRange(vo.glitch_probability, 0, 1, "vo.glitch_probability");
-  CheckRange(vo.glitch_translation, 0, 5, "vo.glitch_translation");
-  CheckRange(vo.glitch_rotation, 0, 0.5, "vo.glitch_rotation");
-  CheckRange(geo.origin_latitude, -80, 84, "geo.origin_latitude");
-  CheckRange(geo.origin_longitude, -180, 180, "geo.origin_longitude");
-  CheckRange(geo.origin_altitude, -500, 9000, "geo.origin_altitude");
-  CheckRange(geo.ins_rate_hz, 1, 1000, "geo.ins_rate_hz");
-  CheckRange(geo.gps_rate_hz, 0.1, 100, "geo.gps_rate_hz");
-  CheckRange(geo.gps_noise, 0, 100, "geo.gps_noise");
+  // Lateral motion while standing still would need a sideways-sliding car.
+  const double stop0 = drive.brake_start_fraction + drive.brake_fraction;
+  const double stop1 = stop0 + drive.stop_fraction;
+  const double lc0 = drive.lane_change_start_fraction;
+  const double lc1 = lc0 + o.LaneChangeSeconds() / o.DurationSeconds();
+  BIPM_CHECK(lc1 <= stop0 + 1e-9 || lc0 >= stop1 - 1e-9 || drive.stop_fraction == 0.0,
+             "synth options drive.lane_change_*: the lane change overlaps the stop");
+}
+
+void CheckChoices(const SynthOptions& o) {
+  BIPM_CHECK(o.preset == "test" || o.preset == "demo" || o.preset == "night" ||
+                 o.preset == "dynamic" || o.preset == "custom",
+             "synth option preset must be test|demo|night|dynamic|custom, got '", o.preset, "'");
+  BIPM_CHECK(o.objects.traffic == "story" || o.objects.traffic == "random",
+             "synth option objects.traffic must be story|random, got '", o.objects.traffic, "'");
+  BIPM_CHECK(o.vo.level == "exact" || o.vo.level == "realistic" || o.vo.level == "strong" ||
+                 o.vo.level == "custom",
+             "synth option vo.level must be exact|realistic|strong|custom, got '", o.vo.level, "'");
+}
+
+void CheckInsExtrinsics(const SynthGeoOptions& geo) {
   for (int i = 0; i < 3; ++i) CheckRange(geo.ins_extrinsics[i], -20, 20, "geo.ins_extrinsics xyz");
   for (int i = 3; i < 6; ++i)
     CheckRange(geo.ins_extrinsics[i], -M_PI, M_PI, "geo.ins_extrinsics rpy");
-  CheckRange(gt.orthophoto_resolution, 0.01, 2, "gt.orthophoto_resolution");
-  CheckRange(gt.orthophoto_margin, 1, 500, "gt.orthophoto_margin");
-  BIPM_CHECK(gt.orthophoto_supersample >= 1 && gt.orthophoto_supersample <= 8,
-             "synth option gt.orthophoto_supersample must be in [1, 8]");
+}
+
+}  // namespace
+
+void SynthOptions::Validate() const {
+  CheckChoices(*this);
+  ForEachField(*this, [](const char* group, const char* key, const auto& value, Range range) {
+    using T = std::decay_t<decltype(value)>;
+    if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
+      if (range.IsSet()) {
+        const std::string name = *group ? Concat(group, ".", key) : std::string(key);
+        CheckRange(static_cast<double>(value), range.lo, range.hi, name.c_str());
+      }
+    }
+  });
+  CheckCamera(*this);
+  CheckDriveSchedule(*this);
+  CheckInsExtrinsics(geo);
 }
 
 void SetVoErrorLevel(const std::string& level, SynthVoOptions* vo) {
@@ -308,7 +281,7 @@ std::string SynthOptionsToYaml(const SynthOptions& options) {
   std::ostringstream out;
   out << "# bipm synth options (validated); `bipm synth --config` reads this file back.\n";
   std::string group = "";
-  ForEachField(options, [&](const char* g, const char* key, const auto& value) {
+  ForEachField(options, [&](const char* g, const char* key, const auto& value, Range) {
     if (group != g) {
       group = g;
       out << group << ":\n";
@@ -347,7 +320,7 @@ SynthOptions SynthOptionsFromYaml(const std::string& text, const std::string& fi
     }
   }
   std::map<std::string, std::set<std::string>> known;
-  ForEachField(options, [&](const char* g, const char* key, auto& value) {
+  ForEachField(options, [&](const char* g, const char* key, auto& value, Range) {
     known[g].insert(key);
     const YAML::Node node = *g ? root[g][key] : root[key];
     if (*g && root[g] && !root[g].IsMap()) {
