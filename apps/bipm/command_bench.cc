@@ -4,7 +4,7 @@
 #include <iostream>
 
 #include "command.h"
-#include "dataset/pairs_bench.h"
+#include "pipeline/pairs_bench.h"
 
 namespace bipm::app {
 namespace {

@@ -3,8 +3,8 @@
 #include <iostream>
 
 #include "command.h"
-#include "dataset/pairs.h"
 #include "option_cli.h"
+#include "pipeline/pairs.h"
 
 namespace bipm::app {
 namespace {

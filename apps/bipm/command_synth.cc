@@ -45,8 +45,9 @@ Command RegisterSynth(CLI::App& parent) {
       ->check(CLI::IsMember({"story", "random"}));
   c->add_option("--supersample", cli->supersample, "Rays per pixel along each axis")
       ->check(CLI::PositiveNumber);
-  c->add_option("--vo-error", cli->vo_error,
-                "VO error of vo/vo.csv: exact|realistic|strong (default: the preset's; realistic for demo)")
+  c->add_option(
+       "--vo-error", cli->vo_error,
+       "VO error of vo/vo.csv: exact|realistic|strong (default: the preset's; realistic for demo)")
       ->check(CLI::IsMember({"exact", "realistic", "strong"}));
   c->add_flag("--night", cli->night, "Night: dark scene lit by the headlights");
   c->add_flag("--slope", cli->slope, "Add a sloped road segment (planar IPM failure case)");

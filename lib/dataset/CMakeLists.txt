@@ -1,5 +1,7 @@
-# The dataset layer: traversal selection and download checks (manifest_*),
-# training pairs. Append new sources to this list.
+# The dataset layer: the pairs dataset's own formats (manifest records,
+# splits, the atomic writer and its lock), traversal selection and download
+# checks (manifest_*). The pairs runner that writes it is in lib/pipeline.
+# Append new sources to this list.
 set(BIPM_DATASET_SOURCES
   manifest_select.cc
   manifest_check.cc
@@ -7,16 +9,9 @@ set(BIPM_DATASET_SOURCES
   pairs_manifest.cc
   dataset_lock.cc
   dataset_writer.cc
-  pairs.cc
-  pairs_shards.cc
-  pairs_ground_truth.cc
-  pairs_bench.cc
 )
 bipm_add_library(NAME dataset
   SOURCES ${BIPM_DATASET_SOURCES}
   DEPS bipm::core yaml-cpp)
-# Training pairs (pairs.cc) build on the BEV, reader and synthetic layers.
-target_link_libraries(bipm_dataset PUBLIC bipm::bev bipm::robotcar PkgConfig::GEOGRAPHICLIB opencv_imgcodecs)
-if(TARGET bipm_synth)
-  target_link_libraries(bipm_dataset PUBLIC bipm::synth)
-endif()
+# Download checks read traversals; splits use UTM tiles.
+target_link_libraries(bipm_dataset PUBLIC bipm::robotcar PkgConfig::GEOGRAPHICLIB)

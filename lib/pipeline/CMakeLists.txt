@@ -1,5 +1,5 @@
 # The pipeline layer: the runners of the stages (bipm synth, synth-gt, ipm, demosaic,
-# calibrate, eval, merge). Each reads its inputs, composes the algorithms of
+# calibrate, eval, pairs, bench, merge). Each reads its inputs, composes the algorithms of
 # the layers below, writes its outputs and shard records; it may include
 # every lower library.
 set(BIPM_PIPELINE_SOURCES
@@ -15,6 +15,10 @@ set(BIPM_PIPELINE_SOURCES
   eval_report.cc
   eval_shards.cc
   merge.cc
+  pairs.cc
+  pairs_shards.cc
+  pairs_ground_truth.cc
+  pairs_bench.cc
 )
 bipm_add_library(NAME pipeline
   SOURCES ${BIPM_PIPELINE_SOURCES}
@@ -33,4 +37,6 @@ if(CMAKE_UNITY_BUILD)
   set_source_files_properties(calibrate.cc PROPERTIES UNITY_GROUP calibrate)
   set_source_files_properties(eval.cc eval_results.cc eval_report.cc eval_shards.cc merge.cc
                               PROPERTIES UNITY_GROUP eval)
+  set_source_files_properties(pairs.cc pairs_shards.cc pairs_ground_truth.cc pairs_bench.cc
+                              PROPERTIES UNITY_GROUP pairs)
 endif()

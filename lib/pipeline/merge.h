@@ -1,9 +1,9 @@
 // `bipm merge DIR`: the merge of every kind of shard record: pairs datasets
-// (lib/dataset/pairs_shards.h), ipm outputs (pipeline/ipm_shards.h) and eval
+// (pipeline/pairs_shards.h), ipm outputs (pipeline/ipm_shards.h) and eval
 // outputs (pipeline/eval.h). See docs/cluster.md.
 #pragma once
 
-#include "dataset/pairs_shards.h"
+#include "pipeline/pairs_shards.h"
 
 namespace bipm {
 

@@ -23,7 +23,7 @@ would write it, in numpy / OpenCV / scipy, without bipm code:
 Two variants: `naive` decodes (read + demosaic + undistort) every frame again
 for every label that uses it; `cached` decodes each frame once and keeps it
 while later labels need it. The window follows bipm's defaults
-(lib/dataset/pairs.cc SelectCandidates): j = i, i+1, ... within 30 s, skipping
+(lib/pipeline/pairs.cc SelectCandidates): j = i, i+1, ... within 30 s, skipping
 frames that moved less than 0.1 m and turned less than 0.02 rad since the last
 accepted one, until camera j has passed the grid's far edge or no longer sees
 a lattice of every 8th cell of grid i.
@@ -64,7 +64,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import lq_reference as ref  # noqa: E402
 
 REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
-# bipm's default window (PairsOptions, lib/dataset/pairs.h).
+# bipm's default window (PairsOptions, lib/pipeline/pairs.h).
 MAX_SECONDS = 30.0
 MIN_MOTION = 0.1
 MIN_ROTATION = 0.02

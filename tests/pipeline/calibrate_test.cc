@@ -13,7 +13,7 @@
 #include "bev/homography.h"
 #include "core/error.h"
 #include "core/files.h"
-#include "dataset/pairs.h"
+#include "pipeline/pairs.h"
 #include "pipeline/synth.h"
 #include "robotcar/image.h"
 #include "synth/ground_truth.h"

@@ -10,11 +10,11 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/shard.h"
-#include "dataset/pairs.h"
 #include "dataset/pairs_manifest.h"
 #include "pipeline/ipm.h"
 #include "pipeline/ipm_shards.h"
 #include "pipeline/merge.h"
+#include "pipeline/pairs.h"
 #include "pipeline/synth.h"
 #include "testing/test_util.h"
 

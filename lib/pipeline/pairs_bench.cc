@@ -1,4 +1,4 @@
-#include "dataset/pairs_bench.h"
+#include "pipeline/pairs_bench.h"
 
 #include <sys/resource.h>
 #include <tbb/parallel_for.h>

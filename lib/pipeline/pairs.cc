@@ -1,4 +1,4 @@
-#include "dataset/pairs.h"
+#include "pipeline/pairs.h"
 
 #include <tbb/task_arena.h>
 #include <tbb/task_group.h>
@@ -28,11 +28,11 @@
 #include "core/parallel.h"
 #include "core/progress.h"
 #include "dataset/dataset_writer.h"
-#include "dataset/frame_cache.h"
 #include "dataset/manifest_select.h"
-#include "dataset/pairs_ground_truth.h"
-#include "dataset/pairs_shards.h"
 #include "dataset/splits.h"
+#include "pipeline/frame_cache.h"
+#include "pipeline/pairs_ground_truth.h"
+#include "pipeline/pairs_shards.h"
 #include "robotcar/image.h"
 #include "robotcar/traversal.h"
 
@@ -427,6 +427,12 @@ class PairsRun {
   PairsSummary Run();
 
  private:
+  void Prepare();
+  std::unique_ptr<DatasetWriter> OpenWriter() const;
+  void CountDecisions();
+  void MakeCache();
+  void CountWritten();
+  void CountWork();
   void OpenTraversals();
   void Plan();
   void Decide(DatasetWriter* writer);
@@ -992,8 +998,9 @@ void PairsRun::Finish(DatasetWriter* writer) {
   writer->WriteText(ShardRecordName(options_.shard), FormatShardRecord(shard));
 }
 
-PairsSummary PairsRun::Run() {
-  const auto start = std::chrono::steady_clock::now();
+// Everything a run decides before it writes: options, calibration, the
+// traversals, the items and what to do with each.
+void PairsRun::Prepare() {
   options_.Validate();
   calib_ = LoadCalibration(options_.calibration);
   splits_ = ParseSplits(options_.splits);
@@ -1005,38 +1012,39 @@ PairsSummary PairsRun::Run() {
   dataset_yaml_template_ = DatasetYamlTemplate();
   Plan();
   summary_.items = static_cast<int64_t>(items_.size());
+}
 
-  std::unique_ptr<DatasetWriter> writer;
-  if (!options_.dry_run || fs::exists(options_.out)) {
-    if (!options_.dry_run) {
-      writer = std::make_unique<DatasetWriter>(options_.out, options_.shard);
-      // Another shard may be writing beside this one: its temporaries are
-      // live. `bipm merge` removes those of killed shards.
-      if (!options_.shard.enabled()) {
-        const int removed = writer->RemoveTemporaries();
-        if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
-      }
-    } else if (fs::exists(options_.out / ".items")) {
-      writer = std::make_unique<DatasetWriter>(options_.out, options_.shard);
-    }
+// The dataset's writer: none for a dry run of a dataset that does not exist
+// yet (a dry run reads the items of one that does, and writes nothing).
+std::unique_ptr<DatasetWriter> PairsRun::OpenWriter() const {
+  if (options_.dry_run) {
+    if (!fs::exists(options_.out / ".items")) return nullptr;
+    return std::make_unique<DatasetWriter>(options_.out, options_.shard);
   }
-  Decide(writer.get());
+  auto writer = std::make_unique<DatasetWriter>(options_.out, options_.shard);
+  // Another shard may be writing beside this one: its temporaries are live.
+  // `bipm merge` removes those of killed shards.
+  if (!options_.shard.enabled()) {
+    const int removed = writer->RemoveTemporaries();
+    if (removed > 0) LogInfo("removed ", removed, " temporary files of an interrupted run");
+  }
+  return writer;
+}
+
+void PairsRun::CountDecisions() {
   for (const Item& item : items_) {
     if (item.action == Item::Action::kKeep) {
       ++summary_.kept;
     } else if (options_.dry_run) {
+      ++summary_.written;
       summary_.plan.push_back(item.action == Item::Action::kGenerate
                                   ? "generate " + item.id
                                   : Concat("regenerate ", item.id, " (", item.why, ")"));
     }
   }
-  if (options_.dry_run) {
-    for (const Item& item : items_)
-      if (item.action != Item::Action::kKeep) ++summary_.written;
-    summary_.seconds =
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-    return summary_;
-  }
+}
+
+void PairsRun::MakeCache() {
   const int threads = std::max(1, GetThreadCount());
   size_t window = 1;
   for (const Item& item : items_) window = std::max(window, item.candidates.size());
@@ -1046,8 +1054,10 @@ PairsSummary PairsRun::Run() {
                                                     : 2 * window + 4 * threads;
   cache_ = std::make_unique<FrameCache<DecodedFrame>>(capacity,
                                                       [this](int64_t key) { return Decode(key); });
-  Build(*writer);
-  // Written and regenerated count pairs; skipped labels are in `skipped`.
+}
+
+// Written and regenerated count pairs; skipped labels are in `skipped`.
+void PairsRun::CountWritten() {
   for (const Item& item : items_) {
     if (item.action == Item::Action::kKeep || item.record.status != "ok") continue;
     summary_.refine_views += item.record.refine_views;
@@ -1064,7 +1074,9 @@ PairsSummary PairsRun::Run() {
     ++summary_.written;
     if (item.action == Item::Action::kRegenerate) ++summary_.regenerated;
   }
-  Finish(writer.get());
+}
+
+void PairsRun::CountWork() {
   const FrameCacheStats stats = cache_->stats();
   summary_.frames_decoded = stats.decodes;
   summary_.cache_peak = stats.peak_resident;
@@ -1073,8 +1085,27 @@ PairsSummary PairsRun::Run() {
     summary_.phase_seconds[kPhaseNames[phase]] =
         1e-9 * static_cast<double>(phase_ns_[phase].load());
   }
-  summary_.seconds =
-      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+PairsSummary PairsRun::Run() {
+  const auto start = std::chrono::steady_clock::now();
+  const auto seconds = [&start] {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  };
+  Prepare();
+  const std::unique_ptr<DatasetWriter> writer = OpenWriter();
+  Decide(writer.get());
+  CountDecisions();
+  if (options_.dry_run) {
+    summary_.seconds = seconds();
+    return summary_;
+  }
+  MakeCache();
+  Build(*writer);
+  CountWritten();
+  Finish(writer.get());
+  CountWork();
+  summary_.seconds = seconds();
   return summary_;
 }
 

@@ -2,7 +2,7 @@
 // truth: stitched labels beat the single-frame IPM in the far field, `robust`
 // drops moving objects, exposure compensation removes seams, and the dataset
 // is byte-identical across --threads and across a kill -9 + resume.
-#include "dataset/pairs.h"
+#include "pipeline/pairs.h"
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -23,8 +23,8 @@
 #include "core/error.h"
 #include "core/files.h"
 #include "core/parallel.h"
-#include "dataset/pairs_bench.h"
 #include "dataset/pairs_manifest.h"
+#include "pipeline/pairs_bench.h"
 #include "pipeline/synth.h"
 #include "robotcar/traversal.h"
 #include "synth/ground_truth.h"

@@ -11,7 +11,7 @@
 #include <string>
 #include <vector>
 
-#include "dataset/pairs.h"
+#include "pipeline/pairs.h"
 
 namespace bipm {
 

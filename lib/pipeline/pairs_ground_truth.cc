@@ -1,4 +1,4 @@
-#include "dataset/pairs_ground_truth.h"
+#include "pipeline/pairs_ground_truth.h"
 
 #include "synth/ground_truth.h"
 

@@ -133,7 +133,7 @@ struct PairsOptions {
   bool dry_run = false;  // only report what would be (re)generated
   // --shard K/N: build only block K of the work list (core/shard.h), write
   // only those items and the shard record .shards/K-of-N.txt; the
-  // dataset-level files are left to `bipm merge` (lib/dataset/pairs_shards.h).
+  // dataset-level files are left to `bipm merge` (lib/pipeline/pairs_shards.h).
   // Not a field: a shard's items and a merged dataset are the bytes of an
   // unsharded run. Default: not sharded.
   ShardSpec shard;

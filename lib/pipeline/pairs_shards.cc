@@ -1,4 +1,4 @@
-#include "dataset/pairs_shards.h"
+#include "pipeline/pairs_shards.h"
 
 #include <tbb/parallel_for.h>
 
