@@ -199,6 +199,150 @@ cv::Mat RenderGroundTruthObjectBev(const SynthGroundTruth& gt, size_t frame_inde
   return mask;
 }
 
+namespace {
+
+// An object box seen from one view's camera, with a horizontal wedge from the
+// camera that contains every ray that can reach it (a cheap cull before the
+// slab test).
+struct ViewBox {
+  Eigen::Matrix3d object_from_world;
+  Eigen::Vector3d origin_in_object;  // camera centre
+  Eigen::Vector3d half;              // box [-hx, hx] x [-hy, hy] x [-2 hz, 0]
+  bool cull = false;                 // the wedge test applies
+  Eigen::Vector2d edge_lo{0, 0}, edge_hi{0, 0};
+};
+
+// One view: vehicle_from_world, the camera centre (the vehicle origin) and
+// the boxes at its time.
+struct FreeShareView {
+  Eigen::Matrix3d vehicle_from_world;
+  Eigen::Vector3d centre;  // camera centre in the world
+  std::vector<ViewBox> boxes;
+};
+
+ViewBox MakeViewBox(const ObjectBox& box, const Eigen::Vector3d& centre) {
+  ViewBox vb;
+  vb.object_from_world = box.world_from_object.linear().transpose();
+  vb.origin_in_object = vb.object_from_world * (centre - box.world_from_object.translation());
+  vb.half = box.half_size;
+  // Horizontal wedge from the camera over the box's 8 corners (world x, y).
+  const Eigen::Vector2d c = centre.head<2>();
+  const Eigen::Vector2d mid = box.world_from_object.translation().head<2>() - c;
+  const double radius = box.half_size.head<2>().norm() + 2 * box.half_size.z();
+  if (mid.norm() <= 1.5 * radius + 0.5) return vb;
+  const double heading = std::atan2(mid.y(), mid.x());
+  double lo = 0, hi = 0;
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d corner((k & 1 ? 1 : -1) * box.half_size.x(),
+                                 (k & 2 ? 1 : -1) * box.half_size.y(),
+                                 k & 4 ? -2 * box.half_size.z() : 0.0);
+    const Eigen::Vector2d p = (box.world_from_object * corner).head<2>() - c;
+    double a = std::atan2(p.y(), p.x()) - heading;
+    a = std::remainder(a, 2 * M_PI);
+    lo = std::min(lo, a);
+    hi = std::max(hi, a);
+  }
+  lo = heading + lo - 1e-6;
+  hi = heading + hi + 1e-6;
+  vb.cull = true;
+  vb.edge_lo = Eigen::Vector2d(std::cos(lo), std::sin(lo));
+  vb.edge_hi = Eigen::Vector2d(std::cos(hi), std::sin(hi));
+  return vb;
+}
+
+FreeShareView PrepareView(const SynthGroundTruth& gt, size_t frame) {
+  BIPM_CHECK(frame < gt.world_from_vehicle.size(), "GT free share: view frame ", frame,
+             " out of range (", gt.world_from_vehicle.size(), " frames)");
+  const SynthScene& scene = *gt.scene;
+  FreeShareView view;
+  const Pose& world_from_vehicle = gt.world_from_vehicle[frame];
+  view.vehicle_from_world = world_from_vehicle.linear().transpose();
+  view.centre = world_from_vehicle.translation();
+  for (const ObjectBox& box : scene.ObjectsAt(scene.TimeOf(gt.timestamps[frame]))) {
+    view.boxes.push_back(MakeViewBox(box, view.centre));
+  }
+  return view;
+}
+
+// Segment (origin, origin + dir), t in [0, 1], against the box (slab test, as
+// the renderer intersects its rays with the boxes).
+bool SegmentHitsBox(const ViewBox& b, const Eigen::Vector3d& dir) {
+  const double lo[3] = {-b.half.x(), -b.half.y(), -2 * b.half.z()};
+  const double hi[3] = {b.half.x(), b.half.y(), 0.0};
+  double t_near = 0.0, t_far = 1.0;
+  for (int a = 0; a < 3; ++a) {
+    const double o = b.origin_in_object[a];
+    if (std::abs(dir[a]) < 1e-15) {
+      if (o < lo[a] || o > hi[a]) return false;
+      continue;
+    }
+    double t1 = (lo[a] - o) / dir[a], t2 = (hi[a] - o) / dir[a];
+    if (t1 > t2) std::swap(t1, t2);
+    t_near = std::max(t_near, t1);
+    t_far = std::min(t_far, t2);
+    if (t_near > t_far) return false;
+  }
+  return t_near < 1.0;
+}
+
+// Whether a world direction from the camera centre meets a box first.
+bool Occluded(const FreeShareView& view, const Eigen::Vector3d& dir) {
+  for (const ViewBox& b : view.boxes) {
+    if (b.cull) {
+      const double cross_lo = b.edge_lo.x() * dir.y() - b.edge_lo.y() * dir.x();
+      const double cross_hi = dir.x() * b.edge_hi.y() - dir.y() * b.edge_hi.x();
+      if (cross_lo < 0 || cross_hi < 0) continue;
+    }
+    if (SegmentHitsBox(b, b.object_from_world * dir)) return true;
+  }
+  return false;
+}
+
+// The synth camera's image test: does a point in the vehicle (= camera) frame
+// land on the raw image, clear of the bonnet?
+class RawImageTest {
+ public:
+  explicit RawImageTest(const SynthScene& scene)
+      : image_from_camera_(scene.camera().image_from_camera()),
+        K_(scene.camera().K()),
+        K_raw_(scene.camera().K_raw()),
+        lens_(scene.camera().distortion()),
+        bonnet_(scene.options().bonnet),
+        width_(scene.camera().width()),
+        height_(scene.camera().height()) {}
+
+  bool Sees(const Eigen::Vector3d& p) const {
+    if (p.x() <= 1e-6) return false;
+    if (bonnet_.enabled && p.z() > 1e-12) {
+      const double k = bonnet_.drop / p.z(), bx = k * p.x(), by = k * p.y();
+      if (k < 1.0 && std::abs(by) <= bonnet_.half_width &&
+          bx <= bonnet_.front - bonnet_.curvature * by * by) {
+        return false;
+      }
+    }
+    // camera.ProjectToRaw(p), inlined (it dominated the cost).
+    const Eigen::Vector3d pi = image_from_camera_ * p;
+    if (pi.z() <= 1e-9) return false;
+    const Eigen::Vector3d h = K_ * pi;
+    const double nx = (h.x() / h.z() - K_(0, 2)) / K_(0, 0);
+    const double ny = (h.y() / h.z() - K_(1, 2)) / K_(1, 1);
+    if (nx * nx + ny * ny > 4.0) return false;  // past the lens's valid field
+    const Eigen::Vector2d d = lens_.Distort(Eigen::Vector2d(nx, ny));
+    const double raw_x = K_raw_(0, 0) * d.x() + K_raw_(0, 1) * d.y() + K_raw_(0, 2);
+    const double raw_y = K_raw_(1, 1) * d.y() + K_raw_(1, 2);
+    return raw_x >= -0.5 && raw_x < width_ - 0.5 && raw_y >= -0.5 && raw_y < height_ - 0.5;
+  }
+
+ private:
+  Pose image_from_camera_;
+  Eigen::Matrix3d K_, K_raw_;
+  RadialTangential lens_;
+  SynthBonnetOptions bonnet_;
+  double width_, height_;
+};
+
+}  // namespace
+
 void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
                                 const std::vector<size_t>& view_frames, const RoadPlane& plane,
                                 const BevGrid& grid, cv::Mat* share, cv::Mat* views) {
@@ -207,93 +351,11 @@ void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
   BIPM_CHECK(share != nullptr, "GT free share: no output");
   BIPM_CHECK(label_frame < gt.world_from_vehicle.size(), "GT free share: frame ", label_frame,
              " out of range (", gt.world_from_vehicle.size(), " frames)");
-  const SynthScene& scene = *gt.scene;
-  const SynthWorld& world = scene.world();
-  const OpencvCameraModel& camera = scene.camera();
-  const Pose image_from_camera = camera.image_from_camera();
-  const Eigen::Matrix3d K = camera.K(), K_raw = camera.K_raw();
-  const RadialTangential lens = camera.distortion();
-  const auto& bonnet = scene.options().bonnet;
-  const double width = camera.width(), height = camera.height();
-
-  // Per view: vehicle_from_world, the camera centre (the vehicle origin) and
-  // the boxes at its time, each with a horizontal wedge from the camera that
-  // contains every ray that can reach it (a cheap cull before the slab test).
-  struct ViewBox {
-    Eigen::Matrix3d object_from_world;
-    Eigen::Vector3d origin_in_object;  // camera centre
-    Eigen::Vector3d half;              // box [-hx, hx] x [-hy, hy] x [-2 hz, 0]
-    bool cull = false;                 // the wedge test applies
-    Eigen::Vector2d edge_lo{0, 0}, edge_hi{0, 0};
-  };
-  struct View {
-    Eigen::Matrix3d vehicle_from_world;
-    Eigen::Vector3d centre;  // camera centre in the world
-    std::vector<ViewBox> boxes;
-  };
-  std::vector<View> prepared;
+  const SynthWorld& world = gt.scene->world();
+  const RawImageTest camera(*gt.scene);
+  std::vector<FreeShareView> prepared;
   prepared.reserve(view_frames.size());
-  for (const size_t frame : view_frames) {
-    BIPM_CHECK(frame < gt.world_from_vehicle.size(), "GT free share: view frame ", frame,
-               " out of range (", gt.world_from_vehicle.size(), " frames)");
-    View view;
-    const Pose& world_from_vehicle = gt.world_from_vehicle[frame];
-    view.vehicle_from_world = world_from_vehicle.linear().transpose();
-    view.centre = world_from_vehicle.translation();
-    for (const ObjectBox& box : scene.ObjectsAt(scene.TimeOf(gt.timestamps[frame]))) {
-      ViewBox vb;
-      vb.object_from_world = box.world_from_object.linear().transpose();
-      vb.origin_in_object =
-          vb.object_from_world * (view.centre - box.world_from_object.translation());
-      vb.half = box.half_size;
-      // Horizontal wedge from the camera over the box's 8 corners (world x, y).
-      const Eigen::Vector2d c = view.centre.head<2>();
-      const Eigen::Vector2d mid = box.world_from_object.translation().head<2>() - c;
-      const double radius = box.half_size.head<2>().norm() + 2 * box.half_size.z();
-      if (mid.norm() > 1.5 * radius + 0.5) {
-        const double heading = std::atan2(mid.y(), mid.x());
-        double lo = 0, hi = 0;
-        for (int k = 0; k < 8; ++k) {
-          const Eigen::Vector3d corner((k & 1 ? 1 : -1) * box.half_size.x(),
-                                       (k & 2 ? 1 : -1) * box.half_size.y(),
-                                       k & 4 ? -2 * box.half_size.z() : 0.0);
-          const Eigen::Vector2d p = (box.world_from_object * corner).head<2>() - c;
-          double a = std::atan2(p.y(), p.x()) - heading;
-          a = std::remainder(a, 2 * M_PI);
-          lo = std::min(lo, a);
-          hi = std::max(hi, a);
-        }
-        lo = heading + lo - 1e-6;
-        hi = heading + hi + 1e-6;
-        vb.cull = true;
-        vb.edge_lo = Eigen::Vector2d(std::cos(lo), std::sin(lo));
-        vb.edge_hi = Eigen::Vector2d(std::cos(hi), std::sin(hi));
-      }
-      view.boxes.push_back(vb);
-    }
-    prepared.push_back(std::move(view));
-  }
-
-  // Segment (origin, origin + dir), t in [0, 1], against the box (slab test, as
-  // the renderer intersects its rays with the boxes).
-  auto hits = [](const ViewBox& b, const Eigen::Vector3d& dir) {
-    const double lo[3] = {-b.half.x(), -b.half.y(), -2 * b.half.z()};
-    const double hi[3] = {b.half.x(), b.half.y(), 0.0};
-    double t_near = 0.0, t_far = 1.0;
-    for (int a = 0; a < 3; ++a) {
-      const double o = b.origin_in_object[a];
-      if (std::abs(dir[a]) < 1e-15) {
-        if (o < lo[a] || o > hi[a]) return false;
-        continue;
-      }
-      double t1 = (lo[a] - o) / dir[a], t2 = (hi[a] - o) / dir[a];
-      if (t1 > t2) std::swap(t1, t2);
-      t_near = std::max(t_near, t1);
-      t_far = std::min(t_far, t2);
-      if (t_near > t_far) return false;
-    }
-    return t_near < 1.0;
-  };
+  for (const size_t frame : view_frames) prepared.push_back(PrepareView(gt, frame));
 
   const Pose world_from_road = gt.world_from_vehicle[label_frame] * plane.VehicleFromRoad();
   const int rows = grid.rows(), cols = grid.cols();
@@ -312,45 +374,12 @@ void RenderGroundTruthFreeShare(const SynthGroundTruth& gt, size_t label_frame,
       }
       std::fill(seeing.begin(), seeing.end(), 0);
       std::fill(free.begin(), free.end(), 0);
-      for (const View& view : prepared) {
+      for (const FreeShareView& view : prepared) {
         for (int c = 0; c < cols; ++c) {
           const Eigen::Vector3d dir = points[c] - view.centre;
-          const Eigen::Vector3d p = view.vehicle_from_world * dir;  // vehicle = camera frame
-          if (p.x() <= 1e-6) continue;
-          if (bonnet.enabled && p.z() > 1e-12) {
-            const double k = bonnet.drop / p.z(), bx = k * p.x(), by = k * p.y();
-            if (k < 1.0 && std::abs(by) <= bonnet.half_width &&
-                bx <= bonnet.front - bonnet.curvature * by * by) {
-              continue;
-            }
-          }
-          // camera.ProjectToRaw(p), inlined (it dominated the cost).
-          const Eigen::Vector3d pi = image_from_camera * p;
-          if (pi.z() <= 1e-9) continue;
-          const Eigen::Vector3d h = K * pi;
-          const double nx = (h.x() / h.z() - K(0, 2)) / K(0, 0);
-          const double ny = (h.y() / h.z() - K(1, 2)) / K(1, 1);
-          if (nx * nx + ny * ny > 4.0) continue;  // past the lens's valid field
-          const Eigen::Vector2d d = lens.Distort(Eigen::Vector2d(nx, ny));
-          const double raw_x = K_raw(0, 0) * d.x() + K_raw(0, 1) * d.y() + K_raw(0, 2);
-          const double raw_y = K_raw(1, 1) * d.y() + K_raw(1, 2);
-          if (!(raw_x >= -0.5 && raw_x < width - 0.5 && raw_y >= -0.5 && raw_y < height - 0.5)) {
-            continue;
-          }
+          if (!camera.Sees(view.vehicle_from_world * dir)) continue;
           ++seeing[c];
-          bool occluded = false;
-          for (const ViewBox& b : view.boxes) {
-            if (b.cull) {
-              const double cross_lo = b.edge_lo.x() * dir.y() - b.edge_lo.y() * dir.x();
-              const double cross_hi = dir.x() * b.edge_hi.y() - dir.y() * b.edge_hi.x();
-              if (cross_lo < 0 || cross_hi < 0) continue;
-            }
-            if (hits(b, b.object_from_world * dir)) {
-              occluded = true;
-              break;
-            }
-          }
-          if (!occluded) ++free[c];
+          if (!Occluded(view, dir)) ++free[c];
         }
       }
       uint8_t* share_row = share->ptr<uint8_t>(r);
