@@ -125,6 +125,97 @@ std::string TraversalCheck::VerdictLine() const {
   return out.str();
 }
 
+namespace {
+
+// The camera's images: counts, and what makes the traversal incomplete.
+void CheckCameraImages(const CameraReport& camera, const CameraStream& stream,
+                       const ManifestCheckOptions& options, TraversalCheck* check) {
+  check->frames = camera.frames;
+  check->images_missing = camera.images_missing;
+  check->images_bad = camera.images_bad;
+  if (stream.timestamps_file.empty()) {
+    check->reasons.push_back("no timestamps file for " + options.camera +
+                             " (frames listed from the directory)");
+  } else {
+    check->images_unlisted = CountUnlisted(stream.image_dir, stream.timestamps);
+  }
+  if (check->images_missing > 0 && check->images_missing < check->frames) {
+    check->reasons.push_back(Concat(check->images_missing, " of ", check->frames, " ",
+                                    options.camera, " images missing"));
+  }
+  if (check->images_bad > 0) {
+    check->reasons.push_back(Concat(check->images_bad, " of ", camera.images_checked, " ",
+                                    options.camera, " images unreadable"));
+  }
+  if (check->images_unlisted > 0) {
+    check->notes.push_back(Concat(check->images_unlisted, " ", options.camera,
+                                  " images not in the timestamps file (ignored)"));
+  }
+  if (!camera.gaps.empty()) {
+    check->notes.push_back(Concat(camera.gaps.size(), " gaps in the ", options.camera,
+                                  " timestamps (> 1.5x the median frame period)"));
+  }
+  if (!options.models_dir.empty() && !camera.model_ok) {
+    check->reasons.push_back("camera model: " + camera.model_status);
+  }
+}
+
+// VO: present, readable, covering enough frames; then the label estimate.
+void CheckVo(const TraversalReport& report, const Traversal& traversal, const CameraReport* camera,
+             const CameraStream* stream, const ManifestCheckOptions& options,
+             TraversalCheck* check) {
+  check->has_vo = traversal.vo.has_value();
+  check->vo_rows = report.vo.rows;
+  check->vo_chain_breaks = report.vo.chain_breaks;
+  if (!report.vo.present) {
+    check->reasons.push_back("no vo/vo.csv");
+    return;
+  }
+  if (!check->has_vo || traversal.vo->trajectory.empty()) {
+    check->has_vo = false;
+    check->reasons.push_back("vo/vo.csv unreadable");
+    return;
+  }
+  if (stream == nullptr) return;
+  const auto spans = BreakSpans(*traversal.vo);
+  size_t covered = 0;
+  for (int64_t t : stream->timestamps) {
+    if (traversal.vo->trajectory.Covers(t) && !InBreak(spans, t)) ++covered;
+  }
+  check->vo_coverage =
+      stream->timestamps.empty() ? 0.0 : static_cast<double>(covered) / stream->timestamps.size();
+  if (check->vo_coverage < options.min_vo_coverage) {
+    check->reasons.push_back(Concat("VO covers only ", Percent(check->vo_coverage),
+                                    " of the frames (need ", Percent(options.min_vo_coverage),
+                                    ")"));
+  }
+  if (check->vo_chain_breaks > 0) {
+    check->notes.push_back(Concat(check->vo_chain_breaks, " VO chain breaks (",
+                                  camera ? camera->frames_in_vo_breaks : 0,
+                                  " frames inside them are not used)"));
+  }
+  EstimateLabels(stream->timestamps, *traversal.vo, options.stride, options.min_motion,
+                 &check->label_frames, &check->moving_labels);
+}
+
+// INS (needed only with --require-ins) and GPS.
+void CheckInsAndGps(const TraversalReport& report, const CameraReport* camera,
+                    const ManifestCheckOptions& options, TraversalCheck* check) {
+  check->has_ins = report.ins.loaded && report.ins.rows > 0;
+  if (camera != nullptr) check->ins_coverage = check->has_ins ? camera->ins_coverage : 0.0;
+  if (!check->has_ins) {
+    const std::string what = report.ins.present ? "gps/ins.csv unreadable" : "no gps/ins.csv";
+    if (options.require_ins) {
+      check->reasons.push_back(what);
+    } else {
+      check->notes.push_back(what + " (labels get no latitude/longitude)");
+    }
+  }
+  if (!report.gps.present) check->notes.push_back("no gps/gps.csv");
+}
+
+}  // namespace
+
 TraversalCheck CheckTraversal(const fs::path& dir, const std::string& name,
                               const ManifestCheckOptions& options) {
   TraversalCheck check;
@@ -136,8 +227,6 @@ TraversalCheck CheckTraversal(const fs::path& dir, const std::string& name,
     check.reasons.push_back("no directory " + dir.string());
     return check;
   }
-  auto incomplete = [&](const std::string& reason) { check.reasons.push_back(reason); };
-
   TraversalReport report;
   Traversal traversal;
   try {
@@ -155,7 +244,7 @@ TraversalCheck CheckTraversal(const fs::path& dir, const std::string& name,
     traversal = OpenTraversal(dir, open);
   } catch (const std::exception& e) {
     check.verdict = TraversalVerdict::kIncomplete;
-    incomplete(Concat("unreadable: ", e.what()));
+    check.reasons.push_back(Concat("unreadable: ", e.what()));
     return check;
   }
   check.problems = report.problems;
@@ -165,86 +254,18 @@ TraversalCheck CheckTraversal(const fs::path& dir, const std::string& name,
   if (report.vo.present) check.sensors.push_back("vo");
   if (report.ins.present) check.sensors.push_back("ins");
   if (report.gps.present) check.sensors.push_back("gps");
-  for (const auto& fatal : report.fatal) incomplete(fatal);
+  for (const auto& fatal : report.fatal) check.reasons.push_back(fatal);
 
   const CameraReport* camera = nullptr;
   for (const auto& candidate : report.cameras) {
     if (candidate.camera_dir == options.camera) camera = &candidate;
   }
   const CameraStream* stream = traversal.FindCamera(options.camera);
-  if (camera != nullptr && stream != nullptr) {
-    check.frames = camera->frames;
-    check.images_missing = camera->images_missing;
-    check.images_bad = camera->images_bad;
-    if (stream->timestamps_file.empty()) {
-      incomplete("no timestamps file for " + options.camera +
-                 " (frames listed from the directory)");
-    } else {
-      check.images_unlisted = CountUnlisted(stream->image_dir, stream->timestamps);
-    }
-    if (check.images_missing > 0 && check.images_missing < check.frames) {
-      incomplete(Concat(check.images_missing, " of ", check.frames, " ", options.camera,
-                        " images missing"));
-    }
-    if (check.images_bad > 0) {
-      incomplete(Concat(check.images_bad, " of ", camera->images_checked, " ", options.camera,
-                        " images unreadable"));
-    }
-    if (check.images_unlisted > 0) {
-      check.notes.push_back(Concat(check.images_unlisted, " ", options.camera,
-                                   " images not in the timestamps file (ignored)"));
-    }
-    if (!camera->gaps.empty()) {
-      check.notes.push_back(Concat(camera->gaps.size(), " gaps in the ", options.camera,
-                                   " timestamps (> 1.5x the median frame period)"));
-    }
-    if (!options.models_dir.empty() && !camera->model_ok) {
-      incomplete("camera model: " + camera->model_status);
-    }
-  }
-
-  check.has_vo = traversal.vo.has_value();
-  check.vo_rows = report.vo.rows;
-  check.vo_chain_breaks = report.vo.chain_breaks;
-  if (!report.vo.present) {
-    incomplete("no vo/vo.csv");
-  } else if (!check.has_vo || traversal.vo->trajectory.empty()) {
-    check.has_vo = false;
-    incomplete("vo/vo.csv unreadable");
-  } else if (stream != nullptr) {
-    const auto spans = BreakSpans(*traversal.vo);
-    size_t covered = 0;
-    for (int64_t t : stream->timestamps) {
-      if (traversal.vo->trajectory.Covers(t) && !InBreak(spans, t)) ++covered;
-    }
-    check.vo_coverage =
-        stream->timestamps.empty() ? 0.0 : static_cast<double>(covered) / stream->timestamps.size();
-    if (check.vo_coverage < options.min_vo_coverage) {
-      incomplete(Concat("VO covers only ", Percent(check.vo_coverage), " of the frames (need ",
-                        Percent(options.min_vo_coverage), ")"));
-    }
-    if (check.vo_chain_breaks > 0) {
-      check.notes.push_back(Concat(check.vo_chain_breaks, " VO chain breaks (",
-                                   camera ? camera->frames_in_vo_breaks : 0,
-                                   " frames inside them are not used)"));
-    }
-    EstimateLabels(stream->timestamps, *traversal.vo, options.stride, options.min_motion,
-                   &check.label_frames, &check.moving_labels);
-  }
-
-  check.has_ins = report.ins.loaded && report.ins.rows > 0;
-  if (camera != nullptr) check.ins_coverage = check.has_ins ? camera->ins_coverage : 0.0;
-  if (!check.has_ins) {
-    const std::string what = report.ins.present ? "gps/ins.csv unreadable" : "no gps/ins.csv";
-    if (options.require_ins) {
-      incomplete(what);
-    } else {
-      check.notes.push_back(what + " (labels get no latitude/longitude)");
-    }
-  }
-  if (!report.gps.present) check.notes.push_back("no gps/gps.csv");
+  if (camera != nullptr && stream != nullptr) CheckCameraImages(*camera, *stream, options, &check);
+  CheckVo(report, traversal, camera, stream, options, &check);
+  CheckInsAndGps(report, camera, options, &check);
   if (check.reasons.empty() && check.moving_labels == 0) {
-    incomplete("no frame would become a label");
+    check.reasons.push_back("no frame would become a label");
   }
   check.verdict = check.reasons.empty() ? TraversalVerdict::kOk : TraversalVerdict::kIncomplete;
   return check;
