@@ -354,6 +354,79 @@ struct Solve {
   double exposure[2] = {0, 0};
 };
 
+void BoundAlignment(ceres::Problem* problem, double* motion, double* exposure, const double hi[3]) {
+  for (int i = 0; i < 3; ++i) {
+    problem->SetParameterLowerBound(motion, i, -hi[i]);
+    problem->SetParameterUpperBound(motion, i, hi[i]);
+  }
+  problem->SetParameterLowerBound(exposure, 0, -1.0);
+  problem->SetParameterUpperBound(exposure, 0, 1.0);
+  problem->SetParameterLowerBound(exposure, 1, -0.5);
+  problem->SetParameterUpperBound(exposure, 1, 0.5);
+}
+
+ceres::Solver::Summary SolveQuietly(ceres::Problem* problem) {
+  ceres::Solver::Options solver_options;
+  solver_options.linear_solver_type = ceres::DENSE_QR;
+  solver_options.max_num_iterations = kIterations;
+  solver_options.num_threads = 1;
+  solver_options.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver_options, problem, &summary);
+  return summary;
+}
+
+// Standard deviation of the label's grey over the cells.
+double GreySpread(const Layer& label, const std::vector<Cell>& cells) {
+  const int n = static_cast<int>(cells.size());
+  double sum = 0, sum2 = 0;
+  for (const Cell& cell : cells) {
+    const double v = label.grey.at<float>(cell.row, cell.col);
+    sum += v;
+    sum2 += v * v;
+  }
+  return std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
+}
+
+// Whether the fitted motion's standard deviations are within the options'.
+bool WellDetermined(ceres::Problem* problem, double* motion, double final_cost, int n,
+                    const PoseRefineOptions& options) {
+  ceres::Covariance::Options covariance_options;
+  covariance_options.algorithm_type = ceres::DENSE_SVD;
+  ceres::Covariance covariance(covariance_options);
+  std::vector<std::pair<const double*, const double*>> blocks = {{motion, motion}};
+  double cov[9];
+  if (!covariance.Compute(blocks, problem) || !covariance.GetCovarianceBlock(motion, motion, cov)) {
+    return false;
+  }
+  const double variance = 2.0 * final_cost / std::max(1, n - 5);
+  const double sd_yaw = std::sqrt(std::max(0.0, cov[0] * variance));
+  const double sd_shift = std::sqrt(std::max(0.0, std::max(cov[4], cov[8]) * variance));
+  return sd_yaw <= options.max_yaw_stddev_deg * kDeg && sd_shift <= options.max_shift_stddev;
+}
+
+// The finest level's verdict on its solved alignment: records the costs and
+// returns nullptr when the motion is plausible, else why the view keeps VO.
+const char* JudgeFinest(ceres::Problem* problem, const ceres::Solver::Summary& summary,
+                        const std::vector<Cell>& cells, const Layer& label, double* motion,
+                        const double hi[3], const PoseRefineOptions& options, ViewCorrection* vc) {
+  const int n = static_cast<int>(cells.size());
+  vc->cells = n;
+  vc->final_cost = summary.final_cost / n;
+  // The cost at the VO pose with the fitted exposure: only geometry differs.
+  const double keep[3] = {motion[0], motion[1], motion[2]};
+  std::fill(motion, motion + 3, 0.0);
+  vc->initial_cost = RobustCost(problem) / n;
+  std::copy(keep, keep + 3, motion);
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) return kOnTheBound;
+  }
+  if (!(RawRms(problem) <= kMaxResidualShare * GreySpread(label, cells))) return "textureless";
+  if (!(vc->final_cost <= vc->initial_cost)) return "cost did not drop";
+  if (!WellDetermined(problem, motion, summary.final_cost, n, options)) return "ill-determined";
+  return nullptr;
+}
+
 // One view against the running label, coarse to fine.
 Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
                 const CellFrame& frame, const Motion& prediction, ViewCorrection bounds,
@@ -391,70 +464,16 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
                             label[l].grey.at<float>(cell.row, cell.col)});
       problem.AddResidualBlock(cost, loss.get(), motion, exposure);
     }
-    for (int i = 0; i < 3; ++i) {
-      problem.SetParameterLowerBound(motion, i, -hi[i]);
-      problem.SetParameterUpperBound(motion, i, hi[i]);
-    }
-    problem.SetParameterLowerBound(exposure, 0, -1.0);
-    problem.SetParameterUpperBound(exposure, 0, 1.0);
-    problem.SetParameterLowerBound(exposure, 1, -0.5);
-    problem.SetParameterUpperBound(exposure, 1, 0.5);
-    ceres::Solver::Options solver_options;
-    solver_options.linear_solver_type = ceres::DENSE_QR;
-    solver_options.max_num_iterations = kIterations;
-    solver_options.num_threads = 1;
-    solver_options.logging_type = ceres::SILENT;
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver_options, &problem, &summary);
+    BoundAlignment(&problem, motion, exposure, hi);
+    const ceres::Solver::Summary summary = SolveQuietly(&problem);
     if (!summary.IsSolutionUsable()) {
       vc.fallback = "solver failed";
       return out;
     }
     if (l > 0) continue;
-    const int n = static_cast<int>(cells.size());
-    vc.cells = n;
-    vc.final_cost = summary.final_cost / n;
-    // The cost at the VO pose with the fitted exposure: only geometry differs.
-    const double keep[3] = {motion[0], motion[1], motion[2]};
-    std::fill(motion, motion + 3, 0.0);
-    vc.initial_cost = RobustCost(&problem) / n;
-    std::copy(keep, keep + 3, motion);
-    for (int i = 0; i < 3; ++i) {
-      if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) {
-        vc.fallback = kOnTheBound;
-        return out;
-      }
-    }
-    double sum = 0, sum2 = 0;
-    for (const Cell& cell : cells) {
-      const double v = label[0].grey.at<float>(cell.row, cell.col);
-      sum += v;
-      sum2 += v * v;
-    }
-    const double spread = std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
-    if (!(RawRms(&problem) <= kMaxResidualShare * spread)) {
-      vc.fallback = "textureless";
-      return out;
-    }
-    if (!(vc.final_cost <= vc.initial_cost)) {
-      vc.fallback = "cost did not drop";
-      return out;
-    }
-    ceres::Covariance::Options covariance_options;
-    covariance_options.algorithm_type = ceres::DENSE_SVD;
-    ceres::Covariance covariance(covariance_options);
-    std::vector<std::pair<const double*, const double*>> blocks = {{motion, motion}};
-    double cov[9];
-    if (!covariance.Compute(blocks, &problem) ||
-        !covariance.GetCovarianceBlock(motion, motion, cov)) {
-      vc.fallback = "ill-determined";
-      return out;
-    }
-    const double variance = 2.0 * summary.final_cost / std::max(1, n - 5);
-    const double sd_yaw = std::sqrt(std::max(0.0, cov[0] * variance));
-    const double sd_shift = std::sqrt(std::max(0.0, std::max(cov[4], cov[8]) * variance));
-    if (!(sd_yaw <= options.max_yaw_stddev_deg * kDeg) || !(sd_shift <= options.max_shift_stddev)) {
-      vc.fallback = "ill-determined";
+    if (const char* why =
+            JudgeFinest(&problem, summary, cells, label[0], motion, hi, options, &vc)) {
+      vc.fallback = why;
       return out;
     }
   }
