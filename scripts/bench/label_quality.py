@@ -492,6 +492,9 @@ def build_report(a, report, results, methods):
     checks = []
     for (res, var), per_method in results.items():
         agg = {m: aggregate(per_method.get(m, {})) for m in methods}
+        # Unrounded band means, for whoever differences them (scripts/figures.py).
+        report.setdefault("band_psnr", {})["%s %s" % (res, var)] = {
+            m: [float(x) for x in g["psnr"]] for m, g in agg.items() if g is not None}
         L.append("## %s, %s" % (res, var))
         L.append("")
         hdr = "| method | " + " | ".join("%g-%g m" % b for b in BANDS) + " | coverage % | " + \
@@ -751,7 +754,8 @@ def main():
     with open(os.path.join(a.out, "label_quality.md"), "w") as f:
         f.write(text)
     with open(os.path.join(a.out, "label_quality.yaml"), "w") as f:
-        yaml.safe_dump({"far_edge": GRID["x_max"], "traversals": report["traversals"]}, f, sort_keys=False)
+        yaml.safe_dump({"far_edge": GRID["x_max"], "traversals": report["traversals"],
+                        "band_psnr": report.get("band_psnr", {})}, f, sort_keys=False)
     sys.stdout.write(text)
     return 0
 
