@@ -1,7 +1,10 @@
 // Options, road geometry and world shading of the synthetic traversal.
 #include <gtest/gtest.h>
 
+#include <cctype>
 #include <cmath>
+#include <set>
+#include <sstream>
 
 #include "core/error.h"
 #include "synth/road.h"
@@ -49,6 +52,44 @@ TEST(SynthOptions, RejectsBadValuesAndUnknownKeys) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("bad.yaml"), std::string::npos);
   }
+}
+
+// Every numeric option of synth.yaml, walked through the file itself: a value
+// far out of any range is refused with a message naming that option, except
+// the few options that take any value.
+TEST(SynthOptions, EveryNumericFieldIsRangeCheckedByName) {
+  const std::string yaml = SynthOptionsToYaml(SynthPreset("test"));
+  const std::set<std::string> unbounded = {"seed", "drive.start_timestamp"};
+  std::istringstream lines(yaml);
+  std::string line, group;
+  int checked = 0;
+  size_t offset = 0;
+  while (std::getline(lines, line)) {
+    const size_t start = offset;
+    offset += line.size() + 1;
+    if (line.empty() || line[0] == '#') continue;
+    if (line.back() == ':') {
+      group = line.substr(0, line.size() - 1);
+      continue;
+    }
+    const size_t colon = line.find(": ");
+    const std::string key = line.substr(0, colon);
+    const std::string value = line.substr(colon + 2);
+    if (value.empty() || !(std::isdigit(value[0]) || value[0] == '-')) continue;  // text, lists
+    const bool nested = key.rfind("  ", 0) == 0;
+    const std::string name = nested ? group + "." + key.substr(2) : key;
+    if (unbounded.count(name)) continue;
+    std::string edited = yaml;
+    edited.replace(start, line.size(), key + ": 1e12");
+    try {
+      SynthOptionsFromYaml(edited, "walk.yaml");
+      ADD_FAILURE() << name << " = 1e12 was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(name), std::string::npos) << e.what();
+    }
+    ++checked;
+  }
+  EXPECT_GT(checked, 60);  // the walk reached the options (75 numbers in the file)
 }
 
 TEST(SynthOptions, IntrinsicsScaleWithTheImage) {
