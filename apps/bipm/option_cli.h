@@ -13,46 +13,57 @@
 
 namespace bipm::app {
 
+// The CLI11 option of one field with a flag (a "--no-x" flag is a callback).
 template <typename T>
-void BindField(CLI::App* app, const OptionField<T>& f) {
-  const std::string flag = FieldFlag(f);
-  if (flag.empty()) return;
+CLI::Option* AddField(CLI::App* app, const OptionField<T>& f, const std::string& flag) {
   T* v = f.value;
   const std::string doc = f.doc;
   if constexpr (std::is_same_v<T, bool>) {
     if (flag.rfind("--no-", 0) == 0) {
-      app->add_flag_callback(
+      return app->add_flag_callback(
           flag, [v] { *v = false; }, "Turn off (default on): " + doc);
-    } else {
-      app->add_flag(flag, *v, doc);
     }
+    return app->add_flag(flag, *v, doc);
   } else if constexpr (std::is_enum_v<T>) {
-    app->add_option_function<std::string>(
-           flag, [v](const std::string& s) { *v = EnumText<T>::Parse(s); }, doc)
+    return app
+        ->add_option_function<std::string>(
+            flag, [v](const std::string& s) { *v = EnumText<T>::Parse(s); }, doc)
         ->default_str(EnumText<T>::Name(*v));
   } else if constexpr (std::is_same_v<T, std::filesystem::path>) {
-    app->add_option_function<std::string>(
+    return app->add_option_function<std::string>(
         flag, [v](const std::string& s) { *v = s; }, doc);
   } else if constexpr (std::is_same_v<T, std::vector<std::filesystem::path>>) {
-    app->add_option_function<std::vector<std::string>>(
+    return app->add_option_function<std::vector<std::string>>(
         flag,
         [v](const std::vector<std::string>& list) {
           for (const auto& s : list) v->emplace_back(s);
         },
         doc);
+  } else if constexpr (option_detail::IsVector<T>::value) {
+    // Repeatable (--set a=1 --set b=2): the values in order, no default shown.
+    return app->add_option(flag, *v, doc);
   } else if constexpr (option_detail::IsArray<T>::value) {
     using E = typename T::value_type;
-    app->add_option_function<std::vector<E>>(
-           flag,
-           [v](const std::vector<E>& list) {
-             for (size_t i = 0; i < v->size() && i < list.size(); ++i) (*v)[i] = list[i];
-           },
-           doc)
+    return app
+        ->add_option_function<std::vector<E>>(
+            flag,
+            [v](const std::vector<E>& list) {
+              for (size_t i = 0; i < v->size() && i < list.size(); ++i) (*v)[i] = list[i];
+            },
+            doc)
         ->expected(static_cast<int>(std::tuple_size<T>::value))
         ->default_str(option_detail::ToText(*v));
   } else {
-    app->add_option(flag, *v, doc)->capture_default_str();
+    return app->add_option(flag, *v, doc)->capture_default_str();
   }
+}
+
+template <typename T>
+void BindField(CLI::App* app, const OptionField<T>& f) {
+  const std::string flag = FieldFlag(f);
+  if (flag.empty()) return;
+  CLI::Option* option = AddField(app, f, flag);
+  if (f.required) option->required();
 }
 
 // Binds every field of *options (which must outlive the parse).

@@ -21,6 +21,7 @@
 #include <sstream>
 #include <string>
 #include <type_traits>
+#include <utility>
 #include <vector>
 
 #include "core/error.h"
@@ -51,6 +52,7 @@ struct OptionField {
   // dashes = positional; for a bool defaulting to true, "--no-x" sets false.
   const char* flag = "";
   std::function<void(const T&)> check;  // extra validation; throws Error
+  bool required = false;                // must not be empty (a path, text or list)
 
   OptionField& Role(FieldRole r) {
     role = r;
@@ -73,6 +75,10 @@ struct OptionField {
   }
   OptionField& Check(std::function<void(const T&)> f) {
     check = std::move(f);
+    return *this;
+  }
+  OptionField& Required() {
+    required = true;
     return *this;
   }
 };
@@ -107,6 +113,10 @@ template <typename T>
 struct IsVector : std::false_type {};
 template <typename T>
 struct IsVector<std::vector<T>> : std::true_type {};
+template <typename T, typename = void>
+struct HasEmpty : std::false_type {};
+template <typename T>
+struct HasEmpty<T, std::void_t<decltype(std::declval<const T&>().empty())>> : std::true_type {};
 
 // Shortest text that reads back to the same double.
 inline std::string FormatDouble(double v) {
@@ -171,13 +181,16 @@ std::string RangeText(const OptionField<T>& f) {
 
 }  // namespace option_detail
 
-// Validates every field: its range (numbers must be finite) and its check.
-// Messages name the stage and the flag (or key).
+// Validates every field: required ones are not empty, its range (numbers
+// must be finite) and its check. Messages name the stage and the flag (or key).
 template <typename Options>
 void ValidateFields(const Options& options, const std::string& stage) {
   const_cast<Options&>(options).VisitFields([&](const auto& f) {
     using T = std::decay_t<decltype(*f.value)>;
     const std::string name = FieldFlag(f).empty() ? f.key : FieldFlag(f);
+    if constexpr (option_detail::HasEmpty<T>::value) {
+      BIPM_CHECK(!f.required || !f.value->empty(), stage, ": ", name, " is required");
+    }
     if constexpr (std::is_arithmetic_v<T> && !std::is_same_v<T, bool>) {
       if (f.has_range) {
         const double v = static_cast<double>(*f.value);
@@ -216,6 +229,21 @@ std::string FieldsDescribe(const Options& options) {
     out += std::string(f.key) + "=" + option_detail::ToText(*f.value) + ";";
   });
   return out;
+}
+
+// The same fields as a one-line JSON object: {"key": value, ...} (enums as
+// strings; strings and paths escaped as FieldsToYaml does).
+template <typename Options>
+std::string FieldsToJson(const Options& options) {
+  std::string out;
+  const_cast<Options&>(options).VisitFields([&](const auto& f) {
+    using T = std::decay_t<decltype(*f.value)>;
+    if (f.role == FieldRole::kRun) return;
+    std::string value = option_detail::ToText(*f.value);
+    if constexpr (std::is_enum_v<T>) value = option_detail::Quote(value);
+    out += (out.empty() ? "{\"" : ", \"") + std::string(f.key) + "\": " + value;
+  });
+  return out.empty() ? "{}" : out + "}";
 }
 
 // Reads the keys FieldsToYaml writes from a YAML map; absent keys keep their

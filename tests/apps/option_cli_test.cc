@@ -1,0 +1,77 @@
+// apps/bipm/option_cli.h: a field list bound to CLI11 (the types the stage
+// commands use: repeatable text lists, int64, required paths, --no-x flags).
+#include "option_cli.h"
+
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace bipm {
+namespace {
+
+struct Sample {
+  std::filesystem::path input;
+  std::filesystem::path calibration;
+  std::vector<std::string> overrides;
+  int64_t start = 0;
+  bool progress = true;
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("input", input, "Input").Flag("INPUT"));
+    visit(Field("calibration", calibration, "Calibration").Flag("--calib").Required());
+    visit(Field("overrides", overrides, "key=value, repeatable").Flag("--set"));
+    visit(Field("start", start, "First timestamp").Range(0, 9e18));
+    visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(FieldRole::kRun));
+  }
+};
+
+// Parses `args` (after the program name) into a fresh Sample.
+Sample Parse(std::vector<std::string> args) {
+  CLI::App app;
+  Sample s;
+  app::BindFields(&app, &s);
+  std::reverse(args.begin(), args.end());  // CLI11 takes them last first
+  app.parse(args);
+  return s;
+}
+
+TEST(OptionCli, BindsRepeatableListsInt64PositionalsAndNegatedFlags) {
+  const Sample s = Parse({"trav", "--calib", "c.yaml", "--set", "a=1", "--set", "b=2", "--start",
+                          "1418132416737115", "--no-progress"});
+  EXPECT_EQ(s.input, "trav");
+  EXPECT_EQ(s.calibration, "c.yaml");
+  EXPECT_EQ(s.overrides, (std::vector<std::string>{"a=1", "b=2"}));
+  EXPECT_EQ(s.start, 1418132416737115);
+  EXPECT_FALSE(s.progress);
+  EXPECT_TRUE(Parse({"--calib", "c"}).progress);
+  EXPECT_TRUE(Parse({"--calib", "c"}).overrides.empty());
+}
+
+TEST(OptionCli, RequiredFieldIsRequiredOnTheCommandLineAndByValidateFields) {
+  EXPECT_THROW(Parse({"trav"}), CLI::RequiredError);
+  Sample s;
+  try {
+    ValidateFields(s, "sample");
+    ADD_FAILURE() << "no error";
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), "sample: --calib is required");
+  }
+  s.calibration = "c";
+  EXPECT_NO_THROW(ValidateFields(s, "sample"));
+}
+
+TEST(OptionCli, FieldsToJsonListsTheRecordedFields) {
+  Sample s;
+  s.calibration = "a\"b";
+  s.overrides = {"x=1"};
+  EXPECT_EQ(FieldsToJson(s),
+            "{\"input\": \"\", \"calibration\": \"a\\\"b\", \"overrides\": [\"x=1\"], "
+            "\"start\": 0}");
+}
+
+}  // namespace
+}  // namespace bipm
