@@ -52,35 +52,16 @@ std::string Hex(uint64_t value) {
 }  // namespace
 
 void IpmOptions::Validate() const {
+  ValidateFields(*this, "ipm");
   BIPM_CHECK(!traversal.empty() || print_only, "ipm: the traversal directory is required");
-  BIPM_CHECK(!calibration.empty(), "ipm: --calib FILE is required");
   BIPM_CHECK(!out.empty() || print_only || bench, "ipm: --out DIR is required");
-  BIPM_CHECK(every >= 1, "ipm: --every must be >= 1, got ", every);
-  BIPM_CHECK(start >= 0 && end >= 0, "ipm: --start/--end must be timestamps >= 0");
   BIPM_CHECK(end == 0 || end >= start, "ipm: --end (", end, ") is before --start (", start, ")");
-  sampling.Validate();
   shard.Validate("ipm");
   BIPM_CHECK(!shard.enabled() || !(print_only || bench),
              "ipm: --shard goes with an output (not --bench or --print-homography alone)");
 }
 
-std::string IpmOptions::ToYaml() const {
-  std::ostringstream out;
-  out << "options:\n"
-      << "  traversal: \"" << traversal.string() << "\"\n"
-      << "  calibration: \"" << calibration.string() << "\"\n"
-      << "  overrides: [";
-  for (size_t i = 0; i < overrides.size(); ++i)
-    out << (i ? ", " : "") << "\"" << overrides[i] << "\"";
-  out << "]\n"
-      << "  models_dir: \"" << models_dir.string() << "\"\n"
-      << "  camera: \"" << camera << "\"\n"
-      << "  every: " << every << "\n"
-      << "  start: " << start << "\n"
-      << "  end: " << end << "\n"
-      << FieldsToYaml(sampling);
-  return out.str();
-}
+std::string IpmOptions::ToYaml() const { return "options:\n" + FieldsToYaml(*this); }
 
 namespace {
 

@@ -26,18 +26,19 @@
 
 #include "bev/calibration.h"
 #include "bev/sampling_map.h"
+#include "core/option_fields.h"
 #include "core/shard.h"
 
 namespace bipm {
 
 struct IpmOptions {
-  fs::path traversal;                  // required: the RobotCar traversal directory
-  fs::path calibration;                // required: --calib FILE
-  std::vector<std::string> overrides;  // --set key=value on the calibration, in order
+  fs::path traversal;                  // required unless print_only
+  fs::path calibration;                // required
+  std::vector<std::string> overrides;  // key=value on the calibration, in order
   fs::path models_dir;                 // "" = calibration's models_dir, else <traversal>/models
   fs::path out;                        // required unless print_only or bench
   std::string camera;                  // "" = the calibration's camera.dir
-  int every = 1;                       // every N-th frame (>= 1)
+  int every = 1;                       // every N-th frame
   int64_t start = 0;                   // first timestamp (inclusive); 0 = the first frame
   int64_t end = 0;                     // last timestamp (inclusive); 0 = the last frame
   BevMapOptions sampling;              // anti-aliasing (default on) and validity settings
@@ -45,11 +46,52 @@ struct IpmOptions {
   bool bench = false;                  // time decode and IPM per frame; writes nothing
   bool progress = true;                // progress bar on stderr (when it is a terminal)
   // --shard K/N: only block K of the selected frames (core/shard.h); then
-  // `bipm merge`. Not in ToYaml: merged shards give an unsharded run's bytes.
+  // `bipm merge`. Not a field: merged shards give an unsharded run's bytes.
   // Default: not sharded.
   ShardSpec shard;
+
+  // The one list of the fields (core/option_fields.h): the CLI, Validate and
+  // the options block of ipm.yaml (whose text the shard digest covers).
+  // kOutput: changes a frame's image; kRecord: which frames, from where.
+  template <typename V>
+  void VisitFields(V&& visit) {
+    constexpr FieldRole kRecord = FieldRole::kRecord, kRun = FieldRole::kRun;
+    visit(Field("traversal", traversal, "RobotCar traversal directory")
+              .Flag("traversal")
+              .Role(kRecord));
+    visit(Field("calibration", calibration,
+                "Calibration YAML (e.g. calib/robotcar/stereo_centre.yaml)")
+              .Flag("--calib")
+              .Required()
+              .Role(kRecord));
+    visit(
+        Field("out", out, "Output directory (ipm/, mask/, homographies.csv, ipm.yaml)").Role(kRun));
+    visit(Field("overrides", overrides,
+                "Override one calibration value, key=value (repeatable), e.g. "
+                "road_plane.pitch=-0.05")
+              .Flag("--set"));
+    visit(Field("models_dir", models_dir,
+                "RobotCar SDK models directory (default: the calibration's, else "
+                "<traversal>/models)")
+              .Role(kRecord));
+    visit(Field("camera", camera, "Camera directory (default: the calibration's, stereo/centre)"));
+    visit(Field("every", every, "Use every N-th frame").Role(kRecord).Range(1, 1e9));
+    visit(Field("start", start, "First timestamp, microseconds (inclusive)")
+              .Role(kRecord)
+              .Range(0, 9e18));
+    visit(Field("end", end, "Last timestamp, microseconds (inclusive; 0 = the last frame)")
+              .Role(kRecord)
+              .Range(0, 9e18));
+    sampling.VisitFields(visit);
+    visit(Field("print_only", print_only, "Only the homography").Flag("-").Role(kRun));
+    visit(Field("bench", bench, "Time decoding and IPM per frame (single thread, nothing written)")
+              .Role(kRun));
+    visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(kRun));
+  }
+
   // Throws Error naming the bad field.
   void Validate() const;
+  // "options:\n" and the YAML of the recorded fields (FieldsToYaml).
   std::string ToYaml() const;
 };
 

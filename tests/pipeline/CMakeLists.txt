@@ -29,3 +29,7 @@ add_dependencies(test_pipeline_eval bipm)
 set_tests_properties(pipeline_eval PROPERTIES FIXTURES_REQUIRED infer_torch)
 set_property(TEST pipeline_eval APPEND PROPERTY ENVIRONMENT
   "BIPM_INFER_FIXTURES=${PROJECT_BINARY_DIR}/tests/infer/torch_fixtures")
+
+# The stages' option lists (core/option_fields.h): every field drives the
+# digest, the YAML and Validate from its one definition.
+bipm_add_test(NAME pipeline_options SOURCES stage_options_test.cc DEPS bipm::pipeline bipm_testing)
