@@ -39,13 +39,7 @@ class SingleThread {
 
 }  // namespace
 
-void DemosaicFramesOptions::Validate() const {
-  BIPM_CHECK(!traversal.empty(), "demosaic: a traversal directory is required");
-  BIPM_CHECK(!calibration.empty(), "demosaic: --calib is required");
-  BIPM_CHECK(every >= 1, "demosaic: --every must be >= 1, got ", every);
-  BIPM_CHECK(repeats >= 1 && repeats <= 1000, "demosaic: --repeats must be in [1, 1000], got ",
-             repeats);
-}
+void DemosaicFramesOptions::Validate() const { ValidateFields(*this, "demosaic"); }
 
 std::string DemosaicFramesSummary::ToString() const {
   char line[256];
@@ -68,7 +62,7 @@ DemosaicFramesSummary DemosaicFrames(const DemosaicFramesOptions& options) {
   const BayerPattern pattern =
       calib.bayer.empty() ? DefaultBayerPattern(calib.camera_dir) : ParseBayerPattern(calib.bayer);
   DemosaicFramesSummary summary;
-  summary.method = options.method.value_or(calib.demosaic);
+  summary.method = options.method.empty() ? calib.demosaic : ParseDemosaicMethod(options.method);
   summary.bayer = BayerPatternName(pattern);
   summary.width = calib.image_width;
   summary.height = calib.image_height;

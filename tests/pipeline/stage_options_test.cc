@@ -14,6 +14,7 @@
 
 #include "core/error.h"
 #include "core/option_fields.h"
+#include "pipeline/demosaic_frames.h"
 #include "pipeline/ipm.h"
 
 namespace bipm {
@@ -144,6 +145,33 @@ TEST(IpmOptions, ValidateNamesTheOption) {
   ExpectError(o, "--out");
   o.print_only = true;  // the homography alone needs no output
   EXPECT_NO_THROW(o.Validate());
+}
+
+DemosaicFramesOptions ValidDemosaic() {
+  DemosaicFramesOptions o;
+  o.traversal = "t";
+  o.calibration = "c.yaml";
+  return o;
+}
+
+TEST(DemosaicFramesOptions, EveryFieldDrivesTheDescribeTextExactlyWhenItAffectsOutputs) {
+  ExpectEveryFieldDefinedOnce(ValidDemosaic(), {{"method", "vng"}});
+}
+
+TEST(DemosaicFramesOptions, ValidateNamesTheOption) {
+  const DemosaicFramesOptions base = ValidDemosaic();
+  DemosaicFramesOptions o = base;
+  o.repeats = 0;
+  ExpectError(o, "demosaic: --repeats");
+  o = base;
+  o.method = "nearest";
+  ExpectError(o, "demosaic: --method");
+  o = base;
+  o.traversal.clear();
+  ExpectError(o, "traversal is required");
+  o = base;
+  o.every = -1;
+  ExpectError(o, "--every");
 }
 
 }  // namespace
