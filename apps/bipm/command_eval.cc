@@ -3,6 +3,7 @@
 #include <iostream>
 
 #include "command.h"
+#include "option_cli.h"
 #include "pipeline/eval.h"
 
 namespace bipm::app {
@@ -15,34 +16,9 @@ Command RegisterEval(CLI::App& parent) {
              "bipm eval --model ist.onnx --dataset pairs/ --split test --out eval/\n"
              "  (ist.onnx from scripts/ist_gan/export_onnx.py; ist.onnx.yaml must be beside it)");
   auto options = std::make_shared<EvalOptions>();
-  auto model = std::make_shared<std::string>();
-  auto dataset = std::make_shared<std::string>();
-  auto out = std::make_shared<std::string>();
-  command->add_option("--model", *model, "exported generator MODEL.onnx")->required();
-  command->add_option("--dataset", *dataset, "dataset root (with dataset.yaml)")->required();
-  command->add_option("--split", options->split, "split to evaluate")->capture_default_str();
-  command->add_option("--out", *out, "output directory")->required();
-  command->add_option("--max-pairs", options->max_pairs, "evaluate at most N pairs (0 = all)")
-      ->capture_default_str();
-  command->add_option("--bands", options->bands, "distance bands")->capture_default_str();
-  command
-      ->add_option("--paint-threshold", options->paint_threshold,
-                   "marking detector: minimum grey level")
-      ->capture_default_str();
-  command
-      ->add_option("--paint-contrast", options->paint_contrast,
-                   "marking detector: minimum grey level above the 31x31 local mean")
-      ->capture_default_str();
-  command
-      ->add_option("--report-images", options->report_images, "pairs shown inline in report.html")
-      ->capture_default_str();
-  command->add_option("--tokens", options->pipeline_tokens, "pairs in flight in the pipeline")
-      ->capture_default_str();
+  BindFields(command, options.get());
   AddShardOption(command, &options->shard);
   return {command, [=] {
-            options->model = *model;
-            options->dataset = *dataset;
-            options->out = *out;
             options->Validate();
             const EvalSummary summary = RunEval(*options);
             if (options->shard.enabled()) {

@@ -230,17 +230,7 @@ class EvalPipeline {
 }  // namespace
 
 void EvalOptions::Validate() const {
-  BIPM_CHECK(!model.empty(), "eval: --model is required");
-  BIPM_CHECK(!dataset.empty(), "eval: --dataset is required");
-  BIPM_CHECK(!out.empty(), "eval: --out is required");
-  BIPM_CHECK(!split.empty() && split.find('/') == std::string::npos, "eval: bad --split '", split,
-             "'");
-  BIPM_CHECK(max_pairs >= 0, "eval: --max-pairs must be >= 0");
-  BIPM_CHECK(bands >= 1 && bands <= 64, "eval: --bands must be in 1..64");
-  BIPM_CHECK(paint_threshold >= 0 && paint_threshold <= 255, "eval: --paint-threshold 0..255");
-  BIPM_CHECK(paint_contrast >= 0 && paint_contrast <= 255, "eval: --paint-contrast 0..255");
-  BIPM_CHECK(report_images >= 0 && report_images <= 1000, "eval: --report-images 0..1000");
-  BIPM_CHECK(pipeline_tokens >= 1 && pipeline_tokens <= 64, "eval: --tokens 1..64");
+  ValidateFields(*this, "eval");
   shard.Validate("eval");
 }
 

@@ -72,13 +72,7 @@ void WriteSummaryJson(const std::filesystem::path& path, const EvalOptions& opti
                       const EvalSummary& summary, const EvalRunFacts& facts) {
   const int nb = options.bands;
   std::ostringstream j;
-  j << "{\n  \"options\": {\"model\": \"" << options.model.string() << "\", \"dataset\": \""
-    << options.dataset.string() << "\", \"split\": \"" << options.split
-    << "\", \"max_pairs\": " << options.max_pairs << ", \"bands\": " << options.bands
-    << ", \"paint_threshold\": " << options.paint_threshold
-    << ", \"paint_contrast\": " << options.paint_contrast
-    << ", \"report_images\": " << options.report_images
-    << ", \"pipeline_tokens\": " << options.pipeline_tokens << "},\n";
+  j << "{\n  \"options\": " << FieldsToJson(options) << ",\n";
   j << "  \"pairs\": " << summary.pairs << ",\n  \"skipped\": " << facts.skipped
     << ",\n  \"has_gt\": " << (facts.has_gt ? "true" : "false")
     << ",\n  \"has_gt_markings\": " << (facts.has_gtmark ? "true" : "false") << ",\n";

@@ -41,9 +41,7 @@ std::string OptionsDigest(const EvalOptions& o, const std::vector<std::string>& 
     h = Fnv1a64(id.data(), id.size(), h);
     h = Fnv1a64("\n", 1, h);
   }
-  const std::string text = Concat(o.model.string(), "|", o.dataset.string(), "|", o.split, "|",
-                                  o.max_pairs, "|", o.bands, "|", o.paint_threshold, "|",
-                                  o.paint_contrast, "|", o.report_images, "|", o.pipeline_tokens);
+  const std::string text = FieldsDescribe(o);
   char buffer[17];
   std::snprintf(buffer, sizeof(buffer), "%016llx",
                 static_cast<unsigned long long>(Fnv1a64(text.data(), text.size(), h)));
@@ -132,16 +130,11 @@ EvalShardRecord ParseEvalPayload(const ShardRecord& record, const std::string& s
     if (seconds.size() != 2) throw InputError(source, "'seconds' is not [wall, network]");
     r.wall = ParseExact(seconds[0], source);
     r.network = ParseExact(seconds[1], source);
-    const YAML::Node& o = p["options"];
-    r.options.model = o["model"].as<std::string>();
-    r.options.dataset = o["dataset"].as<std::string>();
-    r.options.split = o["split"].as<std::string>();
-    r.options.max_pairs = o["max_pairs"].as<int>();
-    r.options.bands = o["bands"].as<int>();
-    r.options.paint_threshold = o["paint_threshold"].as<int>();
-    r.options.paint_contrast = o["paint_contrast"].as<int>();
-    r.options.report_images = o["report_images"].as<int>();
-    r.options.pipeline_tokens = o["pipeline_tokens"].as<int>();
+    try {
+      FieldsFromYaml(p["options"], &r.options);
+    } catch (const Error& e) {
+      throw InputError(source, e.what());
+    }
     for (const YAML::Node& pair : p["pairs"]) r.items.push_back(ParsePairNode(pair, source));
   } catch (const YAML::Exception& e) {
     throw InputError(source, e.mark.line + 1, Concat("bad eval payload: ", e.msg));
@@ -190,16 +183,7 @@ void WriteEvalShardRecord(const EvalOptions& o, const std::vector<std::string>& 
   seconds.push_back(Exact(network_seconds));
   seconds.SetStyle(YAML::EmitterStyle::Flow);
   r.payload["seconds"] = seconds;
-  YAML::Node options;
-  options["model"] = o.model.string();
-  options["dataset"] = o.dataset.string();
-  options["split"] = o.split;
-  options["max_pairs"] = o.max_pairs;
-  options["bands"] = o.bands;
-  options["paint_threshold"] = o.paint_threshold;
-  options["paint_contrast"] = o.paint_contrast;
-  options["report_images"] = o.report_images;
-  options["pipeline_tokens"] = o.pipeline_tokens;
+  const YAML::Node options = YAML::Load(FieldsToYaml(o, ""));
   r.payload["options"] = options;
   YAML::Node pairs(YAML::NodeType::Sequence);
   for (const auto& record : records) {

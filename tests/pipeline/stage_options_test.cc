@@ -15,6 +15,7 @@
 #include "core/error.h"
 #include "core/option_fields.h"
 #include "pipeline/demosaic_frames.h"
+#include "pipeline/eval.h"
 #include "pipeline/ipm.h"
 
 namespace bipm {
@@ -172,6 +173,45 @@ TEST(DemosaicFramesOptions, ValidateNamesTheOption) {
   o = base;
   o.every = -1;
   ExpectError(o, "--every");
+}
+
+EvalOptions ValidEval() {
+  EvalOptions o;
+  o.model = "m.onnx";
+  o.dataset = "d";
+  o.out = "o";
+  return o;
+}
+
+TEST(EvalOptions, EveryFieldDrivesTheDigestExactlyWhenItAffectsOutputsAndRoundTrips) {
+  ExpectEveryFieldDefinedOnce(ValidEval(), {{"split", "train"}});
+  // summary.json's options: the recorded fields, read back as YAML (JSON is YAML).
+  EvalOptions o = ValidEval();
+  o.model = "a \"quoted\" path";
+  o.pipeline_tokens = 7;
+  const std::string json = FieldsToJson(o);
+  EXPECT_EQ(json.find("\"out\""), std::string::npos) << json;
+  EXPECT_NE(json.find("\"pipeline_tokens\": 7"), std::string::npos) << json;
+  EvalOptions back;
+  FieldsFromYaml(YAML::Load(json), &back);
+  EXPECT_EQ(FieldsToJson(back), json);
+  EXPECT_EQ(back.model, o.model);
+}
+
+TEST(EvalOptions, ValidateNamesTheOption) {
+  const EvalOptions base = ValidEval();
+  EvalOptions o = base;
+  o.bands = 0;
+  ExpectError(o, "eval: --bands");
+  o = base;
+  o.split = "../x";
+  ExpectError(o, "--split");
+  o = base;
+  o.pipeline_tokens = 65;
+  ExpectError(o, "--tokens");
+  o = base;
+  o.model.clear();
+  ExpectError(o, "--model is required");
 }
 
 }  // namespace
