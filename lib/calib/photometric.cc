@@ -624,41 +624,11 @@ class PlaneAligner {
 }  // namespace
 
 void PhotometricOptions::Validate() const {
-  BIPM_CHECK(pyramid_levels >= 1 && pyramid_levels <= 6,
-             "calibrate: pyramid_levels must be in [1, 6], got ", pyramid_levels);
-  BIPM_CHECK(finest_level >= 0 && finest_level < pyramid_levels,
+  ValidateFields(*this, "calibrate");
+  BIPM_CHECK(finest_level < pyramid_levels,
              "calibrate: finest_level must be in [0, pyramid_levels), got ", finest_level);
-  BIPM_CHECK(cell_size >= 1 && cell_size <= 64, "calibrate: cell_size must be in [1, 64], got ",
-             cell_size);
-  BIPM_CHECK(max_pixels_per_pair >= 10 && max_pixels_per_pair <= 1000000,
-             "calibrate: max_pixels_per_pair must be in [10, 1e6], got ", max_pixels_per_pair);
-  BIPM_CHECK(std::isfinite(min_gradient) && min_gradient >= 0,
-             "calibrate: min_gradient must be >= 0");
-  BIPM_CHECK(std::isfinite(min_gradient_snr) && min_gradient_snr >= 0 && min_gradient_snr <= 100,
-             "calibrate: min_gradient_snr must be in [0, 100]");
-  BIPM_CHECK(std::isfinite(min_forward) && std::isfinite(max_forward) && min_forward >= 0 &&
-                 max_forward > min_forward,
-             "calibrate: need 0 <= min_forward < max_forward, got ", min_forward, ", ",
-             max_forward);
-  BIPM_CHECK(std::isfinite(max_lateral) && max_lateral > 0, "calibrate: max_lateral must be > 0");
-  BIPM_CHECK(std::isfinite(max_height_change) && max_height_change > 0 &&
-                 std::isfinite(max_angle_change_deg) && max_angle_change_deg > 0 &&
-                 max_angle_change_deg < 45,
-             "calibrate: need max_height_change > 0 and max_angle_change_deg in (0, 45)");
-  BIPM_CHECK(std::isfinite(border_margin) && border_margin >= 0,
-             "calibrate: border_margin must be >= 0");
-  BIPM_CHECK(loss == "cauchy" || loss == "huber", "calibrate: loss must be cauchy|huber, got '",
-             loss, "'");
-  BIPM_CHECK(std::isfinite(loss_scale) && loss_scale > 0, "calibrate: loss_scale must be > 0");
-  BIPM_CHECK(max_iterations >= 1 && max_iterations <= 1000,
-             "calibrate: max_iterations must be in [1, 1000]");
-  BIPM_CHECK(threads >= 1 && threads <= 1024, "calibrate: threads must be in [1, 1024], got ",
-             threads);
-  BIPM_CHECK(min_total_pixels >= 1 && min_pairs >= 1 && min_pixels_per_pair >= 1,
-             "calibrate: min_total_pixels, min_pairs, min_pixels_per_pair must be >= 1");
-  BIPM_CHECK(std::isfinite(max_height_stddev) && max_height_stddev > 0 &&
-                 std::isfinite(max_angle_stddev_deg) && max_angle_stddev_deg > 0,
-             "calibrate: stddev thresholds must be > 0");
+  BIPM_CHECK(max_forward > min_forward, "calibrate: need 0 <= min_forward < max_forward, got ",
+             min_forward, ", ", max_forward);
 }
 
 Pose ApplyYawOffset(const Pose& vehicle_from_camera, double yaw_offset) {

@@ -23,6 +23,7 @@
 #include <string>
 #include <vector>
 
+#include "core/option_fields.h"
 #include "geometry/pose.h"
 #include "geometry/road_plane.h"
 
@@ -115,6 +116,59 @@ struct PhotometricOptions {
   // Failure thresholds on the estimated standard deviations. Defaults 0.05 m, 0.5 deg.
   double max_height_stddev = 0.05;
   double max_angle_stddev_deg = 0.5;
+
+  // The one list of the fields (core/option_fields.h), in the order of the
+  // options block of `bipm calibrate`'s report; the flags are calibrate's.
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("pyramid_levels", pyramid_levels, "Image pyramid levels").Range(1, 6));
+    visit(Field("finest_level", finest_level, "Levels finer than this are skipped").Range(0, 5));
+    visit(Field("cell_size", cell_size, "Pixel selection cell at full resolution, pixels")
+              .Range(1, 64));
+    visit(Field("max_pixels_per_pair", max_pixels_per_pair, "Road pixels per pair and level")
+              .Flag("--max-pixels")
+              .Range(10, 1e6));
+    visit(Field("min_gradient", min_gradient,
+                "Weakest grey-level gradient of a used pixel (per pixel, [0, 1] grey)")
+              .Range(0, 1e6));
+    visit(Field("min_gradient_snr", min_gradient_snr,
+                "... and at least this many times the image noise (0 = off)")
+              .Range(0, 100));
+    visit(Field("min_forward", min_forward, "Nearest road point used, metres ahead").Range(0, 1e6));
+    visit(Field("max_forward", max_forward, "Farthest road point used, metres ahead")
+              .Flag("--max-range")
+              .Range(0, 1e6));
+    visit(Field("max_lateral", max_lateral, "Road half-width used, metres").OpenRange(0, 1e6));
+    visit(Field("border_margin", border_margin, "Unused image border, pixels of the level")
+              .Range(0, 1e6));
+    visit(Field("max_height_change", max_height_change, "Solver bound on the height change, m")
+              .OpenRange(0, 1e6));
+    visit(Field("max_angle_change_deg", max_angle_change_deg,
+                "Solver bound on the pitch, roll and yaw change, degrees")
+              .OpenRange(0, 45));
+    visit(Field("loss", loss, "Robust loss: cauchy|huber").Check([](const std::string& l) {
+      BIPM_CHECK(l == "cauchy" || l == "huber", "must be cauchy|huber, got '", l, "'");
+    }));
+    visit(Field("loss_scale", loss_scale, "Robust loss scale, grey levels of [0, 1]")
+              .OpenRange(0, 1e6));
+    visit(Field("estimate_yaw", estimate_yaw, "Also estimate the yaw offset"));
+    visit(Field("estimate_exposure", estimate_exposure, "Per-pair exposure gain and bias")
+              .Flag("--no-estimate-exposure"));
+    visit(Field("max_iterations", max_iterations, "Ceres iterations per level").Range(1, 1000));
+    visit(Field("threads", threads, "Ceres threads").Role(FieldRole::kRun).Range(1, 1024));
+    visit(Field("min_total_pixels", min_total_pixels,
+                "Fail with fewer road pixels at the finest level")
+              .Range(1, 1e9));
+    visit(Field("min_pairs", min_pairs, "Fail with fewer usable pairs").Range(1, 1e9));
+    visit(Field("min_pixels_per_pair", min_pixels_per_pair, "Pixels of a usable pair at least")
+              .Range(1, 1e9));
+    visit(Field("max_height_stddev", max_height_stddev, "Fail above this height std dev, m")
+              .OpenRange(0, 1e6));
+    visit(Field("max_angle_stddev_deg", max_angle_stddev_deg,
+                "Fail above this pitch/roll std dev, degrees")
+              .OpenRange(0, 1e6));
+  }
+  // Throws Error naming the field ("calibrate: --max-pixels ...").
   void Validate() const;
 };
 

@@ -86,26 +86,16 @@ std::string PlaneYaml(const std::string& indent, const PlaneParameters& p) {
 }  // namespace
 
 void CalibrateOptions::Validate() const {
-  BIPM_CHECK(!traversal.empty(), "calibrate: a traversal directory is required");
-  BIPM_CHECK(!calibration.empty(), "calibrate: --calib INITIAL.yaml is required");
-  BIPM_CHECK(!output.empty(), "calibrate: --out REFINED.yaml is required");
+  ValidateFields(*this, "calibrate");
   BIPM_CHECK(
       fs::absolute(output).lexically_normal() != fs::absolute(calibration).lexically_normal(),
       "calibrate: --out must not overwrite the initial calibration ", calibration.string());
-  BIPM_CHECK(frames >= 1 && frames <= 10000, "calibrate: --frames must be in [1, 10000], got ",
-             frames);
-  BIPM_CHECK(start >= 0 && end >= 0 && (end == 0 || end >= start),
-             "calibrate: need 0 <= --start <= --end (0 = open), got ", start, ", ", end);
-  BIPM_CHECK(std::isfinite(min_baseline) && std::isfinite(target_baseline) &&
-                 std::isfinite(max_baseline) && min_baseline > 0 &&
-                 min_baseline <= target_baseline && target_baseline <= max_baseline,
+  BIPM_CHECK(end == 0 || end >= start, "calibrate: need 0 <= --start <= --end (0 = open), got ",
+             start, ", ", end);
+  BIPM_CHECK(min_baseline <= target_baseline && target_baseline <= max_baseline,
              "calibrate: need 0 < min_baseline <= target_baseline <= max_baseline, got ",
              min_baseline, ", ", target_baseline, ", ", max_baseline);
-  BIPM_CHECK(std::isfinite(max_rotation_deg) && max_rotation_deg > 0 && max_rotation_deg < 90,
-             "calibrate: max_rotation_deg must be in (0, 90)");
-  BIPM_CHECK(threads >= 0, "calibrate: threads must be >= 0");
-  BIPM_CHECK(pyramid_levels >= 0 && pyramid_levels <= 6,
-             "calibrate: pyramid_levels must be in [0, 6]");
+  // The photometric options' own cross-field checks, with the values set here.
   PhotometricOptions checked = photometric;
   checked.threads = 1;
   checked.pyramid_levels = std::max(1, pyramid_levels);
@@ -127,7 +117,6 @@ fs::path CalibrateOptions::OverlayPath() const {
 
 std::string CalibrateReportYaml(const CalibrateOptions& options, const CalibrateResult& result) {
   const PhotometricResult& a = result.alignment;
-  const PhotometricOptions& p = options.photometric;
   std::ostringstream out;
   out << "# bipm calibrate report\n"
       << "traversal: \"" << PathString(options.traversal) << "\"\n"
@@ -170,35 +159,7 @@ std::string CalibrateReportYaml(const CalibrateOptions& options, const Calibrate
   out << "frame_pairs:  # [reference, target] timestamps\n";
   for (const auto& pair : result.pairs)
     out << "  - [" << pair.first << ", " << pair.second << "]\n";
-  out << "options:\n"
-      << "  frames: " << options.frames << "\n"
-      << "  start: " << options.start << "\n"
-      << "  end: " << options.end << "\n"
-      << "  min_baseline: " << options.min_baseline << "\n"
-      << "  target_baseline: " << options.target_baseline << "\n"
-      << "  max_baseline: " << options.max_baseline << "\n"
-      << "  max_rotation_deg: " << options.max_rotation_deg << "\n"
-      << "  estimate_yaw: " << (options.estimate_yaw ? "true" : "false") << "\n"
-      << "  pyramid_levels: " << p.pyramid_levels << "\n"
-      << "  cell_size: " << p.cell_size << "\n"
-      << "  max_pixels_per_pair: " << p.max_pixels_per_pair << "\n"
-      << "  min_gradient: " << p.min_gradient << "\n"
-      << "  min_gradient_snr: " << p.min_gradient_snr << "\n"
-      << "  min_forward: " << p.min_forward << "\n"
-      << "  max_forward: " << p.max_forward << "\n"
-      << "  max_lateral: " << p.max_lateral << "\n"
-      << "  border_margin: " << p.border_margin << "\n"
-      << "  max_height_change: " << p.max_height_change << "\n"
-      << "  max_angle_change_deg: " << p.max_angle_change_deg << "\n"
-      << "  loss: " << p.loss << "\n"
-      << "  loss_scale: " << p.loss_scale << "\n"
-      << "  estimate_exposure: " << (p.estimate_exposure ? "true" : "false") << "\n"
-      << "  max_iterations: " << p.max_iterations << "\n"
-      << "  min_total_pixels: " << p.min_total_pixels << "\n"
-      << "  min_pairs: " << p.min_pairs << "\n"
-      << "  min_pixels_per_pair: " << p.min_pixels_per_pair << "\n"
-      << "  max_height_stddev: " << p.max_height_stddev << "\n"
-      << "  max_angle_stddev_deg: " << p.max_angle_stddev_deg << "\n";
+  out << "options:\n" << FieldsToYaml(options);
   return out.str();
 }
 
@@ -418,6 +379,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
           Fixed(SecondsSince(start_time), 2), " s");
 
   options.photometric = ResolvePhotometric(options, *rig.camera);
+  options.pyramid_levels = options.photometric.pyramid_levels;  // recorded as used
   PlaneParameters initial;
   initial.plane = calib.road_plane;
   result.alignment =
@@ -429,6 +391,7 @@ CalibrateResult Calibrate(const CalibrateOptions& options_in) {
   }
   result.refined = RefinedCalibration(calib, a, options);
 
+  result.options = options;
   result.output = options.output;
   result.report = options.ReportPath();
   if (options.write_overlay) WriteOverlay(frames, pairs, *rig.camera, options, &result);
