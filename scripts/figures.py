@@ -14,8 +14,8 @@ calls this. A marked block in a Markdown file is
 Every block starts with the commit, machine and command it was measured
 with. A block whose file is missing is left as it is (that job did not run).
 Blocks are built from the scripts' own reports (label_quality.md of
-scripts/bench/label_quality.sh, summary.json of scripts/demo.sh), never
-typed in.
+scripts/bench/label_quality.sh, summary.json of scripts/demo.sh, speed.json
+and the reports of scripts/bench/speed.py), never typed in.
 """
 import datetime
 import glob
@@ -107,6 +107,16 @@ def lq_verbatim(run_dir, command):
     return provenance(command) + "\n\n" + text.strip() + "\n"
 
 
+def band_means(run_dir):
+    """{"<res> <variant>": {method: [band PSNR...]}}, unrounded, from the
+    report's label_quality.yaml ({} for reports that predate them)."""
+    path = os.path.join(run_dir, "label_quality.yaml")
+    if not os.path.exists(path):
+        return {}
+    import yaml
+    return (yaml.safe_load(open(path)) or {}).get("band_psnr", {}) or {}
+
+
 def window(run_dir, command):
     """Each bipm pairs row against the unlimited window, per far edge (the
     runs under run_dir/fe<metres>), with the report's own check."""
@@ -119,13 +129,19 @@ def window(run_dir, command):
             m = re.match(r"^(\w+)\s+\[(.*?)\] default window within 0.1 dB", c)
             if m:
                 verdict[m.group(2)] = m.group(1)
+        exact = band_means(d)
         for (res, variant), rows in sections.items():
             unlimited = rows.get("bipm pairs window-unlimited")
             if unlimited is None:
                 continue
+            means = exact.get("%s %s" % (res, variant), {})
             for method in sorted(m for m in rows if m.startswith("bipm pairs") and m != "bipm pairs window-unlimited"):
-                diff = ", ".join("%+.2f" % (first_number(rows[method][k]) - first_number(unlimited[k]))
-                                 for k in range(4))
+                if method in means and "bipm pairs window-unlimited" in means:
+                    # The report's unrounded means, as its own check line differences them.
+                    deltas = [x - y for x, y in zip(means[method], means["bipm pairs window-unlimited"])]
+                else:  # an older report: its tables' rounded means
+                    deltas = [first_number(rows[method][k]) - first_number(unlimited[k]) for k in range(4)]
+                diff = ", ".join("%+.2f" % x for x in deltas)
                 check = verdict.get("%s %s" % (res, variant), "") if method == "bipm pairs default" else ""
                 out.append("| %s m | %s %s | %s | %s | %s |" % (d.rsplit("fe", 1)[1], res, variant,
                                                             method[len("bipm pairs "):], diff, check))
@@ -170,12 +186,30 @@ def demo(run_dir, command):
     return "\n".join(out) + "\n"
 
 
+def speed(run_dir, command):
+    """The speed table of scripts/bench/speed.py (speed.md), with the load the
+    machine had (the times are only as quiet as the machine was)."""
+    r = json.load(open(os.path.join(run_dir, "speed.json")))
+    load = "load average %.1f at the start, %.1f at the end (1 min)" % (
+        r["load_average_start"][0], r["load_average_end"][0])
+    return "%s\n\n%s\n%s.\n" % (provenance(command), open(os.path.join(run_dir, "speed.md")).read().strip(),
+                                   load[0].upper() + load[1:])
+
+
+def verbatim(name):
+    """A report of speed.py (bench.md, peer.md) as it was printed."""
+    def block(run_dir, command):
+        return provenance(command) + "\n\n" + open(os.path.join(run_dir, name)).read().strip() + "\n"
+    return block
+
+
 def fmt(v, digits=2):
     return "n/a" if v != v else ("%.*f" % (digits, v))
 
 
 JOBS = {"label-quality": lq_summary, "label-quality-report": lq_verbatim, "traffic": lq_summary,
-        "traffic-report": lq_verbatim, "window": window, "demo": demo}
+        "traffic-report": lq_verbatim, "window": window, "demo": demo, "speed": speed,
+        "speed-bench": verbatim("bench.md"), "speed-peer": verbatim("peer.md")}
 
 
 def update(block_dir, files):

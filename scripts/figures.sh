@@ -15,9 +15,11 @@
 #   window         label_quality.sh --far-edge 20 and 40, seeds 1, 5, 15, 48
 #                  (3-15 m/s), clean + jitter: default window vs unlimited   (docs/pairs.md)
 #   demo           scripts/demo.sh, timed                   (README)
+#   speed          scripts/bench/speed.py: synth, ipm, bipm bench (both floors),
+#                  the SDK-style peer, calibrate, eval      (README, docs/pairs.md)
 # Other figures of the docs name their own scripts (docs/demosaic.md:
-# scripts/bench/demosaic.sh; docs/pairs.md: bipm bench, scripts/bench/sdk_peer.py,
-# scripts/bench/vo_refine.py) and the commit they were measured at.
+# scripts/bench/demosaic.sh; docs/pairs.md: scripts/bench/vo_refine.py) and
+# the commit they were measured at.
 #
 # Environment: BIPM (default build/apps/bipm), WORK (default out/figures),
 # THREADS (default 2), BUILD_DIR (for the demo, default build).
@@ -28,7 +30,7 @@ ROOT=$(pwd)
 BIPM=$(realpath "${BIPM:-build/apps/bipm}")
 WORK=$(realpath -m "${WORK:-out/figures}")
 THREADS=${THREADS:-2}
-ALL=(label-quality traffic window demo)
+ALL=(label-quality traffic window demo speed)
 ONLY=("${ALL[@]}")
 UPDATE=1
 while [ $# -gt 0 ]; do
@@ -90,6 +92,17 @@ job_demo() {
   "$bipm" --threads "$THREADS" eval --model "$WORK/demo/ist.onnx" --dataset "$WORK/demo/vo/dataset" \
     --split test --out "$WORK/demo/vo/eval" >> "$WORK/demo.log" 2>&1
   block demo "$WORK/demo" "scripts/demo.sh, then the labels again with --poses vo"
+}
+
+job_speed() {
+  # Timings: run it alone on the machine (speed.py runs its steps one by one).
+  rm -rf "$WORK/speed"
+  /usr/bin/python3 scripts/bench/speed.py --bipm "$BIPM" --out "$WORK/speed" --threads "$THREADS" \
+    > "$WORK/speed.log" 2>&1
+  local b
+  for b in speed speed-bench speed-peer; do
+    block "$b" "$WORK/speed" "scripts/bench/speed.py --threads $THREADS"
+  done
 }
 
 for job in "${ONLY[@]}"; do
