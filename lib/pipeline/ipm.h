@@ -107,12 +107,11 @@ struct IpmSummary {
   double seconds = 0;                 // the whole run, including opening and the map
   double map_seconds = 0;             // building the lens table + sampling map
   // Bench only: mean per-frame times, single thread, sequential.
-  double decode_ms = 0;     // PNG decode + demosaic
-  double ipm_ms = 0;        // mip pyramid + anti-aliased sampling
-  double point_ipm_ms = 0;  // plain bilinear sampling through the same map (no prefilter)
-  double undistort_warp_ms = 0;
-  double map_pair_ms = 0;  // one BevMapper::MapPair (buffers reused), as stitching calls it  //
-                           // SDK-style undistort + cv::warpPerspective, for comparison
+  double decode_ms = 0;          // PNG decode + demosaic
+  double ipm_ms = 0;             // mip pyramid + anti-aliased sampling
+  double point_ipm_ms = 0;       // plain bilinear sampling through the same map (no prefilter)
+  double undistort_warp_ms = 0;  // SDK-style undistort + cv::warpPerspective, for comparison
+  double map_pair_ms = 0;        // one BevMapper::MapPair (buffers reused), as stitching calls it
   double FramesPerSecond() const { return seconds > 0 ? frames_written / seconds : 0; }
 };
 
