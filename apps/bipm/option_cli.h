@@ -40,8 +40,10 @@ CLI::Option* AddField(CLI::App* app, const OptionField<T>& f, const std::string&
         },
         doc);
   } else if constexpr (option_detail::IsVector<T>::value) {
-    // Repeatable (--set a=1 --set b=2): the values in order, no default shown.
-    return app->add_option(flag, *v, doc);
+    // Repeatable (--set a=1 --set b=2): the values in order; a default shown
+    // only where there is one (--bench-threads 1 2).
+    CLI::Option* option = app->add_option(flag, *v, doc);
+    return v->empty() ? option : option->capture_default_str();
   } else if constexpr (option_detail::IsArray<T>::value) {
     using E = typename T::value_type;
     return app

@@ -21,13 +21,19 @@
 
 namespace bipm {
 
-void PairsBenchOptions::Validate() const {
-  BIPM_CHECK(!traversal.empty(), "bench: a traversal is required");
-  BIPM_CHECK(!calibration.empty(), "bench: --calib is required");
-  BIPM_CHECK(!work_dir.empty(), "bench: --work-dir is required");
-  BIPM_CHECK(!threads.empty(), "bench: no thread count given");
-  for (int t : threads) BIPM_CHECK(t >= 1 && t <= 1024, "bench: bad thread count ", t);
+PairsOptions BenchPairsDefaults() {
+  PairsOptions pairs;
+  pairs.stitch.policy = FusionPolicy::kLatest;
+  pairs.progress = false;
+  pairs.write_ground_truth = false;
+  return pairs;
 }
+
+bool PairsBenchOptions::IsBenchPairsField(const std::string& key) {
+  return key == "policy" || key == "stride" || key == "outputs";
+}
+
+void PairsBenchOptions::Validate() const { ValidateFields(*this, "bench"); }
 
 double MeasureDecodeFloor(const fs::path& traversal, const fs::path& calibration, int64_t* frames) {
   const Calibration calib = LoadCalibration(calibration);

@@ -15,6 +15,11 @@
 
 namespace bipm {
 
+// The timed runs' defaults: pairs' own, but the paper's fusion policy
+// (latest, the SDK peer's too), no progress bar and no ground truth (real
+// data has none; time that path).
+PairsOptions BenchPairsDefaults();
+
 struct PairsBenchOptions {
   // Traversal and calibration to time. Required.
   fs::path traversal;
@@ -24,7 +29,40 @@ struct PairsBenchOptions {
   // Thread counts to time, each a full fresh run. Default {1, 2}.
   std::vector<int> threads = {1, 2};
   // Options of the timed runs (traversal, calib, out are set by the bench).
-  PairsOptions pairs;
+  PairsOptions pairs = BenchPairsDefaults();
+
+  // The one list of the fields (core/option_fields.h): the CLI and Validate.
+  // The pairs fields bench exposes come from PairsOptions' own list.
+  template <typename V>
+  void VisitFields(V&& visit) {
+    constexpr FieldRole kPath = FieldRole::kRun;
+    visit(Field("traversal", traversal, "Traversal directory (e.g. bipm synth --preset demo)")
+              .Flag("TRAVERSAL")
+              .Required()
+              .Role(kPath));
+    visit(Field("calibration", calibration, "Calibration file")
+              .Flag("--calib")
+              .Required()
+              .Role(kPath));
+    visit(Field("work_dir", work_dir, "Scratch directory for the timed datasets")
+              .Required()
+              .Role(kPath));
+    // One report row per count: recorded, while no timed run's bytes change.
+    visit(Field("threads", threads, "Thread counts to time")
+              .Flag("--bench-threads")
+              .Role(FieldRole::kRecord)
+              .Check([](const std::vector<int>& counts) {
+                BIPM_CHECK(!counts.empty(), "no thread count given");
+                for (int t : counts)
+                  BIPM_CHECK(t >= 1 && t <= 1024, "must be in [1, 1024], got ", t);
+              }));
+    pairs.VisitFields([&visit](const auto& f) {
+      if (IsBenchPairsField(f.key)) visit(f);
+    });
+  }
+  // The pairs fields bench exposes: policy, stride, outputs.
+  static bool IsBenchPairsField(const std::string& key);
+  // Throws Error naming the option.
   void Validate() const;
 };
 

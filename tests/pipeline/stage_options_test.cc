@@ -18,6 +18,7 @@
 #include "pipeline/demosaic_frames.h"
 #include "pipeline/eval.h"
 #include "pipeline/ipm.h"
+#include "pipeline/pairs_bench.h"
 
 namespace bipm {
 namespace {
@@ -42,8 +43,19 @@ void Mutate(const OptionField<T>& f, const std::map<std::string, std::string>& t
     ASSERT_NE(it, texts.end()) << "no valid text for " << f.key;
     ASSERT_NE(it->second, v) << f.key;
     v = it->second;
+  } else if constexpr (std::is_enum_v<T>) {
+    const auto it = texts.find(f.key);
+    ASSERT_NE(it, texts.end()) << "no valid name for " << f.key;
+    ASSERT_NE(EnumText<T>::Parse(it->second), v) << f.key;
+    v = EnumText<T>::Parse(it->second);
   } else if constexpr (std::is_same_v<T, fs::path>) {
     v = "elsewhere";
+  } else if constexpr (option_detail::IsArray<T>::value) {
+    v.fill(16);  // a valid crop and front image size
+  } else if constexpr (std::is_same_v<T, std::vector<int>>) {
+    v.push_back(3);
+  } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {
+    v.push_back("elsewhere");
   } else {
     static_assert(std::is_same_v<T, std::vector<std::string>>, "a type Mutate lacks");
     v.push_back("road_plane.pitch=-0.05");
@@ -258,6 +270,58 @@ TEST(CalibrateOptions, ValidateNamesTheOption) {
   o = base;
   o.pyramid_levels = 7;
   ExpectError(o, "--levels");
+}
+
+PairsBenchOptions ValidBench() {
+  PairsBenchOptions o;
+  o.traversal = "t";
+  o.calibration = "c.yaml";
+  o.work_dir = "w";
+  return o;
+}
+
+TEST(PairsBenchOptions, EveryFieldDefinedOnceWithThePairsFieldsFromPairsOwnList) {
+  ExpectEveryFieldDefinedOnce(ValidBench(), {{"policy", "robust"}, {"outputs", "B,mask"}});
+  // The pairs fields bench binds are PairsOptions' own: its keys, flags and checks.
+  PairsBenchOptions o = ValidBench();
+  std::vector<std::string> keys;
+  o.VisitFields([&](const auto& f) { keys.push_back(FieldFlag(f)); });
+  EXPECT_EQ(keys, (std::vector<std::string>{"TRAVERSAL", "--calib", "--work-dir", "--bench-threads",
+                                            "--policy", "--stride", "--outputs"}));
+  EXPECT_EQ(FieldsDescribe(o), "policy=latest;");
+  EXPECT_EQ(FieldsToYaml(o),
+            "  threads: [1, 2]\n  policy: latest\n  stride: 1\n"
+            "  outputs: \"A,B,ipm,mask,provenance,gt,gtmark,gtfree\"\n");
+}
+
+TEST(PairsBenchOptions, DefaultsAreTheTimedRunsOfTheBench) {
+  const PairsBenchOptions o;
+  EXPECT_EQ(o.pairs.stitch.policy, FusionPolicy::kLatest);  // pairs' own default is robust
+  EXPECT_EQ(PairsOptions().stitch.policy, FusionPolicy::kRobust);
+  EXPECT_FALSE(o.pairs.write_ground_truth);
+  EXPECT_FALSE(o.pairs.progress);
+  EXPECT_EQ(o.threads, (std::vector<int>{1, 2}));
+}
+
+TEST(PairsBenchOptions, ValidateNamesTheOption) {
+  const PairsBenchOptions base = ValidBench();
+  PairsBenchOptions o = base;
+  o.threads = {1, 0};
+  ExpectError(o, "bench: --bench-threads: must be in [1, 1024], got 0");
+  o.threads.clear();
+  ExpectError(o, "--bench-threads: no thread count given");
+  o = base;
+  o.pairs.stride = 0;
+  ExpectError(o, "bench: --stride");
+  o = base;
+  o.pairs.outputs = "label";
+  ExpectError(o, "bench: --outputs");
+  o = base;
+  o.work_dir.clear();
+  ExpectError(o, "--work-dir is required");
+  o = base;
+  o.traversal.clear();
+  ExpectError(o, "TRAVERSAL is required");
 }
 
 }  // namespace
