@@ -25,9 +25,19 @@ CLI::Option* AddField(CLI::App* app, const OptionField<T>& f, const std::string&
     }
     return app->add_flag(flag, *v, doc);
   } else if constexpr (std::is_enum_v<T>) {
+    // A bad name is a parse error (usage and exit 2), not an Error thrown
+    // out of CLI11's parse (which aborted the process).
     return app
         ->add_option_function<std::string>(
-            flag, [v](const std::string& s) { *v = EnumText<T>::Parse(s); }, doc)
+            flag,
+            [v, flag](const std::string& s) {
+              try {
+                *v = EnumText<T>::Parse(s);
+              } catch (const Error& e) {
+                throw CLI::ValidationError(flag, e.what());
+              }
+            },
+            doc)
         ->default_str(EnumText<T>::Name(*v));
   } else if constexpr (std::is_same_v<T, std::filesystem::path>) {
     return app->add_option_function<std::string>(

@@ -12,6 +12,19 @@
 
 namespace bipm {
 namespace {
+enum class Shade { kLight, kDark };
+}  // namespace
+
+template <>
+struct EnumText<Shade> {
+  static std::string Name(Shade s) { return s == Shade::kLight ? "light" : "dark"; }
+  static Shade Parse(const std::string& s) {
+    if (s == "light" || s == "dark") return s == "light" ? Shade::kLight : Shade::kDark;
+    throw Error("unknown shade '" + s + "'");
+  }
+};
+
+namespace {
 
 struct Sample {
   std::filesystem::path input;
@@ -19,6 +32,7 @@ struct Sample {
   std::vector<std::string> overrides;
   int64_t start = 0;
   bool progress = true;
+  Shade shade = Shade::kLight;
   template <typename V>
   void VisitFields(V&& visit) {
     visit(Field("input", input, "Input").Flag("INPUT"));
@@ -26,6 +40,7 @@ struct Sample {
     visit(Field("overrides", overrides, "key=value, repeatable").Flag("--set"));
     visit(Field("start", start, "First timestamp").Range(0, 9e18));
     visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(FieldRole::kRun));
+    visit(Field("shade", shade, "light | dark"));
   }
 };
 
@@ -51,6 +66,17 @@ TEST(OptionCli, BindsRepeatableListsInt64PositionalsAndNegatedFlags) {
   EXPECT_TRUE(Parse({"--calib", "c"}).overrides.empty());
 }
 
+TEST(OptionCli, EnumFieldsParseByNameAndABadNameIsAParseError) {
+  EXPECT_EQ(Parse({"--calib", "c", "--shade", "dark"}).shade, Shade::kDark);
+  EXPECT_EQ(Parse({"--calib", "c"}).shade, Shade::kLight);
+  try {
+    Parse({"--calib", "c", "--shade", "grey"});
+    ADD_FAILURE() << "no error";
+  } catch (const CLI::ValidationError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown shade 'grey'"), std::string::npos) << e.what();
+  }
+}
+
 TEST(OptionCli, RequiredFieldIsRequiredOnTheCommandLineAndByValidateFields) {
   EXPECT_THROW(Parse({"trav"}), CLI::RequiredError);
   Sample s;
@@ -70,7 +96,7 @@ TEST(OptionCli, FieldsToJsonListsTheRecordedFields) {
   s.overrides = {"x=1"};
   EXPECT_EQ(FieldsToJson(s),
             "{\"input\": \"\", \"calibration\": \"a\\\"b\", \"overrides\": [\"x=1\"], "
-            "\"start\": 0}");
+            "\"start\": 0, \"shade\": \"light\"}");
 }
 
 }  // namespace
