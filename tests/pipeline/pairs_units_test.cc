@@ -156,7 +156,9 @@ TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTri
     });
     EXPECT_TRUE(keys.insert(key).second) << "key defined twice: " << key;
     // --list and --root only go together (a cross-field rule of Validate).
-    if (key != "list_file" && key != "root") EXPECT_NO_THROW(o.Validate()) << key;
+    if (key != "list_file" && key != "root") {
+      EXPECT_NO_THROW(o.Validate()) << key;
+    }
     EXPECT_EQ(o.ItemDescribe() != base.ItemDescribe(), role == FieldRole::kOutput) << key;
     EXPECT_EQ(o.ToYaml() != base.ToYaml(), role != FieldRole::kRun) << key;
     // The YAML reads back into the same options.
