@@ -76,6 +76,7 @@ void BindField(CLI::App* app, const OptionField<T>& f) {
   if (flag.empty()) return;
   CLI::Option* option = AddField(app, f, flag);
   if (f.required) option->required();
+  if (f.delimiter) option->delimiter(f.delimiter);
 }
 
 // Binds every field of *options (which must outlive the parse).

@@ -53,6 +53,9 @@ struct OptionField {
   const char* flag = "";
   std::function<void(const T&)> check;  // extra validation; throws Error
   bool required = false;                // must not be empty (a path, text or list)
+  // A list given as one word split at this character (--include a,b), and
+  // written so by FieldsCommandLine; 0 = one value per flag (--set a --set b).
+  char delimiter = 0;
 
   OptionField& Role(FieldRole r) {
     role = r;
@@ -79,6 +82,10 @@ struct OptionField {
   }
   OptionField& Required() {
     required = true;
+    return *this;
+  }
+  OptionField& Delimiter(char c) {
+    delimiter = c;
     return *this;
   }
 };
@@ -244,6 +251,72 @@ std::string FieldsToJson(const Options& options) {
     out += (out.empty() ? "{\"" : ", \"") + std::string(f.key) + "\": " + value;
   });
   return out.empty() ? "{}" : out + "}";
+}
+
+// `text` as one shell word: single-quoted where a shell would expand or
+// split it (or when empty).
+inline std::string ShellWord(const std::string& text) {
+  if (!text.empty() && text.find_first_of(" *?[]$'\"\\`;&|<>()~") == std::string::npos) {
+    return text;
+  }
+  std::string quoted = "'";
+  for (char c : text) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
+  return quoted + "'";
+}
+
+namespace option_detail {
+
+// A value as the command line takes it: text and paths as they are.
+template <typename T>
+std::string WordText(const T& v) {
+  if constexpr (std::is_same_v<T, std::string>) {
+    return v;
+  } else if constexpr (std::is_same_v<T, std::filesystem::path>) {
+    return v.string();
+  } else {
+    return ToText(v);
+  }
+}
+
+// The words of one field on a command line; none where the value is empty
+// text or an empty list, or a bool that leaves its flag unset.
+template <typename T>
+std::string CommandWords(const OptionField<T>& f, const std::string& flag) {
+  const T& v = *f.value;
+  const std::string prefix = flag[0] == '-' ? " " + flag + " " : " ";
+  if constexpr (std::is_same_v<T, bool>) {
+    const bool negated = flag.rfind("--no-", 0) == 0;
+    return v != negated ? " " + flag : "";
+  } else if constexpr (IsVector<T>::value || IsArray<T>::value) {
+    if (v.empty()) return "";
+    std::string out, joined;
+    for (const auto& item : v) {
+      const std::string text = WordText(item);
+      out += (IsArray<T>::value && !out.empty() ? " " : prefix) + ShellWord(text);
+      joined += (joined.empty() ? "" : std::string(1, f.delimiter)) + text;
+    }
+    return f.delimiter ? prefix + ShellWord(joined) : out;
+  } else {
+    const std::string text = WordText(v);
+    return text.empty() ? "" : prefix + ShellWord(text);
+  }
+}
+
+}  // namespace option_detail
+
+// The canonical command line of the recorded fields (role kOutput or
+// kRecord, with a flag), in field order: `command`, then a positional's
+// value, a set bool's flag, a list joined by its delimiter (else its flag per
+// value) or the flag and the value; empty values are left out.
+template <typename Options>
+std::string FieldsCommandLine(const Options& options, const std::string& command) {
+  std::string out = command;
+  const_cast<Options&>(options).VisitFields([&](const auto& f) {
+    const std::string flag = FieldFlag(f);
+    if (f.role == FieldRole::kRun || flag.empty()) return;
+    out += option_detail::CommandWords(f, flag);
+  });
+  return out;
 }
 
 // Reads the keys FieldsToYaml writes from a YAML map; absent keys keep their

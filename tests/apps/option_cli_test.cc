@@ -33,6 +33,7 @@ struct Sample {
   int64_t start = 0;
   bool progress = true;
   Shade shade = Shade::kLight;
+  std::vector<std::string> tags;
   template <typename V>
   void VisitFields(V&& visit) {
     visit(Field("input", input, "Input").Flag("INPUT"));
@@ -41,6 +42,15 @@ struct Sample {
     visit(Field("start", start, "First timestamp").Range(0, 9e18));
     visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(FieldRole::kRun));
     visit(Field("shade", shade, "light | dark"));
+    visit(Field("tags", tags, "comma separated").Delimiter(','));
+  }
+};
+
+struct Negated {
+  bool on = true;
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("on", on, "On").Flag("--no-on"));
   }
 };
 
@@ -77,6 +87,46 @@ TEST(OptionCli, EnumFieldsParseByNameAndABadNameIsAParseError) {
   }
 }
 
+TEST(OptionCli, DelimitedListSplitsEachWordAndStillRepeats) {
+  EXPECT_EQ(Parse({"--calib", "c", "--tags", "a,b", "--tags", "c"}).tags,
+            (std::vector<std::string>{"a", "b", "c"}));
+  EXPECT_EQ(Parse({"--calib", "c", "--set", "a,b"}).overrides, (std::vector<std::string>{"a,b"}));
+}
+
+TEST(OptionCli, FieldsCommandLineParsesBackToTheSameFields) {
+  Sample s;
+  s.input = "trav";
+  s.calibration = "c.yaml";
+  s.overrides = {"a=1", "b=2"};
+  s.start = 42;
+  s.progress = false;  // kRun: not on the line
+  s.shade = Shade::kDark;
+  s.tags = {"x", "y*"};
+  const std::string line = FieldsCommandLine(s, "bipm sample");
+  EXPECT_EQ(line,
+            "bipm sample trav --calib c.yaml --set a=1 --set b=2 --start 42 --shade dark "
+            "--tags 'x,y*'");
+  // Its words (unquoted) parse back into the same recorded fields.
+  std::vector<std::string> words = {"trav",  "--calib", "c.yaml",  "--set", "a=1",
+                                    "--set", "b=2",     "--start", "42",    "--shade",
+                                    "dark",  "--tags",  "x,y*"};
+  EXPECT_EQ(FieldsToYaml(Parse(words)), FieldsToYaml(s));
+  // Empty values and unset flags are left out; a --no-x flag shows when off.
+  Sample empty;
+  EXPECT_EQ(FieldsCommandLine(empty, "bipm sample"), "bipm sample --start 0 --shade light");
+  Negated negated;
+  EXPECT_EQ(FieldsCommandLine(negated, "x"), "x");
+  negated.on = false;
+  EXPECT_EQ(FieldsCommandLine(negated, "x"), "x --no-on");
+}
+
+TEST(OptionCli, ShellWordQuotesWhatAShellWouldChange) {
+  EXPECT_EQ(ShellWord("plain/path-1.csv"), "plain/path-1.csv");
+  EXPECT_EQ(ShellWord("a b"), "'a b'");
+  EXPECT_EQ(ShellWord("it's"), "'it'\\''s'");
+  EXPECT_EQ(ShellWord(""), "''");
+}
+
 TEST(OptionCli, RequiredFieldIsRequiredOnTheCommandLineAndByValidateFields) {
   EXPECT_THROW(Parse({"trav"}), CLI::RequiredError);
   Sample s;
@@ -96,7 +146,7 @@ TEST(OptionCli, FieldsToJsonListsTheRecordedFields) {
   s.overrides = {"x=1"};
   EXPECT_EQ(FieldsToJson(s),
             "{\"input\": \"\", \"calibration\": \"a\\\"b\", \"overrides\": [\"x=1\"], "
-            "\"start\": 0, \"shade\": \"light\"}");
+            "\"start\": 0, \"shade\": \"light\", \"tags\": []}");
 }
 
 }  // namespace
