@@ -8,6 +8,7 @@
 #include "core/log.h"
 #include "dataset/manifest_check.h"
 #include "dataset/manifest_select.h"
+#include "option_cli.h"
 
 namespace bipm::app {
 namespace {
@@ -17,23 +18,7 @@ std::function<void()> RegisterSelect(CLI::App* command) {
   auto options = std::make_shared<SelectOptions>();
   CLI::App* select = command->add_subcommand(
       "select", "Write the traversals whose tags include all --include and none of --exclude");
-  select
-      ->add_option("--tags-dir", options->tags_dir,
-                   "Directory of <traversal>.yaml tag lists (the SDK's tags/)")
-      ->required();
-  select
-      ->add_option("--include", options->include,
-                   "Tags that must all be present (comma separated; 'name*' = prefix)")
-      ->delimiter(',');
-  select
-      ->add_option("--exclude", options->exclude,
-                   "Tags of which none may be present (comma separated; 'name*' = prefix)")
-      ->delimiter(',');
-  select->add_option("--name", options->name, "Selection name recorded in the file")
-      ->capture_default_str();
-  select->add_option("--out", options->out, "Output CSV (default: stdout)");
-  select->add_flag("--table", options->table,
-                   "Write 'traversal,tags' (all tags) instead of 'traversal,reason'");
+  BindFields(select, options.get());
   SetExample(select,
              "bipm manifest select --tags-dir sdk/tags --include overcast "
              "--exclude rain,partial,alternate-route --name overcast --out overcast.csv");

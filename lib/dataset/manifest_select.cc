@@ -29,17 +29,6 @@ bool IsPlainName(const std::string& name) {
   return std::all_of(name.begin(), name.end(), IsNameChar);
 }
 
-void ValidatePatterns(const std::vector<std::string>& patterns, const char* what) {
-  for (const auto& pattern : patterns) {
-    BIPM_CHECK(!pattern.empty(), "manifest select: empty ", what, " tag");
-    const std::string stem =
-        pattern.back() == '*' ? pattern.substr(0, pattern.size() - 1) : pattern;
-    BIPM_CHECK(!stem.empty() && IsPlainName(stem) && stem.find('*') == std::string::npos,
-               "manifest select: bad ", what, " tag '", pattern,
-               "' (no spaces or commas; '*' only at the end, for a prefix)");
-  }
-}
-
 }  // namespace
 
 std::vector<std::string> ReadTagsFile(const fs::path& yaml_file) {
@@ -117,10 +106,27 @@ bool TagMatches(const std::string& pattern, const std::string& tag) {
   return pattern == tag;
 }
 
+void CheckTagPatterns(const std::vector<std::string>& patterns) {
+  for (const auto& pattern : patterns) {
+    BIPM_CHECK(!pattern.empty(), "empty tag");
+    const std::string stem =
+        pattern.back() == '*' ? pattern.substr(0, pattern.size() - 1) : pattern;
+    BIPM_CHECK(!stem.empty() && IsPlainName(stem) && stem.find('*') == std::string::npos,
+               "bad tag '", pattern, "' (no spaces or commas; '*' only at the end, for a prefix)");
+  }
+}
+
+void CheckSelectionName(const std::string& name) {
+  BIPM_CHECK(!name.empty() && std::all_of(name.begin(), name.end(),
+                                          [](char c) {
+                                            return std::isalnum(static_cast<unsigned char>(c)) ||
+                                                   c == '_' || c == '.' || c == '-';
+                                          }),
+             "bad name '", name, "' (letters, digits, '_', '.', '-')");
+}
+
 void SelectOptions::Validate() const {
-  BIPM_CHECK(!tags_dir.empty(), "manifest select: --tags-dir is required");
-  ValidatePatterns(include, "--include");
-  ValidatePatterns(exclude, "--exclude");
+  ValidateFields(*this, "manifest select");
   for (const auto& pattern : include) {
     for (const auto& excluded : exclude) {
       BIPM_CHECK(!TagMatches(excluded, pattern) && !TagMatches(pattern, excluded),
@@ -128,30 +134,10 @@ void SelectOptions::Validate() const {
                  "')");
     }
   }
-  BIPM_CHECK(!name.empty() && std::all_of(name.begin(), name.end(),
-                                          [](char c) {
-                                            return std::isalnum(static_cast<unsigned char>(c)) ||
-                                                   c == '_' || c == '.' || c == '-';
-                                          }),
-             "manifest select: bad --name '", name, "' (letters, digits, '_', '.', '-')");
 }
 
 std::string SelectOptions::CommandLine() const {
-  // Single-quoted where a shell would expand or split the word.
-  auto word = [](const std::string& text) {
-    if (!text.empty() && text.find_first_of(" *?[]$'\"\\`;&|<>()~") == std::string::npos) {
-      return text;
-    }
-    std::string quoted = "'";
-    for (char c : text) quoted += c == '\'' ? std::string("'\\''") : std::string(1, c);
-    return quoted + "'";
-  };
-  std::string command = "bipm manifest select --tags-dir " + word(tags_dir.string());
-  if (!include.empty()) command += " --include " + word(JoinStrings(include, ","));
-  if (!exclude.empty()) command += " --exclude " + word(JoinStrings(exclude, ","));
-  if (table) command += " --table";
-  command += " --name " + name;
-  return command;
+  return FieldsCommandLine(*this, "bipm manifest select");
 }
 
 Selection SelectTraversals(const std::vector<TraversalTags>& all, const SelectOptions& options) {

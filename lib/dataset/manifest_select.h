@@ -15,6 +15,8 @@
 #include <string>
 #include <vector>
 
+#include "core/option_fields.h"
+
 namespace bipm {
 
 namespace fs = std::filesystem;
@@ -43,6 +45,12 @@ std::string HashTagsDirectory(const fs::path& dir);
 // (RobotCar tags are lower case).
 bool TagMatches(const std::string& pattern, const std::string& tag);
 
+// Throws Error unless every pattern is a tag name, optionally ending in '*'
+// (no spaces or commas; '*' only at the end, for a prefix).
+void CheckTagPatterns(const std::vector<std::string>& patterns);
+// Throws Error unless `name` is a selection name ([A-Za-z0-9_.-]+).
+void CheckSelectionName(const std::string& name);
+
 struct SelectOptions {
   // Directory of <traversal>.yaml tag files. Required.
   fs::path tags_dir;
@@ -58,9 +66,30 @@ struct SelectOptions {
   // instead of `traversal,reason`. Default false.
   bool table = false;
 
-  // Throws Error on an empty tags_dir, an empty or malformed pattern
-  // (whitespace, ',', or a '*' that is not last), a pattern both included and
-  // excluded, or a bad name.
+  // The one list of the fields (core/option_fields.h): the CLI, Validate and
+  // the file's command line (every field but out, in this order).
+  template <typename V>
+  void VisitFields(V&& visit) {
+    // Recorded, not an output: the file hashes the directory's contents.
+    visit(Field("tags_dir", tags_dir, "Directory of <traversal>.yaml tag lists (the SDK's tags/)")
+              .Required()
+              .Role(FieldRole::kRecord));
+    visit(Field("include", include,
+                "Tags that must all be present (comma separated; 'name*' = prefix)")
+              .Delimiter(',')
+              .Check(CheckTagPatterns));
+    visit(Field("exclude", exclude,
+                "Tags of which none may be present (comma separated; 'name*' = prefix)")
+              .Delimiter(',')
+              .Check(CheckTagPatterns));
+    visit(Field("table", table, "Write 'traversal,tags' (all tags) instead of 'traversal,reason'"));
+    visit(Field("name", name, "Selection name recorded in the file").Check(CheckSelectionName));
+    visit(Field("out", out, "Output CSV (default: stdout)").Role(FieldRole::kRun));
+  }
+
+  // Throws Error naming the option: the fields' checks (a missing tags_dir,
+  // an empty or malformed pattern, a bad name), and a pattern both included
+  // and excluded.
   void Validate() const;
   // The canonical command line that reproduces this selection.
   std::string CommandLine() const;

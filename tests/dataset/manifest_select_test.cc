@@ -8,6 +8,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "testing/option_fields_testing.h"
 #include "testing/test_util.h"
 
 namespace bipm {
@@ -231,6 +232,69 @@ TEST(ManifestSelect, ValidateRefusesBadPatterns) {
   options.exclude = {"rain"};
   options.name = "bad name";
   EXPECT_THROW(options.Validate(), Error);
+}
+
+SelectOptions ValidSelect() {
+  SelectOptions o;
+  o.tags_dir = "tags";
+  return o;
+}
+
+TEST(SelectOptions, EveryFieldDefinedOnceAndTheCommandLineRecordsAllButOut) {
+  testing::ExpectEveryFieldDefinedOnce(ValidSelect(), {{"name", "overcast"}});
+  // The file's command line is the recorded fields: a change shows there
+  // exactly when the field is not kRun (out: where the file goes).
+  const SelectOptions base = ValidSelect();
+  const int n = [&] {
+    int count = 0;
+    SelectOptions o = base;
+    o.VisitFields([&](const auto&) { ++count; });
+    return count;
+  }();
+  for (int k = 0; k < n; ++k) {
+    SelectOptions o = base;
+    int index = 0;
+    bool run = false;
+    o.VisitFields([&](const auto& f) {
+      if (index++ != k) return;
+      testing::Mutate(f, {{"name", "overcast"}});
+      run = f.role == FieldRole::kRun;
+    });
+    EXPECT_EQ(o.CommandLine() != base.CommandLine(), !run) << k;
+  }
+}
+
+TEST(SelectOptions, CommandLineQuotesForTheShellAndKeepsItsBytes) {
+  SelectOptions o = ValidSelect();
+  EXPECT_EQ(o.CommandLine(), "bipm manifest select --tags-dir tags --name selection");
+  o.tags_dir = "my tags";
+  o.include = {"overcast"};
+  o.exclude = {"rain", "partial", "alternate-route*"};
+  o.table = true;
+  o.name = "overcast";
+  o.out = "overcast.csv";
+  // As data_manifest/overcast.csv records it (the field order is the file's).
+  EXPECT_EQ(o.CommandLine(),
+            "bipm manifest select --tags-dir 'my tags' --include overcast "
+            "--exclude 'rain,partial,alternate-route*' --table --name overcast");
+}
+
+TEST(SelectOptions, ValidateNamesTheOption) {
+  SelectOptions o;
+  testing::ExpectError(o, "manifest select: --tags-dir is required");
+  o = ValidSelect();
+  o.include = {"a b"};
+  testing::ExpectError(o, "manifest select: --include: bad tag 'a b'");
+  o = ValidSelect();
+  o.exclude = {""};
+  testing::ExpectError(o, "manifest select: --exclude: empty tag");
+  o = ValidSelect();
+  o.name = "bad name";
+  testing::ExpectError(o, "manifest select: --name: bad name 'bad name'");
+  o = ValidSelect();
+  o.include = {"overcast"};
+  o.exclude = {"over*"};
+  testing::ExpectError(o, "tag 'overcast' is both included and excluded ('over*')");
 }
 
 TEST(ManifestSelect, TagMatching) {
