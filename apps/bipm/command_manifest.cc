@@ -38,44 +38,16 @@ std::function<void()> RegisterSelect(CLI::App* command) {
 // `manifest check`: its flags; the returned callback runs it when parsed.
 std::function<void()> RegisterCheck(CLI::App* command) {
   auto options = std::make_shared<ManifestCheckOptions>();
-  auto max_problems = std::make_shared<int>(5);
   CLI::App* check = command->add_subcommand(
       "check", "Check that every traversal of a list is downloaded completely enough for pairs");
-  check->add_option("root", options->root, "Directory holding the traversal folders")->required();
-  check
-      ->add_option("--list", options->list_file,
-                   "Traversal list (a data_manifest/*.csv selection or one name per line)")
-      ->required();
-  check->add_option("--camera", options->camera, "Camera whose frames become labels")
-      ->capture_default_str();
-  check->add_option("--stride", options->stride, "Label estimate: every N-th frame (as pairs)")
-      ->capture_default_str();
-  check
-      ->add_option("--min-motion", options->min_motion,
-                   "Label estimate: metres of VO motion since the previous counted frame")
-      ->capture_default_str();
-  check
-      ->add_option("--min-vo-coverage", options->min_vo_coverage,
-                   "INCOMPLETE below this fraction of frames with continuous VO")
-      ->capture_default_str();
-  check->add_flag("--require-ins", options->require_ins,
-                  "A missing or unreadable gps/ins.csv makes a traversal INCOMPLETE");
-  check->add_flag("--check-images", options->check_images,
-                  "Decode every image of the camera (slow; default: existence only)");
-  check->add_option("--models-dir", options->models_dir, "Also check the SDK camera model");
-  check->add_option("--extrinsics-dir", options->extrinsics_dir, "Also check extrinsics");
-  check->add_option("--out", options->out, "Also write a CSV report, one row per traversal");
-  check->add_option("--max-problems", *max_problems, "Problems listed per traversal (-1 = all)")
-      ->capture_default_str();
+  BindFields(check, options.get());
   SetExample(check,
              "bipm manifest check /data/robotcar --list data_manifest/night.csv "
              "--camera stereo/centre --out night_check.csv");
-  return [check, options, max_problems] {
+  return [check, options] {
     if (!check->parsed()) return;
-    // "stereo/centre/" names the same camera as "stereo/centre".
-    while (options->camera.size() > 1 && options->camera.back() == '/') options->camera.pop_back();
     const ManifestCheckReport report = RunManifestCheck(*options);
-    std::cout << FormatManifestCheck(report, *max_problems) << std::flush;
+    std::cout << FormatManifestCheck(report) << std::flush;
     // Exit status 1 (via main) when anything needed is missing.
     if (!report.AllOk()) {
       throw Error(Concat(

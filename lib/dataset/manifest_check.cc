@@ -67,27 +67,22 @@ const char* VerdictName(TraversalVerdict verdict) {
   return "?";
 }
 
-void ManifestCheckOptions::Validate() const {
-  BIPM_CHECK(!root.empty(), "manifest check: a ROOT directory is required");
-  BIPM_CHECK(!list_file.empty(), "manifest check: --list FILE is required");
+void CheckDirectory(const fs::path& dir) {
   std::error_code ec;
-  BIPM_CHECK(fs::is_directory(root, ec), "manifest check: root ", root.string(),
-             " is not a directory");
-  BIPM_CHECK(!camera.empty(), "manifest check: --camera must name a camera (e.g. stereo/centre)");
+  BIPM_CHECK(dir.empty() || fs::is_directory(dir, ec), dir.string(), " is not a directory");
+}
+
+void CheckCameraDir(const std::string& camera) {
   const auto& known = KnownCameraDirs();
-  BIPM_CHECK(std::find(known.begin(), known.end(), camera) != known.end(),
-             "manifest check: unknown --camera '", camera,
+  BIPM_CHECK(std::find(known.begin(), known.end(), camera) != known.end(), "unknown camera '",
+             camera,
              "' (stereo/centre, stereo/left, stereo/right, mono_left, mono_right, mono_rear)");
-  BIPM_CHECK(stride >= 1 && stride <= 1000000, "manifest check: --stride must be in [1, 1e6] (got ",
-             stride, ")");
-  BIPM_CHECK(std::isfinite(min_motion) && min_motion >= 0 && min_motion <= 1000,
-             "manifest check: --min-motion must be in [0, 1000] metres (got ", min_motion, ")");
-  BIPM_CHECK(std::isfinite(min_vo_coverage) && min_vo_coverage >= 0 && min_vo_coverage <= 1,
-             "manifest check: --min-vo-coverage must be in [0, 1] (got ", min_vo_coverage, ")");
-  BIPM_CHECK(models_dir.empty() || fs::is_directory(models_dir, ec),
-             "manifest check: models directory ", models_dir.string(), " does not exist");
-  BIPM_CHECK(extrinsics_dir.empty() || fs::is_directory(extrinsics_dir, ec),
-             "manifest check: extrinsics directory ", extrinsics_dir.string(), " does not exist");
+}
+
+void ManifestCheckOptions::Validate() const { ValidateFields(*this, "manifest check"); }
+
+std::string ManifestCheckOptions::CommandLine() const {
+  return FieldsCommandLine(*this, "bipm manifest check");
 }
 
 void EstimateLabels(const std::vector<int64_t>& frame_times, const VoData& vo, int stride,
@@ -284,7 +279,9 @@ size_t ManifestCheckReport::EstimatedLabels() const {
   return labels;
 }
 
-ManifestCheckReport RunManifestCheck(const ManifestCheckOptions& options) {
+ManifestCheckReport RunManifestCheck(const ManifestCheckOptions& given) {
+  ManifestCheckOptions options = given;
+  while (options.camera.size() > 1 && options.camera.back() == '/') options.camera.pop_back();
   options.Validate();
   const TraversalList list = ReadTraversalList(options.list_file);
   ManifestCheckReport report;
@@ -301,7 +298,8 @@ ManifestCheckReport RunManifestCheck(const ManifestCheckOptions& options) {
   return report;
 }
 
-std::string FormatManifestCheck(const ManifestCheckReport& report, int max_problems) {
+std::string FormatManifestCheck(const ManifestCheckReport& report) {
+  const int max_problems = report.options.max_problems;
   std::ostringstream out;
   for (const auto& check : report.traversals) {
     out << check.VerdictLine() << "\n";
@@ -336,13 +334,7 @@ std::string FormatManifestCheck(const ManifestCheckReport& report, int max_probl
 
 std::string FormatManifestCheckCsv(const ManifestCheckReport& report) {
   std::ostringstream out;
-  out << "# bipm manifest check " << report.options.root.string() << " --list "
-      << report.options.list_file.string() << " --camera " << report.options.camera << " --stride "
-      << report.options.stride << " --min-motion " << report.options.min_motion
-      << " --min-vo-coverage " << report.options.min_vo_coverage
-      << (report.options.require_ins ? " --require-ins" : "")
-      << (report.options.check_images ? " --check-images" : "") << "; list hash "
-      << report.list_hash << "\n";
+  out << "# " << report.options.CommandLine() << "; list hash " << report.list_hash << "\n";
   out << "traversal,verdict,frames,images_missing,images_unlisted,images_bad,vo,vo_coverage,ins,"
          "ins_coverage,label_frames,estimated_labels,reasons\n";
   for (const auto& check : report.traversals) {

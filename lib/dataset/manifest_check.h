@@ -19,12 +19,18 @@
 #include <string>
 #include <vector>
 
+#include "core/option_fields.h"
 #include "robotcar/problems.h"
 #include "robotcar/vo.h"
 
 namespace bipm {
 
 namespace fs = std::filesystem;
+
+// Throws Error unless `dir` is empty (not given) or a directory.
+void CheckDirectory(const fs::path& dir);
+// Throws Error unless `camera` is a RobotCar camera directory (stereo/centre, ...).
+void CheckCameraDir(const std::string& camera);
 
 struct ManifestCheckOptions {
   // Directory holding the traversal folders. Required.
@@ -52,9 +58,55 @@ struct ManifestCheckOptions {
   fs::path extrinsics_dir;
   // Optional CSV report (one row per traversal); empty (default) = none.
   fs::path out;
+  // Problems FormatManifestCheck lists per traversal (-1 = all). Default 5.
+  int max_problems = 5;
+
+  // The one list of the fields (core/option_fields.h): the CLI, Validate and
+  // the command line in the CSV report's header (every field but the last two).
+  template <typename V>
+  void VisitFields(V&& visit) {
+    // Recorded, not outputs: what they hold is checked.
+    constexpr FieldRole kPath = FieldRole::kRecord;
+    visit(Field("root", root, "Directory holding the traversal folders")
+              .Flag("root")
+              .Required()
+              .Role(kPath)
+              .Check(CheckDirectory));
+    visit(Field("list_file", list_file,
+                "Traversal list (a data_manifest/*.csv selection or one name per line)")
+              .Flag("--list")
+              .Required()
+              .Role(kPath));
+    visit(Field("camera", camera, "Camera whose frames become labels").Check(CheckCameraDir));
+    visit(Field("stride", stride, "Label estimate: every N-th frame (as pairs)").Range(1, 1e6));
+    visit(Field("min_motion", min_motion,
+                "Label estimate: metres of VO motion since the previous counted frame")
+              .Range(0, 1000));
+    visit(Field("min_vo_coverage", min_vo_coverage,
+                "INCOMPLETE below this fraction of frames with continuous VO")
+              .Range(0, 1));
+    visit(Field("require_ins", require_ins,
+                "A missing or unreadable gps/ins.csv makes a traversal INCOMPLETE"));
+    visit(Field("check_images", check_images,
+                "Decode every image of the camera (slow; default: existence only)"));
+    visit(Field("models_dir", models_dir, "Also check the SDK camera model")
+              .Role(kPath)
+              .Check(CheckDirectory));
+    visit(Field("extrinsics_dir", extrinsics_dir, "Also check extrinsics")
+              .Role(kPath)
+              .Check(CheckDirectory));
+    visit(
+        Field("out", out, "Also write a CSV report, one row per traversal").Role(FieldRole::kRun));
+    // Only how much of the report stdout shows.
+    visit(Field("max_problems", max_problems, "Problems listed per traversal (-1 = all)")
+              .Role(FieldRole::kRun)
+              .Range(-1, 1e9));
+  }
 
   // Throws Error naming the bad field.
   void Validate() const;
+  // The canonical command line of this check (the CSV report's header).
+  std::string CommandLine() const;
 };
 
 enum class TraversalVerdict { kOk, kIncomplete, kMissing };
@@ -103,13 +155,15 @@ TraversalCheck CheckTraversal(const fs::path& dir, const std::string& name,
                               const ManifestCheckOptions& options);
 
 // Validates, reads the list, checks every traversal, writes options.out when
-// set. Never throws for a traversal's faults (they are in the report).
+// set. A camera given with trailing slashes ("stereo/centre/") names the same
+// camera; the report's options have it without. Never throws for a
+// traversal's faults (they are in the report).
 ManifestCheckReport RunManifestCheck(const ManifestCheckOptions& options);
 
 // What the CLI prints: per traversal a verdict line, then indented sensors,
-// counts and up to `max_problems` problems (all with a negative value); then a
-// summary line.
-std::string FormatManifestCheck(const ManifestCheckReport& report, int max_problems = 5);
+// counts and up to options.max_problems problems (all with a negative value);
+// then a summary line.
+std::string FormatManifestCheck(const ManifestCheckReport& report);
 
 // traversal,verdict,frames,images_missing,images_unlisted,images_bad,vo,
 // vo_coverage,ins,ins_coverage,label_frames,estimated_labels,reasons

@@ -9,6 +9,7 @@
 
 #include "core/error.h"
 #include "core/files.h"
+#include "testing/option_fields_testing.h"
 #include "testing/test_util.h"
 
 namespace bipm {
@@ -248,6 +249,85 @@ TEST_F(ManifestCheck, RunOverAListWithVerdictsAndCsv) {
   options.camera = "stereo/centre";
   options.min_motion = -1;
   EXPECT_THROW(options.Validate(), Error);
+}
+
+TEST_F(ManifestCheck, EveryFieldDefinedOnceAndTheReportHeaderIsTheCommandLine) {
+  fs::create_directories(Root());
+  const ManifestCheckOptions base = Options(List({"good"}));
+  // The paths mutate to a directory that does not exist, which Validate refuses.
+  testing::ExpectEveryFieldDefinedOnce(base, {{"camera", "stereo/left"}},
+                                       {"root", "models_dir", "extrinsics_dir"});
+  EXPECT_EQ(base.CommandLine(),
+            "bipm manifest check " + Root().string() + " --list " + List({"good"}).string() +
+                " --camera stereo/centre --stride 1 --min-motion 0.5 --min-vo-coverage 0.9");
+  ManifestCheckOptions o = base;
+  o.require_ins = o.check_images = true;
+  o.models_dir = Root();
+  o.out = temp_.path() / "check.csv";
+  o.max_problems = 1;
+  EXPECT_EQ(o.CommandLine(),
+            base.CommandLine() + " --require-ins --check-images --models-dir " + Root().string());
+
+  WriteTraversal(Root() / "good");
+  const ManifestCheckReport report = RunManifestCheck(o);
+  const std::string csv = ReadFileToString(o.out);
+  EXPECT_EQ(csv.substr(0, csv.find('\n')),
+            "# " + o.CommandLine() + "; list hash " + report.list_hash);
+}
+
+TEST_F(ManifestCheck, MaxProblemsLimitsTheProblemsListed) {
+  WriteTraversal(Root() / "gaps");
+  for (int k : {3, 5, 7})
+    fs::remove(Root() / "gaps" / "stereo" / "centre" / Concat(FrameTime(k), ".png"));
+  ManifestCheckOptions options = Options(List({"gaps"}));
+  options.max_problems = 1;
+  ManifestCheckReport report = RunManifestCheck(options);
+  ASSERT_GE(report.traversals.at(0).problems.size(), 3u);
+  const size_t problems = report.traversals[0].problems.size();
+  auto count = [](const std::string& text) {
+    size_t n = 0;
+    for (size_t at = text.find("  problem: "); at != std::string::npos;
+         at = text.find("  problem: ", at + 1))
+      ++n;
+    return n;
+  };
+  std::string text = FormatManifestCheck(report);
+  EXPECT_EQ(count(text), 1u) << text;
+  EXPECT_NE(text.find(Concat("... and ", problems - 1, " more problems")), std::string::npos)
+      << text;
+  report.options.max_problems = -1;
+  EXPECT_EQ(count(FormatManifestCheck(report)), problems);
+}
+
+TEST_F(ManifestCheck, ValidateNamesTheOption) {
+  fs::create_directories(Root());
+  const ManifestCheckOptions base = Options(List({"good"}));
+  ManifestCheckOptions o = base;
+  o.stride = 0;
+  testing::ExpectError(o, "manifest check: --stride must be in [1, 1e+06], got 0");
+  o = base;
+  o.camera = "stereo/middle";
+  testing::ExpectError(o, "manifest check: --camera: unknown camera 'stereo/middle'");
+  o = base;
+  o.min_vo_coverage = 1.5;
+  testing::ExpectError(o, "manifest check: --min-vo-coverage must be in [0, 1]");
+  o = base;
+  o.max_problems = -2;
+  testing::ExpectError(o, "manifest check: --max-problems");
+  o = base;
+  o.root = temp_.path() / "nope";
+  testing::ExpectError(o, "manifest check: root: " + o.root.string() + " is not a directory");
+  o = base;
+  o.models_dir = temp_.path() / "nope";
+  testing::ExpectError(o, "manifest check: --models-dir: ");
+  o = base;
+  o.list_file.clear();
+  testing::ExpectError(o, "manifest check: --list is required");
+  // A camera given with a trailing slash is the same camera (the CLI's habit).
+  o = base;
+  o.camera = "stereo/centre/";
+  WriteTraversal(Root() / "good");
+  EXPECT_EQ(RunManifestCheck(o).options.camera, "stereo/centre");
 }
 
 TEST_F(ManifestCheck, CliExitStatus) {
