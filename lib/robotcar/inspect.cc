@@ -187,27 +187,22 @@ PoseSourceReport SourceReport(const std::string& name, const fs::path& file,
 
 }  // namespace
 
-void InspectOptions::Validate() const {
-  BIPM_CHECK(!traversal_dir.empty(), "info: a traversal directory is required");
-  BIPM_CHECK(std::isfinite(gap_factor) && gap_factor > 1.0, "info: gap_factor must be > 1 (got ",
-             gap_factor, ")");
-  if (!camera.empty()) {
-    const auto& known = KnownCameraDirs();
-    std::string dir = camera;
-    while (!dir.empty() && dir.back() == '/') dir.pop_back();
-    if (std::find(known.begin(), known.end(), dir) == known.end()) {
-      throw Error("info: unknown camera '" + camera +
-                  "' (expected stereo/centre, stereo/left, stereo/right, mono_left, mono_right or "
-                  "mono_rear)");
-    }
-  }
+void InspectOptions::Validate() const { ValidateFields(*this, "info"); }
+
+void InspectOptions::CheckInspectDirectory(const fs::path& dir) {
   std::error_code ec;
-  if (!models_dir.empty() && !fs::is_directory(models_dir, ec)) {
-    throw Error("info: models directory " + models_dir.string() + " does not exist");
-  }
-  if (!extrinsics_dir.empty() && !fs::is_directory(extrinsics_dir, ec)) {
-    throw Error("info: extrinsics directory " + extrinsics_dir.string() + " does not exist");
-  }
+  BIPM_CHECK(dir.empty() || fs::is_directory(dir, ec), "directory ", dir.string(),
+             " does not exist");
+}
+
+void InspectOptions::CheckInspectCamera(const std::string& camera) {
+  if (camera.empty()) return;
+  const auto& known = KnownCameraDirs();
+  std::string dir = camera;
+  while (!dir.empty() && dir.back() == '/') dir.pop_back();
+  BIPM_CHECK(std::find(known.begin(), known.end(), dir) != known.end(), "unknown camera '", camera,
+             "' (expected stereo/centre, stereo/left, stereo/right, mono_left, mono_right or "
+             "mono_rear)");
 }
 
 namespace {

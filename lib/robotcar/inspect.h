@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "core/option_fields.h"
 #include "robotcar/problems.h"
 
 namespace bipm {
@@ -18,8 +19,39 @@ struct InspectOptions {
   std::string camera;         // default empty: every camera; else e.g. "stereo/centre"
   bool check_images = false;  // default false: only existence; true: decode every image
   double gap_factor = 1.5;    // default 1.5: a gap is > gap_factor * median frame period
+
+  // The one list of the fields (core/option_fields.h): the CLI and Validate.
+  // Every one shapes the report (stdout only: no YAML, no digest).
+  template <typename V>
+  void VisitFields(V&& visit) {
+    constexpr FieldRole kPath = FieldRole::kRecord;  // what they hold is inspected
+    visit(Field("traversal_dir", traversal_dir,
+                "Traversal directory (holds stereo.timestamps, stereo/centre, vo/vo.csv, "
+                "gps/ins.csv, ...)")
+              .Flag("TRAVERSAL_DIR")
+              .Required()
+              .Role(kPath));
+    visit(Field("models_dir", models_dir,
+                "SDK models/ directory (<model>.txt and <model>_distortion_lut.bin)")
+              .Role(kPath)
+              .Check(CheckInspectDirectory));
+    visit(Field("extrinsics_dir", extrinsics_dir, "SDK extrinsics/ directory")
+              .Role(kPath)
+              .Check(CheckInspectDirectory));
+    visit(
+        Field("camera", camera, "Only this camera (stereo/centre|left|right, mono_left|right|rear)")
+            .Check(CheckInspectCamera));
+    visit(Field("check_images", check_images,
+                "Decode every listed image (slow) instead of only checking that it exists"));
+    visit(Field("gap_factor", gap_factor, "Report gaps longer than this many median frame periods")
+              .OpenRange(1, 1e6));
+  }
   // Throws Error naming the bad field.
   void Validate() const;
+  // Throws Error unless `dir` is empty (not checked) or exists.
+  static void CheckInspectDirectory(const std::filesystem::path& dir);
+  // Throws Error unless `camera` is empty (every camera) or a known camera directory.
+  static void CheckInspectCamera(const std::string& camera);
 };
 
 struct TimestampGap {

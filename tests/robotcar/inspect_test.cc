@@ -9,6 +9,7 @@
 #include "camera/sdk_model.h"
 #include "robotcar/tiny_traversal.h"
 #include "robotcar/traversal.h"
+#include "testing/option_fields_testing.h"
 #include "testing/test_util.h"
 
 namespace bipm {
@@ -277,6 +278,28 @@ TEST(BipmInfo, RunsOnATinyTraversal) {
   EXPECT_NE(output.find("does not exist"), std::string::npos) << output;
   EXPECT_EQ(testing::RunCommand(exe + " info --help", &output), 0);
   EXPECT_NE(output.find("Example"), std::string::npos) << output;
+}
+
+TEST(InspectOptions, EveryFieldDefinedOnceAndValidateNamesTheOption) {
+  InspectOptions base;
+  base.traversal_dir = "t";
+  // The directories mutate to one that does not exist, which Validate refuses.
+  testing::ExpectEveryFieldDefinedOnce(base, {{"camera", "stereo/left"}},
+                                       {"models_dir", "extrinsics_dir"});
+  InspectOptions o = base;
+  o.camera = "stereo/centre/";  // a trailing slash names the same camera
+  EXPECT_NO_THROW(o.Validate());
+  o.camera = "stereo/middle";
+  testing::ExpectError(o, "info: --camera: unknown camera 'stereo/middle'");
+  o = base;
+  o.gap_factor = 1.0;
+  testing::ExpectError(o, "info: --gap-factor must be in (1, 1e+06], got 1");
+  o = base;
+  o.models_dir = "/nonexistent/models";
+  testing::ExpectError(o, "info: --models-dir: directory /nonexistent/models does not exist");
+  o = base;
+  o.traversal_dir.clear();
+  testing::ExpectError(o, "info: TRAVERSAL_DIR is required");
 }
 
 }  // namespace
