@@ -25,9 +25,19 @@ CLI::Option* AddField(CLI::App* app, const OptionField<T>& f, const std::string&
     }
     return app->add_flag(flag, *v, doc);
   } else if constexpr (std::is_enum_v<T>) {
+    // A bad name is a parse error (usage and exit 2), not an Error thrown
+    // out of CLI11's parse (which aborted the process).
     return app
         ->add_option_function<std::string>(
-            flag, [v](const std::string& s) { *v = EnumText<T>::Parse(s); }, doc)
+            flag,
+            [v, flag](const std::string& s) {
+              try {
+                *v = EnumText<T>::Parse(s);
+              } catch (const Error& e) {
+                throw CLI::ValidationError(flag, e.what());
+              }
+            },
+            doc)
         ->default_str(EnumText<T>::Name(*v));
   } else if constexpr (std::is_same_v<T, std::filesystem::path>) {
     return app->add_option_function<std::string>(
@@ -40,8 +50,10 @@ CLI::Option* AddField(CLI::App* app, const OptionField<T>& f, const std::string&
         },
         doc);
   } else if constexpr (option_detail::IsVector<T>::value) {
-    // Repeatable (--set a=1 --set b=2): the values in order, no default shown.
-    return app->add_option(flag, *v, doc);
+    // Repeatable (--set a=1 --set b=2): the values in order; a default shown
+    // only where there is one (--bench-threads 1 2).
+    CLI::Option* option = app->add_option(flag, *v, doc);
+    return v->empty() ? option : option->capture_default_str();
   } else if constexpr (option_detail::IsArray<T>::value) {
     using E = typename T::value_type;
     return app
@@ -64,6 +76,7 @@ void BindField(CLI::App* app, const OptionField<T>& f) {
   if (flag.empty()) return;
   CLI::Option* option = AddField(app, f, flag);
   if (f.required) option->required();
+  if (f.delimiter) option->delimiter(f.delimiter);
 }
 
 // Binds every field of *options (which must outlive the parse).

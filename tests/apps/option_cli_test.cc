@@ -12,6 +12,19 @@
 
 namespace bipm {
 namespace {
+enum class Shade { kLight, kDark };
+}  // namespace
+
+template <>
+struct EnumText<Shade> {
+  static std::string Name(Shade s) { return s == Shade::kLight ? "light" : "dark"; }
+  static Shade Parse(const std::string& s) {
+    if (s == "light" || s == "dark") return s == "light" ? Shade::kLight : Shade::kDark;
+    throw Error("unknown shade '" + s + "'");
+  }
+};
+
+namespace {
 
 struct Sample {
   std::filesystem::path input;
@@ -19,6 +32,8 @@ struct Sample {
   std::vector<std::string> overrides;
   int64_t start = 0;
   bool progress = true;
+  Shade shade = Shade::kLight;
+  std::vector<std::string> tags;
   template <typename V>
   void VisitFields(V&& visit) {
     visit(Field("input", input, "Input").Flag("INPUT"));
@@ -26,6 +41,16 @@ struct Sample {
     visit(Field("overrides", overrides, "key=value, repeatable").Flag("--set"));
     visit(Field("start", start, "First timestamp").Range(0, 9e18));
     visit(Field("progress", progress, "Progress bar").Flag("--no-progress").Role(FieldRole::kRun));
+    visit(Field("shade", shade, "light | dark"));
+    visit(Field("tags", tags, "comma separated").Delimiter(','));
+  }
+};
+
+struct Negated {
+  bool on = true;
+  template <typename V>
+  void VisitFields(V&& visit) {
+    visit(Field("on", on, "On").Flag("--no-on"));
   }
 };
 
@@ -51,6 +76,57 @@ TEST(OptionCli, BindsRepeatableListsInt64PositionalsAndNegatedFlags) {
   EXPECT_TRUE(Parse({"--calib", "c"}).overrides.empty());
 }
 
+TEST(OptionCli, EnumFieldsParseByNameAndABadNameIsAParseError) {
+  EXPECT_EQ(Parse({"--calib", "c", "--shade", "dark"}).shade, Shade::kDark);
+  EXPECT_EQ(Parse({"--calib", "c"}).shade, Shade::kLight);
+  try {
+    Parse({"--calib", "c", "--shade", "grey"});
+    ADD_FAILURE() << "no error";
+  } catch (const CLI::ValidationError& e) {
+    EXPECT_NE(std::string(e.what()).find("unknown shade 'grey'"), std::string::npos) << e.what();
+  }
+}
+
+TEST(OptionCli, DelimitedListSplitsEachWordAndStillRepeats) {
+  EXPECT_EQ(Parse({"--calib", "c", "--tags", "a,b", "--tags", "c"}).tags,
+            (std::vector<std::string>{"a", "b", "c"}));
+  EXPECT_EQ(Parse({"--calib", "c", "--set", "a,b"}).overrides, (std::vector<std::string>{"a,b"}));
+}
+
+TEST(OptionCli, FieldsCommandLineParsesBackToTheSameFields) {
+  Sample s;
+  s.input = "trav";
+  s.calibration = "c.yaml";
+  s.overrides = {"a=1", "b=2"};
+  s.start = 42;
+  s.progress = false;  // kRun: not on the line
+  s.shade = Shade::kDark;
+  s.tags = {"x", "y*"};
+  const std::string line = FieldsCommandLine(s, "bipm sample");
+  EXPECT_EQ(line,
+            "bipm sample trav --calib c.yaml --set a=1 --set b=2 --start 42 --shade dark "
+            "--tags 'x,y*'");
+  // Its words (unquoted) parse back into the same recorded fields.
+  std::vector<std::string> words = {"trav",  "--calib", "c.yaml",  "--set", "a=1",
+                                    "--set", "b=2",     "--start", "42",    "--shade",
+                                    "dark",  "--tags",  "x,y*"};
+  EXPECT_EQ(FieldsToYaml(Parse(words)), FieldsToYaml(s));
+  // Empty values and unset flags are left out; a --no-x flag shows when off.
+  Sample empty;
+  EXPECT_EQ(FieldsCommandLine(empty, "bipm sample"), "bipm sample --start 0 --shade light");
+  Negated negated;
+  EXPECT_EQ(FieldsCommandLine(negated, "x"), "x");
+  negated.on = false;
+  EXPECT_EQ(FieldsCommandLine(negated, "x"), "x --no-on");
+}
+
+TEST(OptionCli, ShellWordQuotesWhatAShellWouldChange) {
+  EXPECT_EQ(ShellWord("plain/path-1.csv"), "plain/path-1.csv");
+  EXPECT_EQ(ShellWord("a b"), "'a b'");
+  EXPECT_EQ(ShellWord("it's"), "'it'\\''s'");
+  EXPECT_EQ(ShellWord(""), "''");
+}
+
 TEST(OptionCli, RequiredFieldIsRequiredOnTheCommandLineAndByValidateFields) {
   EXPECT_THROW(Parse({"trav"}), CLI::RequiredError);
   Sample s;
@@ -70,7 +146,7 @@ TEST(OptionCli, FieldsToJsonListsTheRecordedFields) {
   s.overrides = {"x=1"};
   EXPECT_EQ(FieldsToJson(s),
             "{\"input\": \"\", \"calibration\": \"a\\\"b\", \"overrides\": [\"x=1\"], "
-            "\"start\": 0}");
+            "\"start\": 0, \"shade\": \"light\", \"tags\": []}");
 }
 
 }  // namespace
