@@ -5,6 +5,7 @@
 #include "command.h"
 #include "core/error.h"
 #include "core/files.h"
+#include "option_cli.h"
 #include "pipeline/synth.h"
 #include "pipeline/synth_gt.h"
 
@@ -90,49 +91,16 @@ Command RegisterSynth(CLI::App& parent) {
           }};
 }
 
-struct SynthGtCli {
-  std::string traversal, out;
-  int frame = 0, supersample = 2;
-  std::vector<double> grid;
-  bool mask = false, objects = false;
-};
-
 Command RegisterSynthGt(CLI::App& parent) {
-  auto cli = std::make_shared<SynthGtCli>();
+  auto options = std::make_shared<SynthGtImageOptions>();
   CLI::App* c =
       parent.add_subcommand("synth-gt", "Render the true BEV of a frame of a synthetic traversal");
-  c->add_option("traversal", cli->traversal, "Traversal directory written by `bipm synth`")
-      ->required();
-  c->add_option("--frame", cli->frame, "Frame index (0-based)")->check(CLI::NonNegativeNumber);
-  c->add_option("--out", cli->out, "Output PNG")->required();
-  c->add_option("--grid", cli->grid,
-                "BEV grid: x_min x_max y_min y_max resolution (default 4 29.6 -6.4 6.4 0.05)")
-      ->expected(5);
-  c->add_option("--supersample", cli->supersample, "Samples per cell along each axis")
-      ->check(CLI::Range(1, 16));
-  c->add_flag("--markings", cli->mask,
-              "Write the marking mask (255 = paint) instead of the albedo");
-  c->add_flag("--objects", cli->objects, "Write the moving-object footprint mask instead");
+  BindFields(c, options.get());
   SetExample(
       c, "bipm synth-gt data/synth_demo --frame 100 --out bev_100.png --grid 4 29.6 -6.4 6.4 0.05");
-  return {c, [cli] {
-            SynthGtImageOptions options;
-            options.traversal = cli->traversal;
-            options.out = cli->out;
-            options.frame = cli->frame;
-            options.supersample = cli->supersample;
-            if (!cli->grid.empty()) {
-              options.grid.x_min = cli->grid[0];
-              options.grid.x_max = cli->grid[1];
-              options.grid.y_min = cli->grid[2];
-              options.grid.y_max = cli->grid[3];
-              options.grid.resolution = cli->grid[4];
-            }
-            options.image = cli->objects ? SynthGtImageOptions::Image::kObjects
-                            : cli->mask  ? SynthGtImageOptions::Image::kMarkings
-                                         : SynthGtImageOptions::Image::kAlbedo;
-            const SynthGtImageSummary summary = RunSynthGtImage(options);
-            std::cout << "synth-gt: wrote " << cli->out << " (" << summary.cols << "x"
+  return {c, [options] {
+            const SynthGtImageSummary summary = RunSynthGtImage(*options);
+            std::cout << "synth-gt: wrote " << options->out.string() << " (" << summary.cols << "x"
                       << summary.rows << ")\n";
           }};
 }

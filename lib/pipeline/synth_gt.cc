@@ -8,14 +8,37 @@
 
 namespace bipm {
 
+BevGrid SynthGtImageOptions::Grid() const {
+  BevGrid g;
+  g.x_min = grid[0];
+  g.x_max = grid[1];
+  g.y_min = grid[2];
+  g.y_max = grid[3];
+  g.resolution = grid[4];
+  return g;
+}
+
+SynthGtImageOptions::Image SynthGtImageOptions::image() const {
+  return objects ? Image::kObjects : markings ? Image::kMarkings : Image::kAlbedo;
+}
+
+void SynthGtImageOptions::Validate() const {
+  ValidateFields(*this, "synth-gt");
+  try {
+    Grid().Validate();
+  } catch (const Error& e) {
+    throw Error(Concat("synth-gt: --grid: ", e.what()));
+  }
+}
+
 SynthGtImageSummary RunSynthGtImage(const SynthGtImageOptions& options) {
-  const BevGrid& grid = options.grid;
-  grid.Validate();
+  options.Validate();
+  const BevGrid grid = options.Grid();
   const SynthGroundTruth gt = LoadSynthGroundTruth(options.traversal);
   BIPM_CHECK(static_cast<size_t>(options.frame) < gt.timestamps.size(), "synth-gt: frame ",
              options.frame, " out of range (", gt.timestamps.size(), " frames)");
   cv::Mat image;
-  switch (options.image) {
+  switch (options.image()) {
     case SynthGtImageOptions::Image::kObjects:
       image = RenderGroundTruthObjectBev(gt, options.frame, gt.road_plane, grid);
       break;

@@ -14,6 +14,7 @@
 #include "pipeline/eval.h"
 #include "pipeline/ipm.h"
 #include "pipeline/pairs_bench.h"
+#include "pipeline/synth_gt.h"
 #include "testing/option_fields_testing.h"
 
 namespace bipm {
@@ -226,6 +227,44 @@ TEST(PairsBenchOptions, ValidateNamesTheOption) {
   o = base;
   o.traversal.clear();
   ExpectError(o, "TRAVERSAL is required");
+}
+
+SynthGtImageOptions ValidSynthGt() {
+  SynthGtImageOptions o;
+  o.traversal = "t";
+  o.out = "bev.png";
+  return o;
+}
+
+TEST(SynthGtImageOptions, EveryFieldIsDefinedOnceAndTheGridIsBevGrids) {
+  ExpectEveryFieldDefinedOnce(ValidSynthGt(), {}, {"grid"});  // a mutated grid may be empty
+  const SynthGtImageOptions o = ValidSynthGt();
+  const BevGrid defaults;
+  EXPECT_EQ(o.Grid().rows(), defaults.rows());
+  EXPECT_EQ(o.Grid().cols(), defaults.cols());
+  EXPECT_EQ(o.Grid().x_max, defaults.x_max);
+  EXPECT_EQ(o.image(), SynthGtImageOptions::Image::kAlbedo);
+  SynthGtImageOptions masks = o;
+  masks.markings = true;
+  EXPECT_EQ(masks.image(), SynthGtImageOptions::Image::kMarkings);
+  masks.objects = true;  // objects before markings, as the flags always were
+  EXPECT_EQ(masks.image(), SynthGtImageOptions::Image::kObjects);
+}
+
+TEST(SynthGtImageOptions, ValidateNamesTheOption) {
+  const SynthGtImageOptions base = ValidSynthGt();
+  SynthGtImageOptions o = base;
+  o.supersample = 0;
+  ExpectError(o, "synth-gt: --supersample");
+  o = base;
+  o.grid[1] = o.grid[0];  // an empty grid
+  ExpectError(o, "synth-gt: --grid");
+  o = base;
+  o.out.clear();
+  ExpectError(o, "--out is required");
+  o = base;
+  o.frame = -1;
+  ExpectError(o, "--frame");
 }
 
 }  // namespace
