@@ -192,8 +192,36 @@ def speed(run_dir, command):
     r = json.load(open(os.path.join(run_dir, "speed.json")))
     load = "load average %.1f at the start, %.1f at the end (1 min)" % (
         r["load_average_start"][0], r["load_average_end"][0])
-    return "%s\n\n%s\n%s.\n" % (provenance(command), open(os.path.join(run_dir, "speed.md")).read().strip(),
+    return "%s\n\n%s\n\n%s.\n" % (provenance(command), open(os.path.join(run_dir, "speed.md")).read().strip(),
                                    load[0].upper() + load[1:])
+
+
+def speed_bench(run_dir, command):
+    """bipm bench's report verbatim, then issue 17's targets checked from it."""
+    r = json.load(open(os.path.join(run_dir, "speed.json")))["bench"]
+    text = open(os.path.join(run_dir, "bench.md")).read().strip()
+    steps = {}
+    for line in text.splitlines():  # the 1-thread step table: | 1 | step | ms | x floor |
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[0] == "1" and not cells[1].startswith(("floor", "io floor", "...", "sum",
+                                                                          "whole")):
+            steps[cells[1]] = float(cells[3])
+    worst = max(steps, key=steps.get)
+    scaling = r["2"]["labels/s"] / r["1"]["labels/s"]
+
+    def check(value, limit, below=True):
+        ok = value <= limit if below else value >= limit
+        return "met" if ok else "missed by %.2f" % abs(value - limit)
+    out = [provenance(command), "", text, "", "Targets (issue 17, item 5), policy latest, 1 thread:", "",
+           "| target | measured | |", "|---|---|---|",
+           "| whole run vs the I/O floor <= 1.5x | %.2fx | %s |" % (r["1"]["x io floor"],
+                                                              check(r["1"]["x io floor"], 1.5)),
+           "| whole run vs the decode floor <= 4x | %.2fx | %s |" % (r["1"]["x decode floor"],
+                                                                 check(r["1"]["x decode floor"], 4.0)),
+           "| 1 -> 2 threads >= 1.85x | %.2fx | %s |" % (scaling, check(scaling, 1.85, below=False)),
+           "", "The step that holds it: `%s`, %.2f decode floors per label of the run's %.2f."
+           % (worst, steps[worst], r["1"]["x decode floor"])]
+    return "\n".join(out) + "\n"
 
 
 def verbatim(name):
@@ -203,13 +231,68 @@ def verbatim(name):
     return block
 
 
+def vo_refine(run_dir, command):
+    """The tables of scripts/bench/vo_refine.py (one report per resolution,
+    <res>.md) as one table, and issue 16's targets checked from it."""
+    header, rows = None, []
+    for path in sorted(glob.glob(os.path.join(run_dir, "*.md")), key=lambda p: int(os.path.basename(p).split("x")[0])):
+        for line in open(path):
+            if line.startswith("| res "):
+                header = line.rstrip()
+            elif re.match(r"^\| \d+x\d+ \|", line):
+                rows.append([c.strip() for c in line.strip().strip("|").split("|")])
+    out = [provenance(command), "", header, "|" + "---|" * (header.count("|") - 1)]
+    out += ["| " + " | ".join(r) + " |" for r in rows]
+
+    def cell(res, row, k):
+        r = next((r for r in rows if r[0] == res and r[1] == row), None)
+        return r[k] if r else ""
+
+    def delta(res, row, k):  # mean difference to exact vo, "31.88 (-0.32 / -0.52)" -> -0.32
+        m = re.search(r"\(([-+]?[\d.]+) /", cell(res, row, k))
+        return float(m.group(1)) if m else float("nan")
+
+    def ratio(res, row):
+        m = re.match(r"([\d.]+) / ([\d.]+)", cell(res, row, 11))
+        return float(m.group(1)) / float(m.group(2)) if m and float(m.group(2)) > 0 else float("nan")
+
+    res_list = sorted({r[0] for r in rows}, key=lambda x: int(x.split("x")[0]))
+    both = lambda f: " / ".join(f(res) for res in res_list)  # noqa: E731
+
+    def verdict(values, limit):
+        misses = [limit - v for v in values if v < limit]
+        return "met" if not misses else "missed by " + " / ".join("%.2f" % m for m in misses)
+    out += ["", "Targets (issue 16, item 5), %s:" % " / ".join(res_list), "",
+            "| target | measured | |", "|---|---|---|"]
+    for level in ("realistic", "strong"):
+        far = [delta(res, level + " refined", 6) for res in res_list]
+        near = [delta(res, level + " refined", 3) for res in res_list]
+        out.append("| %s VO, refined: far band within 0.5 dB of exact VO | %s dB | %s |" % (
+            level, " / ".join("%+.2f" % v for v in far), verdict(far, -0.5)))
+        out.append("| %s VO, refined: near band within 0.3 dB | %s dB | %s |" % (
+            level, " / ".join("%+.2f" % v for v in near), verdict(near, -0.3)))
+    exact = [[delta(res, "exact refined", k) for k in range(3, 7)] for res in res_list]
+    out.append("| exact VO: refined loses at most 0.1 dB per band | %s | %s |" % (
+        "; ".join(" / ".join("%+.2f" % v for v in e) for e in exact),
+        verdict([min(e) for e in exact], -0.1)))
+    below = [cell(res, "glitch refined", 7) + " of " + cell(res, "glitch refined", 2) for res in res_list]
+    ok = all(cell(res, "glitch refined", 7) == "0" for res in res_list)
+    out.append("| glitch: no label below its IPM in any band | %s | %s |" % (" / ".join(below), "met" if ok else "missed"))
+    ratios = [ratio(res, row) for res in res_list for row in ("exact refined", "realistic refined",
+                                                               "strong refined", "glitch refined")]
+    ratios = [r for r in ratios if r == r]
+    out.append("| refinement time <= the label builder's per label | %.1f-%.1fx | %s |" % (
+        min(ratios), max(ratios), "met" if max(ratios) <= 1.0 else "missed"))
+    return "\n".join(out) + "\n"
+
+
 def fmt(v, digits=2):
     return "n/a" if v != v else ("%.*f" % (digits, v))
 
 
 JOBS = {"label-quality": lq_summary, "label-quality-report": lq_verbatim, "traffic": lq_summary,
         "traffic-report": lq_verbatim, "window": window, "demo": demo, "speed": speed,
-        "speed-bench": verbatim("bench.md"), "speed-peer": verbatim("peer.md")}
+        "speed-bench": speed_bench, "speed-peer": verbatim("peer.md"), "vo-refine": vo_refine}
 
 
 def update(block_dir, files):
