@@ -183,7 +183,27 @@ def demo(run_dir, command):
                    [grid(c, "label_vs_gt.psnr") for c in cols] + [grid(s, "ipm_vs_gt.psnr")]))
     out.append("")
     out.append("Whole demo, `scripts/demo.sh` with the build already configured: %s s wall." % wall)
+    steps = demo_steps(os.path.join(os.path.dirname(run_dir.rstrip("/")), "demo.log"))
+    if steps:
+        out.append("Its timed steps: %s." % ", ".join("%s %.0f s" % s for s in steps))
     return "\n".join(out) + "\n"
+
+
+def demo_steps(log):
+    """(step, seconds) of every `time`d command of demo.sh, from its log."""
+    if not os.path.exists(log):
+        return []
+    names = {"bipm synth": "synth", "bipm calibrate": "calibrate", "bipm pairs": "pairs",
+             "train a tiny": "training smoke run", "bipm eval": "eval"}
+    steps, step = [], None
+    for line in open(log):
+        if line.startswith("=== "):
+            step = next((v for k, v in names.items() if line[4:].startswith(k)), None)
+        m = re.match(r"^real\s+(\d+)m([\d.]+)s", line)
+        if m and step:
+            steps.append((step, 60 * int(m.group(1)) + float(m.group(2))))
+            step = None
+    return steps
 
 
 def speed(run_dir, command):
