@@ -105,9 +105,30 @@ LabelStitcher::LabelStitcher(int rows, int cols, const StitchOptions& options)
                ? options_.robust_views
                : 1;
   fusion_slots_ = options_.policy == FusionPolicy::kRobust ? options_.fusion_views : 0;
-  samples_.resize(static_cast<size_t>(rows) * cols * (slots_ + fusion_slots_));
+  const size_t needed = static_cast<size_t>(rows) * cols * (slots_ + fusion_slots_);
+  std::vector<std::vector<Sample>>& pool = SamplePool();
+  // The largest pooled buffer; grown (never shrunk) to what this grid needs.
+  auto largest = std::max_element(pool.begin(), pool.end(),
+                                  [](const auto& a, const auto& b) { return a.size() < b.size(); });
+  if (largest != pool.end()) {
+    samples_ = std::move(*largest);
+    pool.erase(largest);
+  }
+  if (samples_.size() < needed) samples_.resize(needed);
   counts_.assign(static_cast<size_t>(rows) * cols, 0);
   fusion_counts_.assign(static_cast<size_t>(rows) * cols, 0);
+}
+
+LabelStitcher::~LabelStitcher() {
+  // A few buffers per thread: a label builder holds two stitchers at most.
+  constexpr size_t kPooled = 3;
+  std::vector<std::vector<Sample>>& pool = SamplePool();
+  if (!samples_.empty() && pool.size() < kPooled) pool.push_back(std::move(samples_));
+}
+
+std::vector<std::vector<LabelStitcher::Sample>>& LabelStitcher::SamplePool() {
+  thread_local std::vector<std::vector<Sample>> pool;
+  return pool;
 }
 
 void LabelStitcher::Insert(int index, const cv::Vec3f& bgr, const cv::Vec3f& vote, float density,

@@ -211,6 +211,12 @@ void InsertRanked(FusionPolicy policy, int slots, T* cell, uint8_t* count, const
 class LabelStitcher {
  public:
   LabelStitcher(int rows, int cols, const StitchOptions& options);
+  // Hands the sample buffer back to this thread's pool (see samples_).
+  ~LabelStitcher();
+  LabelStitcher(const LabelStitcher&) = default;
+  LabelStitcher& operator=(const LabelStitcher&) = default;
+  LabelStitcher(LabelStitcher&&) = default;
+  LabelStitcher& operator=(LabelStitcher&&) = default;
   // Views must come in increasing frame_offset; the first one is the
   // exposure reference (gain 1).
   void Add(const BevView& view);
@@ -261,9 +267,14 @@ class LabelStitcher {
 
   int rows_, cols_;
   StitchOptions options_;
-  int slots_;                    // policy-ranked samples kept per cell
-  int fusion_slots_;             // extra densest samples per cell (kRobust)
-  std::vector<Sample> samples_;  // rows*cols*(slots_+fusion_slots_), each part by density
+  int slots_;         // policy-ranked samples kept per cell
+  int fusion_slots_;  // extra densest samples per cell (kRobust)
+  // rows*cols*(slots_+fusion_slots_) or more, each part by density. Taken
+  // from a per-thread pool: a label's tens of MB are then neither faulted in
+  // nor zeroed afresh for every label. Only a cell's first counts_ samples
+  // are ever read, so what a buffer held before does not matter.
+  std::vector<Sample> samples_;
+  static std::vector<std::vector<Sample>>& SamplePool();
   std::vector<uint8_t> counts_;  // policy-ranked samples per cell
   std::vector<uint8_t> fusion_counts_;
   std::vector<int> offsets_;
