@@ -13,6 +13,7 @@
 #include "pipeline/frame_cache.h"
 #include "pipeline/pairs.h"
 #include "robotcar/image.h"
+#include "testing/option_fields_testing.h"
 #include "testing/test_util.h"
 
 namespace bipm {
@@ -98,75 +99,23 @@ TEST(PairsOptions, ValidateNamesTheOption) {
   EXPECT_NE(o.ItemDescribe(), options.ItemDescribe());
 }
 
-// A valid value different from the field's current one.
-template <typename T>
-void Mutate(const OptionField<T>& f) {
-  T& v = *f.value;
-  if constexpr (std::is_same_v<T, bool>) {
-    v = !v;
-  } else if constexpr (std::is_same_v<T, FusionPolicy>) {
-    v = v == FusionPolicy::kLatest ? FusionPolicy::kRobust : FusionPolicy::kLatest;
-  } else if constexpr (std::is_arithmetic_v<T>) {
-    const double lo = f.has_range ? f.lo : 0.0, hi = f.has_range ? std::min(f.hi, 1e6) : 1e6;
-    T candidate = static_cast<T>(lo + 0.37 * (hi - lo));
-    if (candidate == v || (f.lo_open && !(static_cast<double>(candidate) > lo)))
-      candidate = static_cast<T>(hi);
-    v = candidate;
-  } else if constexpr (std::is_same_v<T, std::string>) {
-    // The string fields: poses and pose_model (names), outputs (names) and splits.
-    const std::string key = f.key;
-    v = key == "poses"        ? (v == "vo" ? "refined" : "vo")
-        : key == "pose_model" ? (v == "planar" ? "full" : "planar")
-        : key == "outputs"    ? "B,mask"
-                              : "train=0.5,test=0.5";
-  } else if constexpr (std::is_same_v<T, fs::path>) {
-    v = "elsewhere";
-  } else if constexpr (std::is_same_v<T, std::vector<fs::path>>) {
-    v.push_back("another");
-  } else {
-    for (auto& e : v) e += 16;
-  }
-}
-
-int CountFields(PairsOptions& o) {
-  int n = 0;
-  o.VisitFields([&](const auto&) { ++n; });
-  return n;
-}
-
 TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTripsThroughYaml) {
   PairsOptions base;
   base.traversals = {"t"};
   base.calibration = "c.yaml";
   base.out = "o";
-  base.Validate();
-  const int n = CountFields(base);
-  ASSERT_GT(n, 30);
-  std::set<std::string> keys;
-  for (int k = 0; k < n; ++k) {
-    PairsOptions o = base;
-    FieldRole role = FieldRole::kRun;
-    std::string key;
-    int index = 0;
-    o.VisitFields([&](const auto& f) {
-      if (index++ != k) return;
-      Mutate(f);
-      role = f.role;
-      key = f.key;
-    });
-    EXPECT_TRUE(keys.insert(key).second) << "key defined twice: " << key;
-    // --list and --root only go together (a cross-field rule of Validate).
-    if (key != "list_file" && key != "root") {
-      EXPECT_NO_THROW(o.Validate()) << key;
-    }
-    EXPECT_EQ(o.ItemDescribe() != base.ItemDescribe(), role == FieldRole::kOutput) << key;
-    EXPECT_EQ(o.ToYaml() != base.ToYaml(), role != FieldRole::kRun) << key;
-    // The YAML reads back into the same options.
-    PairsOptions back;
-    FieldsFromYaml(YAML::Load(o.ToYaml()), &back);
-    EXPECT_EQ(back.ToYaml(), o.ToYaml()) << key;
-    EXPECT_EQ(back.ItemDescribe(), o.ItemDescribe()) << key;
-  }
+  ASSERT_GT(testing::CountFields(base), 30);
+  // --list and --root only go together (a cross-field rule of Validate).
+  testing::ExpectEveryFieldDefinedOnce(base,
+                                       {{"policy", "latest"},
+                                        {"poses", "refined"},
+                                        {"pose_model", "full"},
+                                        {"outputs", "B,mask"},
+                                        {"splits", "train=0.5,test=0.5"}},
+                                       {"list_file", "root"});
+  // The item hash and dataset.yaml are those field texts.
+  EXPECT_EQ(base.ItemDescribe(), "pairs-v2;" + FieldsDescribe(base));
+  EXPECT_EQ(base.ToYaml(), FieldsToYaml(base));
   // The fields the old hand-written lists missed are in.
   for (const char* k : {"mip_bias", "lens_margin", "robust_bin_seconds", "fusion_density_ratio"}) {
     EXPECT_NE(base.ToYaml().find(std::string(k) + ":"), std::string::npos) << k;
