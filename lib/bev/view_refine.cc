@@ -9,6 +9,7 @@
 #include <memory>
 #include <opencv2/imgproc.hpp>
 
+#include "bev/correction_filter.h"
 #include "bev/photometric_core.h"
 #include "bev/sampler.h"
 #include "core/error.h"
@@ -46,8 +47,10 @@ struct Layer {
   cv::Mat usable;  // CV_8UC1: weight >= kMinWeight, eroded for the bicubic support
 };
 
-Layer MakeLayer(const cv::Mat& grey, const cv::Mat& weight, float min_weight) {
+// blur: the Gaussian (cells) both images are compared through.
+Layer MakeLayer(const cv::Mat& grey, const cv::Mat& weight, float min_weight, double blur) {
   Layer layer{grey, weight, cv::Mat()};
+  if (blur > 0) cv::GaussianBlur(grey, layer.grey, cv::Size(0, 0), blur);
   cv::Mat usable = weight >= min_weight;
   cv::erode(usable, layer.usable, cv::Mat::ones(5, 5, CV_8UC1));
   return layer;
@@ -55,8 +58,8 @@ Layer MakeLayer(const cv::Mat& grey, const cv::Mat& weight, float min_weight) {
 
 // Levels by normalised pyrDown, so unseen cells do not darken their neighbours.
 std::vector<Layer> MakePyramid(const cv::Mat& grey, const cv::Mat& weight, int levels,
-                               float min_weight) {
-  std::vector<Layer> pyramid{MakeLayer(grey, weight, min_weight)};
+                               float min_weight, double blur) {
+  std::vector<Layer> pyramid{MakeLayer(grey, weight, min_weight, blur)};
   cv::Mat g = grey, w = weight;
   for (int l = 1; l < levels; ++l) {
     cv::Mat gw, down_gw, down_w;
@@ -65,7 +68,7 @@ std::vector<Layer> MakePyramid(const cv::Mat& grey, const cv::Mat& weight, int l
     cv::Mat safe = cv::max(down_w, 1e-6f);
     g = down_gw / safe;
     w = down_w;
-    pyramid.push_back(MakeLayer(g, w, min_weight));
+    pyramid.push_back(MakeLayer(g, w, min_weight, blur));
   }
   return pyramid;
 }
@@ -352,6 +355,8 @@ struct Solve {
   ViewCorrection correction;
   Motion motion;
   double exposure[2] = {0, 0};
+  Eigen::Vector2d centre = Eigen::Vector2d::Zero();      // of the cells used (road frame i)
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // of the centred motion
 };
 
 void BoundAlignment(ceres::Problem* problem, double* motion, double* exposure, const double hi[3]) {
@@ -388,9 +393,10 @@ double GreySpread(const Layer& label, const std::vector<Cell>& cells) {
   return std::sqrt(std::max(0.0, sum2 / n - (sum / n) * (sum / n)));
 }
 
-// Whether the fitted motion's standard deviations are within the options'.
+// Whether the fitted motion's standard deviations are within the options';
+// its covariance (yaw, shift about the centre) into *out.
 bool WellDetermined(ceres::Problem* problem, double* motion, double final_cost, int n,
-                    const PoseRefineOptions& options) {
+                    const PoseRefineOptions& options, Eigen::Matrix3d* out) {
   ceres::Covariance::Options covariance_options;
   covariance_options.algorithm_type = ceres::DENSE_SVD;
   ceres::Covariance covariance(covariance_options);
@@ -400,6 +406,7 @@ bool WellDetermined(ceres::Problem* problem, double* motion, double final_cost, 
     return false;
   }
   const double variance = 2.0 * final_cost / std::max(1, n - 5);
+  *out = Eigen::Map<const Eigen::Matrix<double, 3, 3, Eigen::RowMajor>>(cov) * variance;
   const double sd_yaw = std::sqrt(std::max(0.0, cov[0] * variance));
   const double sd_shift = std::sqrt(std::max(0.0, std::max(cov[4], cov[8]) * variance));
   return sd_yaw <= options.max_yaw_stddev_deg * kDeg && sd_shift <= options.max_shift_stddev;
@@ -409,7 +416,8 @@ bool WellDetermined(ceres::Problem* problem, double* motion, double final_cost, 
 // returns nullptr when the motion is plausible, else why the view keeps VO.
 const char* JudgeFinest(ceres::Problem* problem, const ceres::Solver::Summary& summary,
                         const std::vector<Cell>& cells, const Layer& label, double* motion,
-                        const double hi[3], const PoseRefineOptions& options, ViewCorrection* vc) {
+                        const double hi[3], const PoseRefineOptions& options, ViewCorrection* vc,
+                        Eigen::Matrix3d* covariance) {
   const int n = static_cast<int>(cells.size());
   vc->cells = n;
   vc->final_cost = summary.final_cost / n;
@@ -423,7 +431,9 @@ const char* JudgeFinest(ceres::Problem* problem, const ceres::Solver::Summary& s
   }
   if (!(RawRms(problem) <= kMaxResidualShare * GreySpread(label, cells))) return "textureless";
   if (!(vc->final_cost <= vc->initial_cost)) return "cost did not drop";
-  if (!WellDetermined(problem, motion, summary.final_cost, n, options)) return "ill-determined";
+  if (!WellDetermined(problem, motion, summary.final_cost, n, options, covariance)) {
+    return "ill-determined";
+  }
   return nullptr;
 }
 
@@ -435,6 +445,7 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
   out.correction = bounds;
   ViewCorrection& vc = out.correction;
   const Eigen::Vector2d centre = OverlapCentre(label[0], view[0], frame);
+  out.centre = centre;
   double motion[3];
   ToCentred(prediction, centre, motion);
   const double hi[3] = {vc.max_yaw, vc.max_shift, vc.max_shift};
@@ -471,8 +482,8 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
       return out;
     }
     if (l > 0) continue;
-    if (const char* why =
-            JudgeFinest(&problem, summary, cells, label[0], motion, hi, options, &vc)) {
+    if (const char* why = JudgeFinest(&problem, summary, cells, label[0], motion, hi, options, &vc,
+                                      &out.covariance)) {
       vc.fallback = why;
       return out;
     }
@@ -502,13 +513,91 @@ Pose ApplyRoadCorrection(const Pose& vehicle_j_from_vehicle_i, const RoadPlane& 
   return vehicle_j_from_vehicle_i * plane.VehicleFromRoad() * d * plane.RoadFromVehicle();
 }
 
+namespace {
+
+// Where view j stands in road frame i (x, y).
+Eigen::Vector2d RoadPosition(const RoadPlane& plane, const Pose& vehicle_j_from_vehicle_i) {
+  return (plane.RoadFromVehicle() * vehicle_j_from_vehicle_i.inverse()).translation().head<2>();
+}
+
+Motion ToMotion(const Eigen::Vector3d& x) { return {x[0], x[1], x[2]}; }
+
+// The correction held to the view's bounds (about the centre it was judged at).
+Eigen::Vector3d Bounded(const Eigen::Vector3d& x, const ViewCorrection& vc,
+                        const Eigen::Vector2d& centre) {
+  Eigen::Vector3d m = CorrectionToCentred(x, centre);
+  m[0] = std::clamp(m[0], -vc.max_yaw, vc.max_yaw);
+  for (int i = 1; i < 3; ++i) m[i] = std::clamp(m[i], -vc.max_shift, vc.max_shift);
+  return CorrectionFromCentred(m, centre);
+}
+
+// One view's pass: its bounds, its alignment against the running label.
+Solve AlignCandidate(const BevMapper& coarse, const RunningLabel& running,
+                     const LabelCandidate& candidate, const Motion& prediction,
+                     const PoseRefineOptions& options) {
+  const BevGrid& grid = coarse.grid();
+  const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
+  const double travelled = candidate.vehicle_j_from_vehicle_i.translation().norm();
+  ViewCorrection bounds;
+  bounds.frame_offset = candidate.frame_offset;
+  bounds.max_shift = options.max_shift_floor + options.max_shift_share * travelled;
+  bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
+  cv::Mat grey, weight;
+  BevSamplingMap map;
+  SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight, &map);
+  if (options.match_footprints) {
+    SampleMatched(coarse, *candidate.pyramid, map, running.kernel(), &grey);
+  }
+  Solve solve = AlignView(
+      MakePyramid(running.grey(), running.weight(), options.levels, kMinLabelWeight, options.blur),
+      MakePyramid(grey, weight, options.levels, kMinWeight, options.blur), frame, prediction,
+      bounds, options);
+  return solve;
+}
+
+// Adds refined view j to the running label at its corrected pose.
+void AddToRunning(const BevMapper& coarse, const LabelCandidate& candidate, const Pose& vo,
+                  const Motion& m, const Solve& solve, bool match, RunningLabel* running) {
+  const BevGrid& grid = coarse.grid();
+  const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
+  const double gain = std::exp(solve.exposure[0]), bias = solve.exposure[1];
+  cv::Mat grey, weight;
+  BevSamplingMap map;
+  if (match) {
+    // Sampled afresh at the corrected pose, with its own footprint, and
+    // its kernels there.
+    SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
+               &map);
+    running->Add(grey * gain + bias, weight, MapKernels(map));
+  } else {  // view j at its VO pose, moved
+    SampleView(coarse, *candidate.pyramid, vo, &grey, &weight);
+    running->Add(WarpToLabel(grey, m, frame, cv::INTER_LINEAR) * gain + bias,
+                 WarpToLabel(weight, m, frame, cv::INTER_LINEAR));
+  }
+}
+
+void Summarise(PoseRefineStats* stats) {
+  for (const ViewCorrection& v : stats->views) {
+    if (!v.refined) continue;
+    stats->mean_shift += v.shift;
+    stats->max_shift = std::max(stats->max_shift, v.shift);
+    stats->max_yaw = std::max(stats->max_yaw, std::abs(v.yaw));
+    stats->mean_final_cost += v.final_cost;
+  }
+  if (stats->refined > 0) {
+    stats->mean_shift /= stats->refined;
+    stats->mean_final_cost /= stats->refined;
+  }
+}
+
+}  // namespace
+
 PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandidate>* candidates,
                                 const PoseRefineOptions& options) {
   options.Validate();
   PoseRefineStats stats;
   if (candidates->empty() || (*candidates)[0].pyramid == nullptr) return stats;
   const BevGrid& grid = coarse.grid();
-  const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
   const bool match = options.match_footprints;
   RunningLabel running(grid.rows(), grid.cols());
   {
@@ -518,60 +607,74 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
                &weight, &map);
     running.Add(grey, weight, match ? MapKernels(map) : cv::Mat());
   }
+  std::vector<Pose> vo;
+  for (const LabelCandidate& c : *candidates) vo.push_back(c.vehicle_j_from_vehicle_i);
+  const double deg = kDeg;
+  CorrectionChain chain(StepNoise{options.step_noise_share, options.step_noise_floor,
+                                  options.step_noise_yaw_deg * deg, options.scale_prior,
+                                  options.scale_step});
+  struct Link {
+    size_t candidate, view;  // indices into candidates, stats.views
+    Eigen::Vector2d centre;
+  };
+  std::vector<Link> links;                             // one per chain step
+  Eigen::Vector2d previous = Eigen::Vector2d::Zero();  // frame i
   // VO errors grow smoothly along the window: the last correction predicts the next.
   Motion prediction;
   for (size_t k = 1; k < candidates->size(); ++k) {
     LabelCandidate& candidate = (*candidates)[k];
     if (candidate.pyramid == nullptr) continue;
-    const double travelled = candidate.vehicle_j_from_vehicle_i.translation().norm();
-    ViewCorrection bounds;
-    bounds.frame_offset = candidate.frame_offset;
-    bounds.max_shift = options.max_shift_floor + options.max_shift_share * travelled;
-    bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
-    cv::Mat grey, weight;
-    BevSamplingMap map;
-    SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
-               &map);
-    if (match) SampleMatched(coarse, *candidate.pyramid, map, running.kernel(), &grey);
-    Solve solve = AlignView(
-        MakePyramid(running.grey(), running.weight(), options.levels, kMinLabelWeight),
-        MakePyramid(grey, weight, options.levels, kMinWeight), frame, prediction, bounds, options);
-    if (!solve.correction.refined && options.drop_on_bound &&
-        solve.correction.fallback == kOnTheBound) {
-      solve.correction.dropped = true;
+    if (options.chain) {
+      const Eigen::Vector2d position = RoadPosition(coarse.plane(), vo[k]);
+      chain.Step(previous, position);
+      previous = position;
+      prediction = ToMotion(chain.Current());
+    }
+    Solve solve = AlignCandidate(coarse, running, candidate, prediction, options);
+    ViewCorrection& vc = solve.correction;
+    if (!vc.refined && options.drop_on_bound && vc.fallback == kOnTheBound) {
+      vc.dropped = true;
       candidate.pyramid = nullptr;
       ++stats.dropped;
     }
-    stats.views.push_back(solve.correction);
-    if (!solve.correction.refined) {
+    if (options.chain) links.push_back({k, stats.views.size(), solve.centre});
+    stats.views.push_back(vc);
+    if (!vc.refined) {
       ++stats.fallbacks;
       continue;  // keeps its VO pose, and stays out of the anchor
     }
-    const Motion& m = solve.motion;
-    candidate.vehicle_j_from_vehicle_i =
-        ApplyRoadCorrection(candidate.vehicle_j_from_vehicle_i, coarse.plane(), m.yaw, m.tx, m.ty);
-    const double gain = std::exp(solve.exposure[0]), bias = solve.exposure[1];
-    if (match) {
-      // Sampled afresh at the corrected pose, with its own footprint, and
-      // its kernels there.
-      SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
-                 &map);
-      running.Add(grey * gain + bias, weight, MapKernels(map));
-    } else {  // grey, weight: view j at its VO pose, moved
-      running.Add(WarpToLabel(grey, m, frame, cv::INTER_LINEAR) * gain + bias,
-                  WarpToLabel(weight, m, frame, cv::INTER_LINEAR));
+    Motion m = solve.motion;
+    if (options.chain) {
+      const Eigen::Matrix3d covariance =
+          options.measurement_inflation *
+          CovarianceFromCentred(solve.covariance, m.yaw, solve.centre);
+      chain.Measure(Eigen::Vector3d(m.yaw, m.tx, m.ty), covariance, options.jump_gate);
+      m = ToMotion(Bounded(chain.Current(), vc, solve.centre));
     }
-    prediction = m;
+    candidate.vehicle_j_from_vehicle_i =
+        ApplyRoadCorrection(vo[k], coarse.plane(), m.yaw, m.tx, m.ty);
+    AddToRunning(coarse, candidate, vo[k], m, solve, match, &running);
+    if (!options.chain) prediction = m;
     ++stats.refined;
-    stats.mean_shift += solve.correction.shift;
-    stats.max_shift = std::max(stats.max_shift, solve.correction.shift);
-    stats.max_yaw = std::max(stats.max_yaw, std::abs(solve.correction.yaw));
-    stats.mean_final_cost += solve.correction.final_cost;
   }
-  if (stats.refined > 0) {
-    stats.mean_shift /= stats.refined;
-    stats.mean_final_cost /= stats.refined;
+  if (options.chain) {
+    const std::vector<Eigen::Vector3d> smoothed = chain.Smoothed();
+    for (size_t s = 0; s < links.size(); ++s) {
+      LabelCandidate& candidate = (*candidates)[links[s].candidate];
+      ViewCorrection& vc = stats.views[links[s].view];
+      if (candidate.pyramid == nullptr) continue;
+      // A view beyond its bound keeps VO (its VO step is off, not the chain).
+      if (!vc.refined && (!options.fallback_follows_chain || vc.fallback == kOnTheBound)) continue;
+      const Eigen::Vector3d x = Bounded(smoothed[s], vc, links[s].centre);
+      if (x.isZero(0.0)) continue;  // nothing measured: exactly VO
+      candidate.vehicle_j_from_vehicle_i =
+          ApplyRoadCorrection(vo[links[s].candidate], coarse.plane(), x[0], x[1], x[2]);
+      const Eigen::Vector3d centred = CorrectionToCentred(x, links[s].centre);
+      vc.yaw = x[0];
+      vc.shift = std::hypot(centred[1], centred[2]);
+    }
   }
+  Summarise(&stats);
   return stats;
 }
 

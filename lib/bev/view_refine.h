@@ -52,6 +52,11 @@ struct PoseRefineOptions {
   // near view against it shifts the view (docs/pairs.md, pose refinement).
   // Default true.
   bool match_footprints = true;
+  // Both images are compared through a Gaussian of this many coarse cells.
+  // Unblurred, the view's bicubic interpolation smooths it at fractional
+  // shifts only, so the cost favours whole-cell shifts from VO (pixel
+  // locking): 1-3 cm of error per view (docs/pairs.md). 0 = off. Default 1.
+  double blur = 1.0;
   // Huber scale, grey levels of [0, 1]. Default 0.04.
   double loss_scale = 0.04;
   // Fewer textured cells than this: keep VO. Default 150.
@@ -63,6 +68,29 @@ struct PoseRefineOptions {
   // bound (a glitch): it is left out of the label rather than fused at that
   // VO pose. Default true.
   bool drop_on_bound = true;
+  // Fuse the views' alignments along the VO chain (bev/correction_filter.h):
+  // a view's correction is its own alignment weighed against the views
+  // before and after it, under the VO error one step can add. Default true.
+  bool chain = true;
+  // That error per step: share of the step, floor (m), yaw (deg). Defaults
+  // 0.01, 0.003, 0.03 (the synth's strong level).
+  double step_noise_share = 0.01;
+  double step_noise_floor = 0.003;
+  double step_noise_yaw_deg = 0.03;
+  // VO's scale error, estimated along the chain: prior standard deviation
+  // and change per step. Defaults 0.01, 0.0001.
+  double scale_prior = 0.01;
+  double scale_step = 0.0001;
+  // An alignment's covariance (Ceres', over cells whose errors are
+  // correlated, and blind to its drift along the window) times this.
+  // Default 25.
+  double measurement_inflation = 25.0;
+  // An alignment this far from its prediction (squared Mahalanobis
+  // distance) restarts the chain: a VO glitch. Default 16.3 (0.1 %, 3 dof).
+  double jump_gate = 16.3;
+  // A view that could not be aligned follows the chain (VO's steps from its
+  // aligned neighbours) instead of its own VO pose. Default true.
+  bool fallback_follows_chain = true;
   void Validate() const;
   template <typename V>
   void VisitFields(V&& visit) {
@@ -83,6 +111,10 @@ struct PoseRefineOptions {
     visit(Field("refine_match_footprints", match_footprints,
                 "Pose refinement: compare the views at the running label's footprint")
               .Flag("--no-refine-match-footprints"));
+    visit(
+        Field("refine_blur", blur,
+              "Pose refinement: Gaussian blur of both images (coarse cells), against pixel locking")
+            .Range(0, 4));
     visit(Field("refine_loss_scale", loss_scale, "Pose refinement: Huber scale (grey of [0, 1])")
               .OpenRange(0, 1));
     visit(Field("refine_min_cells", min_cells, "Pose refinement: textured cells needed")
@@ -96,6 +128,32 @@ struct PoseRefineOptions {
     visit(Field("refine_drop_on_bound", drop_on_bound,
                 "Pose refinement: leave out a view whose correction reaches its bound")
               .Flag("--no-refine-drop-on-bound"));
+    visit(Field("refine_chain", chain,
+                "Pose refinement: fuse the alignments along the VO chain (filter and smoother)")
+              .Flag("--no-refine-chain"));
+    visit(Field("refine_step_noise_share", step_noise_share,
+                "Pose refinement: VO error per step, share of the step")
+              .OpenRange(0, 0.2));
+    visit(Field("refine_step_noise_floor", step_noise_floor,
+                "Pose refinement: VO error per step, translation floor (m)")
+              .OpenRange(0, 0.5));
+    visit(Field("refine_step_noise_yaw_deg", step_noise_yaw_deg,
+                "Pose refinement: VO error per step, yaw (deg)")
+              .OpenRange(0, 2));
+    visit(Field("refine_scale_prior", scale_prior,
+                "Pose refinement: VO scale error, prior standard deviation")
+              .Range(0, 0.2));
+    visit(Field("refine_scale_step", scale_step, "Pose refinement: VO scale error, change per step")
+              .Range(0, 0.05));
+    visit(Field("refine_measurement_inflation", measurement_inflation,
+                "Pose refinement: factor on an alignment's covariance")
+              .OpenRange(0, 1000));
+    visit(Field("refine_jump_gate", jump_gate,
+                "Pose refinement: squared Mahalanobis distance that restarts the chain")
+              .OpenRange(0, 1e6));
+    visit(Field("refine_fallback_follows_chain", fallback_follows_chain,
+                "Pose refinement: a view that keeps VO follows the chain's steps")
+              .Flag("--no-refine-fallback-follows-chain"));
   }
 };
 

@@ -1,5 +1,6 @@
 bipm_add_test(NAME bev
   SOURCES homography_test.cc sampling_map_test.cc sampler_test.cc calibration_test.cc
+          correction_filter_test.cc
   DEPS bipm::bev bipm_testing)
 # End to end on a synthetic traversal (needs bipm synth and the bipm executable).
 if(TARGET bipm_synth)

@@ -75,6 +75,9 @@ Scene Render(bool textured, const std::string& vo_level = "exact") {
 PoseRefineOptions TestOptions() {
   PoseRefineOptions o;
   o.cell_factor = 1;
+  // The test grid's cells are 0.125 m, 2.5 times the bench's: the default
+  // blur of 1 cell would be 12.5 cm of road on 320x240 images.
+  o.blur = 0.5;
   return o;
 }
 
@@ -239,12 +242,13 @@ TEST(ViewRefineChainTest, StrongVoChainStaysWithinItsBounds) {
     EXPECT_LE(v.shift, std::sqrt(2.0) * v.max_shift) << "view " << k;
     EXPECT_LE(std::abs(v.yaw), v.max_yaw) << "view " << k;
     // The pose moved by exactly the correction reported, a motion in the
-    // road plane (and not at all on a fallback).
+    // road plane (and not at all beyond its bound; a view that kept VO
+    // follows the chain's steps).
     const Pose d =
         RoadMotion(s, vo[k].vehicle_j_from_vehicle_i, candidates[k].vehicle_j_from_vehicle_i);
     EXPECT_NEAR(Yaw(d), v.yaw, 1e-9) << "view " << k;
     EXPECT_NEAR(d.translation().z(), 0.0, 1e-9) << "view " << k;
-    if (!v.refined) {
+    if (!v.refined && v.fallback == "on the bound") {
       EXPECT_TRUE(d.isApprox(Pose::Identity(), 1e-12)) << "view " << k;
     }
   }
