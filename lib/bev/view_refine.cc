@@ -126,16 +126,32 @@ cv::Mat MapJacobian(const BevSamplingMap& map) {
 // space) the kernel extends max(1, 1 / s_k) cells: K = sum_k max(1, 1 / s_k)
 // v_k v_k^T, symmetric, stored (k00, k01, k11).
 cv::Vec3f KernelOf(const cv::Vec4f& j) {
-  Eigen::Matrix2d jj;
-  jj << j[0], j[2], j[1], j[3];
-  const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eigen(jj.transpose() * jj);
-  Eigen::Matrix2d k = Eigen::Matrix2d::Zero();
-  for (int i = 0; i < 2; ++i) {
-    const double sigma = std::sqrt(std::max(eigen.eigenvalues()(i), 1e-12));
-    const Eigen::Vector2d v = eigen.eigenvectors().col(i);
-    k += std::max(1.0, 1.0 / sigma) * v * v.transpose();
+  // M = J^T J = [a b; b c], its eigenvalues s_k^2 in closed form; with unit
+  // eigenvectors v1 (major) and v2, K = f2 I + (f1 - f2) v1 v1^T.
+  const double a = j[0] * j[0] + j[1] * j[1], c = j[2] * j[2] + j[3] * j[3];
+  const double b = j[0] * j[2] + j[1] * j[3];
+  const double half_trace = 0.5 * (a + c);
+  const double root = std::sqrt(std::max(0.0, 0.25 * (a - c) * (a - c) + b * b));
+  const auto f = [](double eigenvalue) {
+    return std::max(1.0, 1.0 / std::sqrt(std::max(eigenvalue, 1e-12)));
+  };
+  // The minor one as det(J)^2 / l1: no cancellation when J is near singular.
+  const double l1 = half_trace + root, det = j[0] * j[3] - j[1] * j[2];
+  const double f1 = f(l1), f2 = f(l1 > 0 ? det * det / l1 : 0.0);
+  double ex = 1.0, ey = 0.0;  // v1
+  if (root > 1e-12 * (a + c)) {
+    // (b, l1 - a) or (l1 - c, b), whichever is the longer (both are v1).
+    const double px = b, py = l1 - a, qx = l1 - c, qy = b;
+    const bool first = px * px + py * py >= qx * qx + qy * qy;
+    ex = first ? px : qx;
+    ey = first ? py : qy;
+    const double norm = std::sqrt(ex * ex + ey * ey);
+    ex /= norm;
+    ey /= norm;
   }
-  return cv::Vec3f(k(0, 0), k(0, 1), k(1, 1));
+  const double d = f1 - f2;
+  return cv::Vec3f(static_cast<float>(f2 + d * ex * ex), static_cast<float>(d * ex * ey),
+                   static_cast<float>(f2 + d * ey * ey));
 }
 
 // The kernels of a view's cells (KernelOf), 0 where unseen.
