@@ -183,7 +183,11 @@ void SampleMatched(const BevMapper& coarse, const RawPyramid& raw, const BevSamp
       const cv::Vec4f& j = jacobian.at<cv::Vec4f>(r, c);
       const cv::Vec3f& k = kernel.at<cv::Vec3f>(r, c);
       cv::Vec4f footprint = map.footprint.at<cv::Vec4f>(r, c);
-      if (k[0] > 0) {
+      // K = I (the label's views saw the cell sharper than a cell): J K is
+      // the map's own Jacobian, and its footprint the map's.
+      const bool identity =
+          std::abs(k[0] - 1.0f) < 1e-4f && std::abs(k[1]) < 1e-4f && std::abs(k[2] - 1.0f) < 1e-4f;
+      if (k[0] > 0 && !identity) {
         Eigen::Matrix2d jj, kk;
         jj << j[0], j[2], j[1], j[3];
         kk << k[0], k[1], k[1], k[2];
