@@ -1,4 +1,6 @@
 // Photometric refinement of the VO poses of a label's views (issue 16).
+// The views' alignments are then fused along the window
+// (bev/correction_filter.h).
 //
 // Stereo VO is off by ~0.5-1 % in scale plus small per-frame noise, so a
 // view 25 m later lands several cells off. Before fusion each view j > i is
@@ -53,9 +55,10 @@ struct PoseRefineOptions {
   // Default true.
   bool match_footprints = true;
   // Both images are compared through a Gaussian of this many coarse cells.
-  // Unblurred, the view's bicubic interpolation smooths it at fractional
-  // shifts only, so the cost favours whole-cell shifts from VO (pixel
-  // locking): 1-3 cm of error per view (docs/pairs.md). 0 = off. Default 1.
+  // Unblurred, each view's alignment was 1-3 cm off, twice as much on
+  // realistic VO as on exact VO with the same images: a bias tied to the
+  // view's fractional offset from the cells it is sampled on at VO
+  // (docs/pairs.md, "The blur and the chain"). 0 = off. Default 1.
   double blur = 1.0;
   // Huber scale, grey levels of [0, 1]. Default 0.04.
   double loss_scale = 0.04;
@@ -111,10 +114,9 @@ struct PoseRefineOptions {
     visit(Field("refine_match_footprints", match_footprints,
                 "Pose refinement: compare the views at the running label's footprint")
               .Flag("--no-refine-match-footprints"));
-    visit(
-        Field("refine_blur", blur,
-              "Pose refinement: Gaussian blur of both images (coarse cells), against pixel locking")
-            .Range(0, 4));
+    visit(Field("refine_blur", blur,
+                "Pose refinement: Gaussian both images are compared through (coarse cells)")
+              .Range(0, 4));
     visit(Field("refine_loss_scale", loss_scale, "Pose refinement: Huber scale (grey of [0, 1])")
               .OpenRange(0, 1));
     visit(Field("refine_min_cells", min_cells, "Pose refinement: textured cells needed")
