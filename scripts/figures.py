@@ -218,7 +218,8 @@ def speed(run_dir, command):
 
 def speed_bench(run_dir, command):
     """bipm bench's report verbatim, then issue 17's targets checked from it."""
-    r = json.load(open(os.path.join(run_dir, "speed.json")))["bench"]
+    speed = json.load(open(os.path.join(run_dir, "speed.json")))
+    r = speed["bench"]
     text = open(os.path.join(run_dir, "bench.md")).read().strip()
     steps = {}
     for line in text.splitlines():  # the 1-thread step table: | 1 | step | ms | x floor |
@@ -238,8 +239,14 @@ def speed_bench(run_dir, command):
                                                               check(r["1"]["x io floor"], 1.5)),
            "| whole run vs the decode floor <= 4x | %.2fx | %s |" % (r["1"]["x decode floor"],
                                                                  check(r["1"]["x decode floor"], 4.0)),
-           "| 1 -> 2 threads >= 1.85x | %.2fx | %s |" % (scaling, check(scaling, 1.85, below=False)),
-           "", "The step that holds it: `%s`, %.2f decode floors per label of the run's %.2f."
+           "| 1 -> 2 threads >= 1.85x | %.2fx | %s |" % (scaling, check(scaling, 1.85, below=False))]
+    if "rss" in speed:  # the same peak RSS whatever the traversal's length (within 5 %)
+        short, long_ = speed["rss"]["runs"][0], speed["rss"]["runs"][-1]
+        growth = long_["peak_rss_mib"] / short["peak_rss_mib"] - 1
+        out.append("| peak RSS, %d- vs %d-frame traversal, the same (within 5 %%) | %.0f vs %.0f MiB (%+.1f %%) | %s |"
+                   % (short["frames"], long_["frames"], short["peak_rss_mib"], long_["peak_rss_mib"],
+                      100 * growth, "met" if abs(growth) <= 0.05 else "missed by %.1f %%" % (100 * abs(growth) - 5)))
+    out += ["", "The step that holds it: `%s`, %.2f decode floors per label of the run's %.2f."
            % (worst, steps[worst], r["1"]["x decode floor"])]
     return "\n".join(out) + "\n"
 

@@ -10,6 +10,8 @@ steadier part on a shared machine):
              then the whole `bipm ipm` command on the clip: frames/s
   bench      `bipm bench` on the clip (1 and 2 threads): labels/s, x decode floor,
              x I/O floor, peak RSS, and its step table (verbatim in bench.md)
+  rss        `bipm bench` (1 thread, a label every 25 frames) on the demo preset at 600
+             and at 2,400 frames (supersample 1, rendered for it and removed): peak RSS
   peer       scripts/bench/sdk_peer.py on the clip: bipm (1 thread) against an SDK-style
              builder, naive and cached (verbatim in peer.md)
   calibrate  `bipm calibrate` on the 600-frame traversal from a plane 0.15 m / 2 deg / 2 deg
@@ -24,7 +26,7 @@ blocks from them.
 
 Usage:
   scripts/bench/speed.py --bipm build/apps/bipm --out /tmp/speed [--threads 2]
-      [--only synth,ipm,bench,peer,calibrate,eval] [--frames 96] [--naive-labels 2]
+      [--only synth,ipm,bench,rss,peer,calibrate,eval] [--frames 96] [--naive-labels 2]
 """
 import argparse
 import json
@@ -42,7 +44,7 @@ import yaml
 REPO = os.path.abspath(os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", ".."))
 PY = "/usr/bin/python3"
 CALIB = os.path.join(REPO, "calib", "synth", "demo.yaml")
-STEPS = ["synth", "ipm", "bench", "peer", "calibrate", "eval"]
+STEPS = ["synth", "ipm", "bench", "rss", "peer", "calibrate", "eval"]
 
 
 def log(*a):
@@ -83,6 +85,11 @@ def table_rows(text, first_cell):
     return rows
 
 
+# Peak RSS against the traversal's length (issue 17: the same at 600 and 2,400 frames).
+RSS_FRAMES = (600, 2400)
+RSS_STRIDE = 25
+
+
 def step_synth(a, r):
     wall, cpu, _ = timed([a.bipm, "--threads", str(a.threads), "synth", "--preset", "demo",
                           "--out", a.demo], os.path.join(a.out, "synth.log"))
@@ -117,16 +124,44 @@ def step_bench(a, r):
     _, _, out = timed([a.bipm, "bench", a.clip, "--calib", CALIB, "--work-dir", work,
                        "--bench-threads", "1", "2"], os.path.join(a.out, "bench.log"))
     open(os.path.join(a.out, "bench.md"), "w").write(out)
-    head = next(cells for cells in table_rows(out, r"threads") if "labels/s" in cells)
-    rows = {}
-    for cells in table_rows(out, r"\d+$"):
-        if len(cells) == len(head):
-            rows[cells[0]] = dict(zip(head, cells))
+    rows, head = bench_rows(out)
     if "1" not in rows or "2" not in rows:
         sys.exit("speed: bipm bench printed no 1- and 2-thread rows; see bench.log")
     r["bench"] = {t: {k: float(v) for k, v in rows[t].items() if re.match(r"^[\d.]+$", v)}
                   for t in ("1", "2")}
     r["bench"]["columns"] = head
+
+
+def bench_rows(out):
+    """bipm bench's per-thread rows: {threads: {column: cell}} and the header."""
+    head = next(cells for cells in table_rows(out, r"threads") if "labels/s" in cells)
+    rows = {}
+    for cells in table_rows(out, r"\d+$"):
+        if len(cells) == len(head):
+            rows[cells[0]] = dict(zip(head, cells))
+    return rows, head
+
+
+def step_rss(a, r):
+    """Peak RSS against the traversal's length: bipm bench (1 thread, a label
+    every RSS_STRIDE frames) on the demo preset at 600 and at 2,400 frames."""
+    r["rss"] = {"stride": RSS_STRIDE, "runs": []}
+    for frames in RSS_FRAMES:
+        trav = os.path.join(a.out, "rss_%d" % frames)
+        work = os.path.join(a.out, "rss_work")
+        shutil.rmtree(trav, ignore_errors=True)
+        shutil.rmtree(work, ignore_errors=True)
+        timed([a.bipm, "--threads", str(a.threads), "synth", "--preset", "demo", "--frames", str(frames),
+               "--supersample", "1", "--out", trav], os.path.join(a.out, "rss_synth_%d.log" % frames))
+        _, _, out = timed([a.bipm, "bench", trav, "--calib", CALIB, "--work-dir", work, "--bench-threads", "1",
+                           "--stride", str(RSS_STRIDE)], os.path.join(a.out, "rss_bench_%d.log" % frames))
+        row = bench_rows(out)[0].get("1")
+        if row is None:
+            sys.exit("speed: bipm bench printed no 1-thread row; see rss_bench_%d.log" % frames)
+        r["rss"]["runs"].append({"frames": frames, "labels": float(row["labels"]),
+                                 "peak_rss_mib": float(row["peak RSS MiB"])})
+        shutil.rmtree(trav, ignore_errors=True)
+        shutil.rmtree(work, ignore_errors=True)
 
 
 def step_peer(a, r):
@@ -219,6 +254,11 @@ def markdown(r):
                         b["x io floor"], b["peak RSS MiB"]))
         L.append("| `bipm bench`, 1 -> 2 threads | %.2fx |" % (r["bench"]["2"]["labels/s"] /
                                                              r["bench"]["1"]["labels/s"]))
+    if "rss" in r:
+        runs = r["rss"]["runs"]
+        L.append("| `bipm bench`, policy latest, 1 thread, a label every %d frames: peak RSS on the demo at %s "
+                 "frames | %s MiB |" % (r["rss"]["stride"], " and ".join("%d" % x["frames"] for x in runs),
+                                        " and ".join("%.0f" % x["peak_rss_mib"] for x in runs)))
     if "peer" in r:
         p = r["peer"]
         L.append("| bipm pairs --policy latest (1 thread) vs an SDK-style builder (`sdk_peer.py`) | "
