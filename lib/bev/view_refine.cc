@@ -596,6 +596,37 @@ void AddToRunning(const BevMapper& coarse, const LabelCandidate& candidate, cons
   }
 }
 
+// A chain step: the view's indices into the candidates and stats.views,
+// and the centre its bounds are judged at.
+struct ChainLink {
+  size_t candidate, view;
+  Eigen::Vector2d centre;
+};
+
+// The chain's smoothed corrections onto the views: the refined ones, and
+// (fallback_follows_chain) those that kept VO for want of texture or a
+// plausible fit; a view beyond its bound keeps VO (its VO step is off, not
+// the chain).
+void ApplySmoothed(const RoadPlane& plane, const CorrectionChain& chain,
+                   const std::vector<ChainLink>& links, const std::vector<Pose>& vo,
+                   const PoseRefineOptions& options, std::vector<LabelCandidate>* candidates,
+                   PoseRefineStats* stats) {
+  const std::vector<Eigen::Vector3d> smoothed = chain.Smoothed();
+  for (size_t s = 0; s < links.size(); ++s) {
+    LabelCandidate& candidate = (*candidates)[links[s].candidate];
+    ViewCorrection& vc = stats->views[links[s].view];
+    if (candidate.pyramid == nullptr) continue;
+    if (!vc.refined && (!options.fallback_follows_chain || vc.fallback == kOnTheBound)) continue;
+    const Eigen::Vector3d x = Bounded(smoothed[s], vc, links[s].centre);
+    if (x.isZero(0.0)) continue;  // nothing measured: exactly VO
+    candidate.vehicle_j_from_vehicle_i =
+        ApplyRoadCorrection(vo[links[s].candidate], plane, x[0], x[1], x[2]);
+    const Eigen::Vector3d centred = CorrectionToCentred(x, links[s].centre);
+    vc.yaw = x[0];
+    vc.shift = std::hypot(centred[1], centred[2]);
+  }
+}
+
 void Summarise(PoseRefineStats* stats) {
   for (const ViewCorrection& v : stats->views) {
     if (!v.refined) continue;
@@ -629,15 +660,10 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
   }
   std::vector<Pose> vo;
   for (const LabelCandidate& c : *candidates) vo.push_back(c.vehicle_j_from_vehicle_i);
-  const double deg = kDeg;
   CorrectionChain chain(StepNoise{options.step_noise_share, options.step_noise_floor,
-                                  options.step_noise_yaw_deg * deg, options.scale_prior,
+                                  options.step_noise_yaw_deg * kDeg, options.scale_prior,
                                   options.scale_step});
-  struct Link {
-    size_t candidate, view;  // indices into candidates, stats.views
-    Eigen::Vector2d centre;
-  };
-  std::vector<Link> links;                             // one per chain step
+  std::vector<ChainLink> links;                        // one per chain step
   Eigen::Vector2d previous = Eigen::Vector2d::Zero();  // frame i
   // VO errors grow smoothly along the window: the last correction predicts the next.
   Motion prediction;
@@ -661,7 +687,7 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     stats.views.push_back(vc);
     if (!vc.refined) {
       ++stats.fallbacks;
-      continue;  // keeps its VO pose, and stays out of the anchor
+      continue;  // stays out of the running label (and keeps VO unless it follows the chain)
     }
     Motion m = solve.motion;
     if (options.chain) {
@@ -677,23 +703,7 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     if (!options.chain) prediction = m;
     ++stats.refined;
   }
-  if (options.chain) {
-    const std::vector<Eigen::Vector3d> smoothed = chain.Smoothed();
-    for (size_t s = 0; s < links.size(); ++s) {
-      LabelCandidate& candidate = (*candidates)[links[s].candidate];
-      ViewCorrection& vc = stats.views[links[s].view];
-      if (candidate.pyramid == nullptr) continue;
-      // A view beyond its bound keeps VO (its VO step is off, not the chain).
-      if (!vc.refined && (!options.fallback_follows_chain || vc.fallback == kOnTheBound)) continue;
-      const Eigen::Vector3d x = Bounded(smoothed[s], vc, links[s].centre);
-      if (x.isZero(0.0)) continue;  // nothing measured: exactly VO
-      candidate.vehicle_j_from_vehicle_i =
-          ApplyRoadCorrection(vo[links[s].candidate], coarse.plane(), x[0], x[1], x[2]);
-      const Eigen::Vector3d centred = CorrectionToCentred(x, links[s].centre);
-      vc.yaw = x[0];
-      vc.shift = std::hypot(centred[1], centred[2]);
-    }
-  }
+  if (options.chain) ApplySmoothed(coarse.plane(), chain, links, vo, options, candidates, &stats);
   Summarise(&stats);
   return stats;
 }
