@@ -6,6 +6,12 @@
 namespace bipm {
 namespace {
 
+// R(yaw) c.
+Eigen::Vector2d Rotated(double yaw, const Eigen::Vector2d& c) {
+  const double co = std::cos(yaw), s = std::sin(yaw);
+  return {co * c.x() - s * c.y(), s * c.x() + co * c.y()};
+}
+
 // d(R(yaw) c) / d yaw.
 Eigen::Vector2d RotatedDerivative(double yaw, const Eigen::Vector2d& c) {
   const double co = std::cos(yaw), s = std::sin(yaw);
@@ -15,16 +21,12 @@ Eigen::Vector2d RotatedDerivative(double yaw, const Eigen::Vector2d& c) {
 }  // namespace
 
 Eigen::Vector3d CorrectionFromCentred(const Eigen::Vector3d& centred, const Eigen::Vector2d& c) {
-  const double co = std::cos(centred[0]), s = std::sin(centred[0]);
-  const Eigen::Vector2d rc(co * c.x() - s * c.y(), s * c.x() + co * c.y());
-  const Eigen::Vector2d t = centred.tail<2>() + c - rc;
+  const Eigen::Vector2d t = centred.tail<2>() + c - Rotated(centred[0], c);
   return {centred[0], t.x(), t.y()};
 }
 
 Eigen::Vector3d CorrectionToCentred(const Eigen::Vector3d& correction, const Eigen::Vector2d& c) {
-  const double co = std::cos(correction[0]), s = std::sin(correction[0]);
-  const Eigen::Vector2d rc(co * c.x() - s * c.y(), s * c.x() + co * c.y());
-  const Eigen::Vector2d t = correction.tail<2>() - c + rc;
+  const Eigen::Vector2d t = correction.tail<2>() - c + Rotated(correction[0], c);
   return {correction[0], t.x(), t.y()};
 }
 

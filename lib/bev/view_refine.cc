@@ -377,6 +377,9 @@ struct Solve {
   double exposure[2] = {0, 0};
   Eigen::Vector2d centre = Eigen::Vector2d::Zero();      // of the cells used (road frame i)
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // of the centred motion
+  // Without match_footprints: view j at its VO pose (grey, weight), which
+  // the running label takes moved by the correction.
+  cv::Mat vo_grey, vo_weight;
 };
 
 void BoundAlignment(ceres::Problem* problem, double* motion, double* exposure, const double hi[3]) {
@@ -572,27 +575,30 @@ Solve AlignCandidate(const BevMapper& coarse, const RunningLabel& running,
       MakePyramid(running.grey(), running.weight(), options.levels, kMinLabelWeight, options.blur),
       MakePyramid(grey, weight, options.levels, kMinWeight, options.blur), frame, prediction,
       bounds, options);
+  if (!options.match_footprints) {
+    solve.vo_grey = grey;
+    solve.vo_weight = weight;
+  }
   return solve;
 }
 
 // Adds refined view j to the running label at its corrected pose.
-void AddToRunning(const BevMapper& coarse, const LabelCandidate& candidate, const Pose& vo,
-                  const Motion& m, const Solve& solve, bool match, RunningLabel* running) {
-  const BevGrid& grid = coarse.grid();
-  const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
+void AddToRunning(const BevMapper& coarse, const LabelCandidate& candidate, const Motion& m,
+                  const Solve& solve, bool match, RunningLabel* running) {
   const double gain = std::exp(solve.exposure[0]), bias = solve.exposure[1];
-  cv::Mat grey, weight;
-  BevSamplingMap map;
   if (match) {
     // Sampled afresh at the corrected pose, with its own footprint, and
     // its kernels there.
+    cv::Mat grey, weight;
+    BevSamplingMap map;
     SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight,
                &map);
     running->Add(grey * gain + bias, weight, MapKernels(map));
   } else {  // view j at its VO pose, moved
-    SampleView(coarse, *candidate.pyramid, vo, &grey, &weight);
-    running->Add(WarpToLabel(grey, m, frame, cv::INTER_LINEAR) * gain + bias,
-                 WarpToLabel(weight, m, frame, cv::INTER_LINEAR));
+    const BevGrid& grid = coarse.grid();
+    const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
+    running->Add(WarpToLabel(solve.vo_grey, m, frame, cv::INTER_LINEAR) * gain + bias,
+                 WarpToLabel(solve.vo_weight, m, frame, cv::INTER_LINEAR));
   }
 }
 
@@ -699,7 +705,7 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     }
     candidate.vehicle_j_from_vehicle_i =
         ApplyRoadCorrection(vo[k], coarse.plane(), m.yaw, m.tx, m.ty);
-    AddToRunning(coarse, candidate, vo[k], m, solve, match, &running);
+    AddToRunning(coarse, candidate, m, solve, match, &running);
     if (!options.chain) prediction = m;
     ++stats.refined;
   }
