@@ -67,7 +67,15 @@ void PairsOptions::Validate() const {
   shard.Validate("pairs");
 }
 
-std::string PairsOptions::ItemDescribe() const { return "pairs-v2;" + FieldsDescribe(*this); }
+// The refinement's fields change no byte unless the views are refined: under
+// --poses vo or ins they are hashed at their defaults, so tuning one does not
+// regenerate a dataset built without refinement.
+std::string PairsOptions::ItemDescribe() const {
+  if (poses == "refined") return "pairs-v2;" + FieldsDescribe(*this);
+  PairsOptions hashed = *this;
+  hashed.refine = PoseRefineOptions{};
+  return "pairs-v2;" + FieldsDescribe(hashed);
+}
 
 std::string PairsOptions::ToYaml() const { return FieldsToYaml(*this); }
 

@@ -230,7 +230,8 @@ struct PairsOptions {
 
   // Throws Error naming the option.
   void Validate() const;
-  // Canonical text of every option that changes an item's bytes (hashed).
+  // Canonical text of every option that changes an item's bytes (hashed);
+  // the refinement's fields only under poses "refined".
   std::string ItemDescribe() const;
   // YAML map of the recorded options (written into dataset.yaml).
   std::string ToYaml() const;

@@ -123,6 +123,29 @@ TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTri
   }
 }
 
+TEST(PairsOptions, RefinementFieldsAreHashedOnlyWhenTheViewsAreRefined) {
+  PairsOptions o;
+  o.traversals = {"t"};
+  o.calibration = "c.yaml";
+  o.out = "o";
+  for (const char* poses : {"vo", "ins", "refined"}) {
+    o.poses = poses;
+    o.refine = PoseRefineOptions{};
+    const std::string hash = o.ItemDescribe();
+    o.refine.blur = 2.0;
+    o.refine.chain = !o.refine.chain;
+    ASSERT_NO_THROW(o.Validate()) << poses;
+    EXPECT_EQ(o.ItemDescribe() != hash, o.poses == "refined") << poses;
+    // Recorded in dataset.yaml either way.
+    EXPECT_NE(o.ToYaml().find("blur: 2"), std::string::npos) << poses;
+  }
+  // Other fields still drive the hash under vo.
+  o.poses = "vo";
+  const std::string hash = o.ItemDescribe();
+  o.min_coverage = 0.5;
+  EXPECT_NE(o.ItemDescribe(), hash);
+}
+
 TEST(PairsOptions, OutputsParseNamesAndAreRecordedNotHashed) {
   EXPECT_EQ(ParsePairsOutputs("B,mask"), kOutputB | kOutputMask);
   EXPECT_EQ(ParsePairsOutputs("mask,B,mask"), kOutputB | kOutputMask);
