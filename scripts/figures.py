@@ -243,9 +243,13 @@ def speed_bench(run_dir, command):
     if "rss" in speed:  # the same peak RSS whatever the traversal's length (within 5 %)
         short, long_ = speed["rss"]["runs"][0], speed["rss"]["runs"][-1]
         growth = long_["peak_rss_mib"] / short["peak_rss_mib"] - 1
-        out.append("| peak RSS, %d- vs %d-frame traversal, the same (within 5 %%) | %.0f vs %.0f MiB (%+.1f %%) | %s |"
-                   % (short["frames"], long_["frames"], short["peak_rss_mib"], long_["peak_rss_mib"],
-                      100 * growth, "met" if abs(growth) <= 0.05 else "missed by %.1f %%" % (100 * abs(growth) - 5)))
+        story = " (same story in seconds)" if speed["rss"].get("same_story") else ""
+        cache = ("; cache peak %.0f vs %.0f frames" % (short["cache_peak"], long_["cache_peak"])
+                 if "cache_peak" in short else "")
+        out.append("| peak RSS, %d- vs %d-frame traversal%s, the same (within 5 %%) | %.0f vs %.0f MiB (%+.1f %%)%s | %s |"
+                   % (short["frames"], long_["frames"], story, short["peak_rss_mib"], long_["peak_rss_mib"],
+                      100 * growth, cache,
+                      "met" if abs(growth) <= 0.05 else "missed by %.1f %%" % (100 * abs(growth) - 5)))
     out += ["", "The step that holds it: `%s`, %.2f decode floors per label of the run's %.2f."
            % (worst, steps[worst], r["1"]["x decode floor"])]
     return "\n".join(out) + "\n"

@@ -134,6 +134,7 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
     row.ratio = row.floor_seconds > 0 ? summary.seconds / row.floor_seconds : 0;
     row.io_ratio = row.io_floor_seconds > 0 ? summary.seconds / row.io_floor_seconds : 0;
     row.frames_decoded = summary.frames_decoded;
+    row.cache_peak = summary.cache_peak;
     row.phase_seconds = summary.phase_seconds;
     row.peak_rss_mib = PeakRssMib();
     result.rows.push_back(row);
@@ -147,21 +148,24 @@ std::string PairsBenchResult::ToString() const {
   // The whole run against both floors.
   out << "| threads | frames | decode floor s (read + demosaic each frame) | outputs | MB "
          "| io floor s (decode floor + encode + write each output) | labels | pairs s | labels/s "
-         "| x decode floor | x io floor | frames decoded | peak RSS MiB |\n"
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
+         "| x decode floor | x io floor | frames decoded | cache peak frames | peak RSS MiB |\n"
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& r : rows) {
     char line[512];
     std::snprintf(line, sizeof(line),
                   "| %d | %lld | %.2f | %lld | %.1f | %.2f | %lld | %.2f | %.2f | %.2f | %.2f | "
-                  "%lld | %.0f |\n",
+                  "%lld | %lld | %.0f |\n",
                   r.threads, static_cast<long long>(r.frames), r.floor_seconds,
                   static_cast<long long>(r.outputs), 1e-6 * static_cast<double>(r.output_bytes),
                   r.io_floor_seconds, static_cast<long long>(r.labels), r.pairs_seconds,
                   r.labels_per_second, r.ratio, r.io_ratio,
-                  static_cast<long long>(r.frames_decoded), r.peak_rss_mib);
+                  static_cast<long long>(r.frames_decoded), static_cast<long long>(r.cache_peak),
+                  r.peak_rss_mib);
     out << line;
   }
-  out << "\npeak RSS: the process's high-water mark after each row (getrusage ru_maxrss)\n";
+  out << "\ncache peak: the most decoded frames held at once (one label's window and the"
+         " workers' next ones); peak RSS: the process's high-water mark after each row"
+         " (getrusage ru_maxrss)\n";
   // Where a label's time goes, in worker-milliseconds per label, against the
   // floor's worker-milliseconds per frame (decode is part of both).
   out << "\n| threads | step | worker-ms per label | x floor per frame |\n|---|---|---|---|\n";

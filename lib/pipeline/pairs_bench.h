@@ -82,6 +82,7 @@ struct PairsBenchRow {
   double ratio = 0;            // pairs_seconds / floor_seconds
   double io_ratio = 0;         // pairs_seconds / io_floor_seconds
   int64_t frames_decoded = 0;  // by RunPairs (== frames: each decoded once)
+  int64_t cache_peak = 0;      // most decoded frames resident at once (the window)
   // The process's peak resident set after this row (getrusage ru_maxrss: a
   // high-water mark, so it never falls from one row to the next).
   double peak_rss_mib = 0;

@@ -11,7 +11,10 @@ steadier part on a shared machine):
   bench      `bipm bench` on the clip (1 and 2 threads): labels/s, x decode floor,
              x I/O floor, peak RSS, and its step table (verbatim in bench.md)
   rss        `bipm bench` (1 thread, a label every 25 frames) on the demo preset at 600
-             and at 2,400 frames (supersample 1, rendered for it and removed): peak RSS
+             frames and on a 2,400-frame drive with the same story in seconds (its phase
+             fractions scaled by 600/2,400: the same braking, standstill, acceleration
+             and lane change, then a longer cruise); supersample 1, rendered for it and
+             removed: peak RSS
   peer       scripts/bench/sdk_peer.py on the clip: bipm (1 thread) against an SDK-style
              builder, naive and cached (verbatim in peer.md)
   calibrate  `bipm calibrate` on the 600-frame traversal from a plane 0.15 m / 2 deg / 2 deg
@@ -142,24 +145,55 @@ def bench_rows(out):
     return rows, head
 
 
+# The drive's phases that last a fraction of its duration (SynthDriveOptions,
+# SynthLightingOptions): scaled so that a longer drive keeps their seconds.
+TIMED_FRACTIONS = (("drive", "brake_start_fraction"), ("drive", "brake_fraction"),
+                   ("drive", "stop_fraction"), ("drive", "accelerate_fraction"),
+                   ("drive", "lane_change_start_fraction"), ("lighting", "sudden_change_fraction"))
+
+
+def same_story_config(short_yaml, frames, out):
+    """synth.yaml of a drive `frames` long whose story lasts as many seconds as
+    short_yaml's: a stretched story has longer slow phases, hence larger label
+    windows, and would not compare memory against length alone."""
+    config = yaml.safe_load(open(short_yaml))
+    ratio = config["drive"]["frames"] / float(frames)
+    config["drive"]["frames"] = frames
+    for section, key in TIMED_FRACTIONS:
+        config[section][key] *= ratio
+    with open(out, "w") as f:
+        yaml.safe_dump(config, f, sort_keys=False)
+
+
 def step_rss(a, r):
     """Peak RSS against the traversal's length: bipm bench (1 thread, a label
-    every RSS_STRIDE frames) on the demo preset at 600 and at 2,400 frames."""
-    r["rss"] = {"stride": RSS_STRIDE, "runs": []}
+    every RSS_STRIDE frames) on the demo preset at 600 frames and on a
+    2,400-frame drive with the same story (same_story_config)."""
+    r["rss"] = {"stride": RSS_STRIDE, "runs": [], "same_story": True}
+    short_yaml = os.path.join(a.out, "rss_synth_%d.yaml" % RSS_FRAMES[0])
     for frames in RSS_FRAMES:
         trav = os.path.join(a.out, "rss_%d" % frames)
         work = os.path.join(a.out, "rss_work")
         shutil.rmtree(trav, ignore_errors=True)
         shutil.rmtree(work, ignore_errors=True)
-        timed([a.bipm, "--threads", str(a.threads), "synth", "--preset", "demo", "--frames", str(frames),
-               "--supersample", "1", "--out", trav], os.path.join(a.out, "rss_synth_%d.log" % frames))
+        if frames == RSS_FRAMES[0]:
+            source = ["--preset", "demo", "--frames", str(frames)]
+        else:
+            config = os.path.join(a.out, "rss_synth_%d.yaml" % frames)
+            same_story_config(short_yaml, frames, config)
+            source = ["--config", config]
+        timed([a.bipm, "--threads", str(a.threads), "synth"] + source + ["--supersample", "1", "--out", trav],
+              os.path.join(a.out, "rss_synth_%d.log" % frames))
+        if frames == RSS_FRAMES[0]:
+            shutil.copyfile(os.path.join(trav, "synth.yaml"), short_yaml)
         _, _, out = timed([a.bipm, "bench", trav, "--calib", CALIB, "--work-dir", work, "--bench-threads", "1",
                            "--stride", str(RSS_STRIDE)], os.path.join(a.out, "rss_bench_%d.log" % frames))
         row = bench_rows(out)[0].get("1")
         if row is None:
             sys.exit("speed: bipm bench printed no 1-thread row; see rss_bench_%d.log" % frames)
         r["rss"]["runs"].append({"frames": frames, "labels": float(row["labels"]),
-                                 "peak_rss_mib": float(row["peak RSS MiB"])})
+                                 "peak_rss_mib": float(row["peak RSS MiB"]),
+                                 "cache_peak": float(row["cache peak frames"])})
         shutil.rmtree(trav, ignore_errors=True)
         shutil.rmtree(work, ignore_errors=True)
 
@@ -257,8 +291,10 @@ def markdown(r):
     if "rss" in r:
         runs = r["rss"]["runs"]
         L.append("| `bipm bench`, policy latest, 1 thread, a label every %d frames: peak RSS on the demo at %s "
-                 "frames | %s MiB |" % (r["rss"]["stride"], " and ".join("%d" % x["frames"] for x in runs),
-                                        " and ".join("%.0f" % x["peak_rss_mib"] for x in runs)))
+                 "frames (the same story in seconds) | %s MiB (cache peak %s frames) |"
+                 % (r["rss"]["stride"], " and ".join("%d" % x["frames"] for x in runs),
+                    " and ".join("%.0f" % x["peak_rss_mib"] for x in runs),
+                    " and ".join("%.0f" % x.get("cache_peak", 0) for x in runs)))
     if "peer" in r:
         p = r["peer"]
         L.append("| bipm pairs --policy latest (1 thread) vs an SDK-style builder (`sdk_peer.py`) | "

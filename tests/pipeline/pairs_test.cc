@@ -780,7 +780,7 @@ TEST_F(PairsSynthTest, BenchCommandPrintsBothFloorsStepsAndPeakRss) {
   for (const char* text :
        {"decode floor s (read + demosaic each frame)",
         "io floor s (decode floor + encode + write each output)", "| x decode floor | x io floor |",
-        "peak RSS MiB", "| 1 | floor (read + demosaic one frame) |",
+        "| cache peak frames | peak RSS MiB |", "| 1 | floor (read + demosaic one frame) |",
         "| 1 | io floor: encode + write the outputs of one label |",
         "| 1 | ... of which encode (core/png.h) |", "| 1 | ... of which atomic write |",
         "| 1 | label |", "| 1 | png + write |", "| 1 | whole run (wall x threads) |",
@@ -792,18 +792,21 @@ TEST_F(PairsSynthTest, BenchCommandPrintsBothFloorsStepsAndPeakRss) {
   const size_t row = log.find("\n| 1 | 36 | ");
   ASSERT_NE(row, std::string::npos) << log;
   const auto cells = SplitString(log.substr(row + 1, log.find('\n', row + 1) - row - 1), '|');
-  ASSERT_EQ(cells.size(), 15u) << log;
+  ASSERT_EQ(cells.size(), 16u) << log;
   EXPECT_EQ(std::stoi(cells[4]) % 5, 0) << cells[4];
   EXPECT_GT(std::stoi(cells[4]), 0);
   EXPECT_EQ(std::stoi(cells[7]), 6);
-  EXPECT_GT(std::stod(cells[13]), 1.0);  // peak RSS
+  // The cache's peak: at least one label's window (several frames), at most all 36.
+  EXPECT_GT(std::stoi(cells[13]), 1);
+  EXPECT_LE(std::stoi(cells[13]), 36);
+  EXPECT_GT(std::stod(cells[14]), 1.0);  // peak RSS
   // Labels only: fewer outputs to encode.
   ASSERT_EQ(testing::RunCommand(command + " --outputs B,mask", &log), 0) << log;
   const size_t labels_row = log.find("\n| 1 | 36 | ");
   ASSERT_NE(labels_row, std::string::npos) << log;
   const auto labels_cells =
       SplitString(log.substr(labels_row + 1, log.find('\n', labels_row + 1) - labels_row - 1), '|');
-  ASSERT_EQ(labels_cells.size(), 15u) << log;
+  ASSERT_EQ(labels_cells.size(), 16u) << log;
   EXPECT_EQ(std::stoi(labels_cells[4]) * 5, std::stoi(cells[4]) * 2);
   EXPECT_EQ(log.find("| 1 | front image |"), std::string::npos) << log;
 }
