@@ -161,6 +161,9 @@ def same_story_config(short_yaml, frames, out):
     config["drive"]["frames"] = frames
     for section, key in TIMED_FRACTIONS:
         config[section][key] *= ratio
+    # The longer cruise covers more road than the orthophoto's size cap
+    # allows; the ground truth is not read by the bench.
+    config["gt"]["orthophoto_resolution"] *= 2
     with open(out, "w") as f:
         yaml.safe_dump(config, f, sort_keys=False)
 
