@@ -89,6 +89,9 @@ struct Layout {
 // over many alternating rounds. Returns theta.
 // With `anchor`, the exposures are held at anchor's values (a stiff
 // prior); with hold_shared, vignetting and haze are held at zero.
+// Only the lower triangle of the normal matrix is built (LDLT reads no
+// other), column by column in the per-cell downdate: half the work of the
+// whole matrix, with every entry summed as before.
 Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, double haze_prior,
                             const std::vector<cv::Vec3d>* anchor, bool hold_shared) {
   const int n = layout.Size();
@@ -108,7 +111,9 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
         if (w <= 0.0) continue;
         const int m = layout.Row(o, k, idx, val);
         for (int a = 0; a < m; ++a) {
-          for (int b = 0; b < m; ++b) normal(idx[a], idx[b]) += w * val[a] * val[b];
+          for (int b = 0; b < m; ++b) {
+            if (idx[a] >= idx[b]) normal(idx[a], idx[b]) += w * val[a] * val[b];
+          }
           rhs(idx[a]) += w * val[a] * o.y[k];
           if (u(idx[a]) == 0.0) touched.push_back(idx[a]);
           u(idx[a]) += w * val[a];
@@ -119,9 +124,13 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
       if (weight > 0.0) {
         std::sort(touched.begin(), touched.end());
         touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
-        for (int a : touched) {
-          for (int b : touched) normal(a, b) -= u(a) * u(b) / weight;
-          rhs(a) -= u(a) * wy / weight;
+        for (size_t j = 0; j < touched.size(); ++j) {
+          const int b = touched[j];
+          for (size_t i = j; i < touched.size(); ++i) {
+            const int a = touched[i];
+            normal(a, b) -= u(a) * u(b) / weight;
+          }
+          rhs(b) -= u(b) * wy / weight;
         }
       }
       for (int a : touched) u(a) = 0.0;
@@ -144,7 +153,7 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
       }
     }
   }
-  return normal.ldlt().solve(rhs);
+  return normal.ldlt().solve(rhs);  // LDLT<MatrixXd, Lower>: the lower triangle
 }
 
 // Sets the model from theta, then the cell radiances and the residuals.
