@@ -98,14 +98,17 @@ Footprint FootprintFromJacobian(double ax, double ay, double bx, double by,
     ex = m00 >= m11 ? 1.0 : 0.0;
     ey = m00 >= m11 ? 0.0 : 1.0;
   }
-  const double norm = std::hypot(ex, ey);
+  // sqrt, not hypot: ex and ey are far from overflow, and hypot is slow.
+  const double norm = std::sqrt(ex * ex + ey * ey);
   ex /= norm;
   ey /= norm;
   const int max_aniso = options.max_anisotropy;
-  double level = std::log2(std::max({minor, major / max_aniso, 1e-9})) + options.mip_bias;
-  level = std::clamp(level, 0.0, static_cast<double>(options.max_levels - 1));
-  // The footprint one tap covers at this level.
-  const double texel = std::exp2(level - options.mip_bias);
+  const double width = std::max({minor, major / max_aniso, 1e-9});
+  const double unclamped = std::log2(width) + options.mip_bias;
+  const double level = std::clamp(unclamped, 0.0, static_cast<double>(options.max_levels - 1));
+  // The footprint one tap covers at this level (the width itself unless the
+  // level was clamped).
+  const double texel = level == unclamped ? width : std::exp2(level - options.mip_bias);
   const int taps = std::clamp(static_cast<int>(std::ceil(major / texel - 1e-3)), 1, max_aniso);
   f.level = static_cast<float>(level);
   f.taps = static_cast<float>(taps);
