@@ -83,6 +83,83 @@ struct Layout {
   }
 };
 
+// One channel's unknowns, numbered contiguously: the gains of views 1..
+// (0..views-2), then b1, b2 and beta_k. A cell's views are mostly a run of
+// consecutive frames, so its downdate runs over contiguous memory. The
+// entries among b1 and b2 are shared by the channels and summed in one
+// place (shared_), in the order the cells and channels come.
+class ChannelNormal {
+ public:
+  ChannelNormal(const Layout& layout, int k) : layout_(layout), k_(k), gains_(layout.views - 1) {
+    size_ = gains_ + (layout.vignetting ? 2 : 0) + (layout.haze ? 1 : 0);
+    normal_ = Eigen::MatrixXd::Zero(size_, size_);
+    u_ = Eigen::VectorXd::Zero(size_);
+  }
+  // The design row of observation o in local numbering (Layout::Row's order).
+  int Row(const Obs& o, int* idx, double* val) const {
+    int n = 0;
+    if (o.view > 0) idx[n] = o.view - 1, val[n++] = 1.0;
+    if (layout_.vignetting) {
+      idx[n] = gains_, val[n++] = o.r2;
+      idx[n] = gains_ + 1, val[n++] = static_cast<double>(o.r2) * o.r2;
+    }
+    if (layout_.haze) idx[n] = size_ - 1, val[n++] = o.range;
+    return n;
+  }
+  int Global(int l) const {
+    if (l < gains_) return 3 * l + k_;
+    if (layout_.vignetting && l == gains_) return layout_.B1();
+    if (layout_.vignetting && l == gains_ + 1) return layout_.B2();
+    return layout_.Beta(k_);
+  }
+  bool Shared(int l) const { return layout_.vignetting && (l == gains_ || l == gains_ + 1); }
+  // Not a view's gain: b1, b2 or beta_k, which every observation's row has.
+  bool IsShared(int l) const { return l >= gains_; }
+  void AppendShared(std::vector<int>* touched) const {
+    for (int l = gains_; l < size_; ++l) touched->push_back(l);
+  }
+  // Entry (a, b), a >= b: the channel's own, or the shared one.
+  double& At(int a, int b, Eigen::Matrix2d* shared) {
+    if (Shared(a) && Shared(b)) return (*shared)(a - gains_, b - gains_);
+    return normal_(a, b);
+  }
+  Eigen::VectorXd& u() { return u_; }
+  // normal(a, b) -= u(a) u(b) / weight for a >= b in `touched` (sorted).
+  void Downdate(const std::vector<int>& touched, double weight, Eigen::Matrix2d* shared) {
+    const double* u = u_.data();
+    for (size_t j = 0; j < touched.size(); ++j) {
+      const int b = touched[j];
+      if (Shared(b)) {
+        for (size_t i = j; i < touched.size(); ++i) {
+          const int a = touched[i];
+          At(a, b, shared) -= u[a] * u[b] / weight;
+        }
+        continue;
+      }
+      double* column = normal_.col(b).data();
+      const double ub = u[b];
+      for (size_t i = j; i < touched.size();) {
+        size_t e = i + 1;  // the run touched[i..e) of consecutive unknowns
+        while (e < touched.size() && touched[e] == touched[e - 1] + 1) ++e;
+        for (int a = touched[i]; a <= touched[e - 1]; ++a) column[a] -= u[a] * ub / weight;
+        i = e;
+      }
+    }
+  }
+  // Copies the lower triangle into the whole problem's (shared entries aside).
+  void AddTo(Eigen::MatrixXd* normal) const {
+    for (int b = 0; b < size_; ++b)
+      for (int a = b; a < size_; ++a)
+        if (!(Shared(a) && Shared(b))) (*normal)(Global(a), Global(b)) = normal_(a, b);
+  }
+
+ private:
+  const Layout& layout_;
+  int k_, gains_, size_ = 0;
+  Eigen::MatrixXd normal_;
+  Eigen::VectorXd u_;
+};
+
 // Weighted least squares of the linear model for fixed weights, the cell
 // radiances eliminated per cell (Schur complement): every unknown solved
 // exactly at once, so the shared terms do not creep towards their values
@@ -90,52 +167,60 @@ struct Layout {
 // With `anchor`, the exposures are held at anchor's values (a stiff
 // prior); with hold_shared, vignetting and haze are held at zero.
 // Only the lower triangle of the normal matrix is built (LDLT reads no
-// other), column by column in the per-cell downdate: half the work of the
-// whole matrix, with every entry summed as before.
+// other), per channel (ChannelNormal); every entry is summed in the order
+// of a direct build.
 Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, double haze_prior,
                             const std::vector<cv::Vec3d>* anchor, bool hold_shared) {
   const int n = layout.Size();
-  Eigen::MatrixXd normal = Eigen::MatrixXd::Zero(n, n);
   Eigen::VectorXd rhs = Eigen::VectorXd::Zero(n);
-  Eigen::VectorXd u = Eigen::VectorXd::Zero(n);
+  std::vector<ChannelNormal> channels;
+  for (int k = 0; k < 3; ++k) channels.emplace_back(layout, k);
+  Eigen::Matrix2d shared = Eigen::Matrix2d::Zero();  // b1 and b2 (lower)
   std::vector<int> touched;
   int idx[4];
   double val[4];
   ForEachCell(obs, [&](size_t begin, size_t end) {
     for (int k = 0; k < 3; ++k) {
+      ChannelNormal& channel = channels[k];
+      Eigen::VectorXd& u = channel.u();
       double weight = 0.0, wy = 0.0;
       touched.clear();
       for (size_t i = begin; i < end; ++i) {
         const Obs& o = obs[i];
         const double w = o.w[k];
         if (w <= 0.0) continue;
-        const int m = layout.Row(o, k, idx, val);
+        // The row's unknowns ascend, so entry (idx[a], idx[b]) is lower for b <= a.
+        const int m = channel.Row(o, idx, val);
         for (int a = 0; a < m; ++a) {
-          for (int b = 0; b < m; ++b) {
-            if (idx[a] >= idx[b]) normal(idx[a], idx[b]) += w * val[a] * val[b];
-          }
-          rhs(idx[a]) += w * val[a] * o.y[k];
-          if (u(idx[a]) == 0.0) touched.push_back(idx[a]);
-          u(idx[a]) += w * val[a];
+          const double wa = w * val[a];
+          for (int b = 0; b <= a; ++b) channel.At(idx[a], idx[b], &shared) += wa * val[b];
+          rhs(channel.Global(idx[a])) += wa * o.y[k];
+          // The shared unknowns are in every row: added once, after the gains.
+          if (u(idx[a]) == 0.0 && !channel.IsShared(idx[a])) touched.push_back(idx[a]);
+          u(idx[a]) += wa;
         }
         weight += w;
         wy += w * o.y[k];
       }
       if (weight > 0.0) {
-        std::sort(touched.begin(), touched.end());
-        touched.erase(std::unique(touched.begin(), touched.end()), touched.end());
-        for (size_t j = 0; j < touched.size(); ++j) {
-          const int b = touched[j];
-          for (size_t i = j; i < touched.size(); ++i) {
-            const int a = touched[i];
-            normal(a, b) -= u(a) * u(b) / weight;
-          }
-          rhs(b) -= u(b) * wy / weight;
+        // The views come in order: the gains are mostly sorted already.
+        if (!std::is_sorted(touched.begin(), touched.end())) {
+          std::sort(touched.begin(), touched.end());
         }
+        channel.AppendShared(&touched);
+        channel.Downdate(touched, weight, &shared);
+        for (int b : touched) rhs(channel.Global(b)) -= u(b) * wy / weight;
       }
       for (int a : touched) u(a) = 0.0;
     }
   });
+  Eigen::MatrixXd normal = Eigen::MatrixXd::Zero(n, n);
+  for (const ChannelNormal& channel : channels) channel.AddTo(&normal);
+  if (layout.vignetting) {
+    normal(layout.B1(), layout.B1()) = shared(0, 0);
+    normal(layout.B2(), layout.B1()) = shared(1, 0);
+    normal(layout.B2(), layout.B2()) = shared(1, 1);
+  }
   for (int k = 0; k < 3; ++k) {
     if (layout.Beta(k) >= 0) normal(layout.Beta(k), layout.Beta(k)) += haze_prior;
   }
