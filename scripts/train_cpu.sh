@@ -27,6 +27,8 @@
 #   --stride N           a label every N frames (default 2)
 #   --recipe FILE        train.py recipe (default scripts/ist_gan/recipes/cpu_small.yaml)
 #   --max-minutes M      training time budget (default: the recipe's, 40)
+#   --a-size W H         front image size of the pairs (bipm pairs --a-size; default: half
+#                        the raw image, 160x112; 320 240 gives the generator the raw size)
 #   --resume             keep the data and continue training from OUT/run/latest.pt
 #   -- ARGS              the rest goes to train.py
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3,
@@ -49,6 +51,7 @@ TEST_FRAMES=48
 STRIDE=2
 RECIPE="$ROOT/scripts/ist_gan/recipes/cpu_small.yaml"
 MAX_MINUTES=""
+A_SIZE=()
 EXTRA=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -63,8 +66,9 @@ while [ $# -gt 0 ]; do
     --stride) STRIDE="$2"; shift ;;
     --recipe) RECIPE="$2"; shift ;;
     --max-minutes) MAX_MINUTES="$2"; shift ;;
+    --a-size) A_SIZE=(--a-size "$2" "$3"); shift 2 ;;
     --) shift; EXTRA=("$@"); break ;;
-    -h|--help) sed -n '2,34p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
     *) echo "train_cpu.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -110,7 +114,8 @@ make_split() {  # SPLIT SEEDS FRAMES
     travs+=("$trav")
   done
   "$BIPM" --threads "$THREADS" pairs "${travs[@]}" --calib calib/synth/test.yaml \
-    --out "$OUT/pairs_$split" --stride "$STRIDE" --splits "$split=1" --no-progress | tail -1
+    --out "$OUT/pairs_$split" --stride "$STRIDE" --splits "$split=1" --no-progress \
+    ${A_SIZE[@]+"${A_SIZE[@]}"} | tail -1
 }
 
 DATASET="$OUT/dataset"
