@@ -69,18 +69,6 @@ struct Layout {
   int B2() const { return vignetting ? 3 * (views - 1) + 1 : -1; }
   int Beta(int k) const { return haze ? 3 * (views - 1) + (vignetting ? 2 : 0) + k : -1; }
   int Size() const { return 3 * (views - 1) + (vignetting ? 2 : 0) + (haze ? 3 : 0); }
-  // Sparse design row of one observation and channel: (index, value) pairs.
-  int Row(const Obs& o, int k, int* idx, double* val) const {
-    int n = 0;
-    auto put = [&](int i, double v) {
-      if (i >= 0) idx[n] = i, val[n++] = v;
-    };
-    put(Gain(o.view, k), 1.0);
-    put(B1(), o.r2);
-    put(B2(), static_cast<double>(o.r2) * o.r2);
-    put(Beta(k), o.range);
-    return n;
-  }
 };
 
 // One channel's unknowns, numbered contiguously: the gains of views 1..
@@ -95,7 +83,8 @@ class ChannelNormal {
     normal_ = Eigen::MatrixXd::Zero(size_, size_);
     u_ = Eigen::VectorXd::Zero(size_);
   }
-  // The design row of observation o in local numbering (Layout::Row's order).
+  // The sparse design row of observation o, (index, value) pairs in local
+  // numbering, ascending: gain 1, b1 r2, b2 r2^2, beta range (where present).
   int Row(const Obs& o, int* idx, double* val) const {
     int n = 0;
     if (o.view > 0) idx[n] = o.view - 1, val[n++] = 1.0;
