@@ -27,8 +27,9 @@
 #   --stride N           a label every N frames (default 2)
 #   --recipe FILE        train.py recipe (default scripts/ist_gan/recipes/cpu_small.yaml)
 #   --max-minutes M      training time budget (default: the recipe's, 40)
-#   --a-size W H         front image size of the pairs (bipm pairs --a-size; default: half
-#                        the raw image, 160x112; 320 240 gives the generator the raw size)
+#   --a-size W H         front image size of the pairs (bipm pairs --a-size; default 320 240,
+#                        the raw size: at half of it, 160x112, the generator stays 2 dB below
+#                        the IPM in the far band, docs/generator.md)
 #   --resume             keep the data and continue training from OUT/run/latest.pt
 #   -- ARGS              the rest goes to train.py
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3,
@@ -51,7 +52,7 @@ TEST_FRAMES=48
 STRIDE=2
 RECIPE="$ROOT/scripts/ist_gan/recipes/cpu_small.yaml"
 MAX_MINUTES=""
-A_SIZE=()
+A_SIZE=(--a-size 320 240)
 EXTRA=()
 while [ $# -gt 0 ]; do
   case "$1" in

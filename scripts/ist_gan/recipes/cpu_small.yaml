@@ -28,7 +28,9 @@ fm_layers: 4
 lambda_fm: 5.0
 # Losses without pretrained weights.
 lambda_vgg: 0.0
-lambda_l1: 10.0
+# L1 50 rather than 10: +0.5 dB in the far band at the cost of some
+# sharpness (docs/generator.md, "CPU recipe").
+lambda_l1: 50.0
 lambda_grad: 10.0
 # Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
 # scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
