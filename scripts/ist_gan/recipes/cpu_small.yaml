@@ -28,15 +28,14 @@ fm_layers: 4
 lambda_fm: 5.0
 # Losses without pretrained weights.
 lambda_vgg: 0.0
-# L1 50 rather than 10: +0.5 dB in the far band at the cost of some
+# L1 50 rather than 10: +0.1-0.5 dB per band at the cost of some
 # sharpness (docs/generator.md, "CPU recipe").
 lambda_l1: 50.0
 lambda_grad: 10.0
 # Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
 # scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
-# iterations; measured 2121 s for all of them (0.55 s each, 160x112 front ->
-# 128x64 BEV) with a benchmark sharing the 2 cores; a smoke run without the
-# image skip took 0.19 s each, also beside a benchmark.
+# iterations; measured 603 s for all of them alone on the 2 cores (0.16 s
+# each, 320x240 front -> 128x64 BEV; at 160x112 0.15 s).
 batch_size: 1
 lr: 0.0002
 beta1: 0.5
