@@ -30,6 +30,7 @@ import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import model as ist  # noqa: E402
+import perceptual  # noqa: E402
 import val_metrics  # noqa: E402
 from dataset import PairDataset, read_bgr, read_mask  # noqa: E402
 
@@ -115,6 +116,9 @@ def parse_args(argv=None):
     p.add_argument("--vgg-weights", help="torchvision VGG16 state dict (vgg16-397923af.pth)")
     p.add_argument("--untrained-vgg", action="store_true",
                    help="use randomly initialised VGG features (tests only)")
+    p.add_argument("--percep-net",
+                   help="in-house perceptual network (scripts/ist_gan/perceptual.py) in place of VGG16: "
+                        "its feature maps, weight --lambda-vgg, logged as G_VGG")
     p.add_argument("--no-mask", action="store_true",
                    help="ignore the label's coverage mask (by default uncovered cells are blanked "
                         "before D/VGG and weigh 0 in the pixel losses)")
@@ -141,11 +145,15 @@ def parse_args(argv=None):
             if action.dest in defaults:
                 action.required = False
     a = p.parse_args(argv)
-    if a.lambda_vgg > 0 and not a.vgg_weights and not a.untrained_vgg:
-        p.error("--vgg-weights FILE is required (no download here) unless --lambda-vgg 0; "
-                "--untrained-vgg only for tests")
-    if a.vgg_weights and not os.path.isfile(a.vgg_weights):
-        p.error(f"--vgg-weights {a.vgg_weights}: no such file")
+    if a.lambda_vgg > 0 and not (a.vgg_weights or a.untrained_vgg or a.percep_net):
+        p.error("--vgg-weights FILE or --percep-net FILE is required (no download here) unless "
+                "--lambda-vgg 0; --untrained-vgg only for tests")
+    if a.percep_net and (a.vgg_weights or a.untrained_vgg):
+        p.error("--percep-net replaces VGG16: give it without --vgg-weights / --untrained-vgg")
+    for name in ("vgg_weights", "percep_net"):
+        path = getattr(a, name)
+        if path and not os.path.isfile(path):
+            p.error(f"--{name.replace('_', '-')} {path}: no such file")
     if a.fm_layers > a.d_layers + 1:
         p.error("--fm-layers exceeds the discriminator's feature layers (d_layers + 1)")
     for name in ("lambda_vgg", "lambda_l1", "lambda_grad", "lambda_fm", "max_minutes"):
@@ -175,6 +183,8 @@ def build(args, spec, device):
     disc = ist.MultiscaleDiscriminator(d_in, args.ndf, args.d_layers, args.num_d).to(device)
     if args.lambda_vgg == 0:
         return gen, disc, None
+    if args.percep_net:
+        return gen, disc, perceptual.load(args.percep_net, device)
     vgg = ist.VGG16Features(args.vgg_layers)
     if args.vgg_weights:
         vgg.load_torchvision(args.vgg_weights)

@@ -45,3 +45,12 @@ bipm_add_test(NAME infer
 add_dependencies(test_infer bipm)
 set_tests_properties(infer PROPERTIES FIXTURES_REQUIRED infer_torch)
 set_property(TEST infer APPEND PROPERTY ENVIRONMENT "BIPM_INFER_FIXTURES=${INFER_FIXTURES}")
+
+# The CPU recipe's script end to end, tiny (about 40 s); needs the torch python.
+if(BIPM_TORCH_PYTHON)
+  add_test(NAME infer_train_cpu_quick
+    COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/train_cpu_quick_test.sh ${PROJECT_SOURCE_DIR}
+            ${CMAKE_CURRENT_BINARY_DIR}/train_cpu_quick)
+  set_tests_properties(infer_train_cpu_quick PROPERTIES TIMEOUT 600
+    ENVIRONMENT "BIPM=$<TARGET_FILE:bipm>;PYTHON=${BIPM_TORCH_PYTHON}")
+endif()

@@ -21,6 +21,7 @@ SOURCE = os.environ.get("BIPM_SOURCE_DIR", os.path.join(os.path.dirname(os.path.
 SCRIPTS = os.path.join(SOURCE, "scripts", "ist_gan")
 sys.path.insert(0, SCRIPTS)
 import model as ist  # noqa: E402
+import perceptual  # noqa: E402
 import plot_curves  # noqa: E402
 import synthetic  # noqa: E402
 import train  # noqa: E402
@@ -170,6 +171,60 @@ class TrainingTest(unittest.TestCase):
         b = torch.load(os.path.join(parts, "latest.pt"))["generator"]
         for key in a:
             self.assertTrue(torch.equal(a[key], b[key]), key)
+
+
+class PerceptualNetTest(unittest.TestCase):
+    """The in-house stand-in for VGG16: a paint finder trained on the
+    synthetic ground truth, whose features feed the perceptual loss."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.ds = os.path.join(cls.tmp.name, "ds")
+        synthetic.write(cls.ds, pairs=3, seed=5, gt=True, splits=("train", "test"))
+        cls.net_path = os.path.join(cls.tmp.name, "percep.pt")
+        cls.args = perceptual.parse_args(["--dataset", cls.ds, "--out", cls.net_path, "--epochs", "30",
+                                          "--width", "6", "--batch-size", "2", "--lr", "3e-3", "--threads", "1"])
+        cls.net, _ = perceptual.train(cls.args)
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_it_learns_to_find_the_paint(self):
+        images, targets = perceptual.read_split(self.ds, "train")
+        self.assertEqual(len(images), 6)  # each pair as masked label and as ground truth
+        self.assertGreater(float(targets.sum()), 0)
+        torch.manual_seed(0)
+        _, _, f1_untrained = perceptual.paint_scores(perceptual.PaintFeatures(6), images, targets)
+        _, _, f1 = perceptual.paint_scores(perceptual.load(self.net_path), images, targets)
+        self.assertGreater(f1, 0.9)
+        self.assertGreater(f1, f1_untrained + 0.3)
+
+    def test_load_refuses_other_files_and_freezes(self):
+        net = perceptual.load(self.net_path)
+        self.assertFalse(any(p.requires_grad for p in net.parameters()))
+        other = os.path.join(self.tmp.name, "other.pt")
+        torch.save({"generator": {}}, other)
+        with self.assertRaises(ValueError):
+            perceptual.load(other)
+
+    def test_training_uses_it_as_the_perceptual_term(self):
+        out = os.path.join(self.tmp.name, "run")
+        tiny = [v if v != "0" or TINY[i - 1] != "--lambda-vgg" else "1" for i, v in enumerate(TINY)]
+        train.main(["--dataset", self.ds, "--out", out, "--epochs", "1", "--decay-epochs", "0",
+                    "--percep-net", self.net_path] + tiny)
+        losses = read_rows(os.path.join(out, "losses.csv"))
+        self.assertEqual(len(losses), 3)
+        self.assertGreater(float(losses[0]["G_VGG"]), 0)
+
+    def test_options_are_checked(self):
+        base = ["--dataset", self.ds, "--out", "o", "--lambda-vgg", "1"]
+        self.assertEqual(train.parse_args(base + ["--percep-net", self.net_path]).percep_net, self.net_path)
+        for bad in (["--percep-net", self.net_path + ".missing"],
+                    ["--percep-net", self.net_path, "--untrained-vgg"]):
+            with self.assertRaises(SystemExit, msg=bad):
+                train.parse_args(base + bad)
 
 
 class ImageSkipTest(unittest.TestCase):
