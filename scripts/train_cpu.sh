@@ -11,7 +11,7 @@
 # val (curves only) and all labels of the held-out seeds to test: no frame of a
 # training drive is ever evaluated.
 #
-#   scripts/train_cpu.sh                 # full run: 6 train + 1 val + 3 test drives,
+#   scripts/train_cpu.sh                 # full run: 24 train + 1 val + 3 test drives,
 #                                        # training stops after 40 minutes at most
 #   scripts/train_cpu.sh --quick         # the whole chain in a few minutes (tiny model)
 #   scripts/train_cpu.sh --resume        # continue an interrupted run (data kept)
@@ -19,8 +19,9 @@
 #
 # Options:
 #   --out DIR            output directory (default out/train_cpu, --quick: out/train_cpu_quick)
+#                        (its dataset is kept when built with the same data options)
 #   --quick              3 tiny drives (1 train, 1 val, 1 test) of 16 frames, a tiny model, 2 epochs
-#   --train-seeds LIST   comma-separated seeds of the training drives (default 1,2,3,4,5,6)
+#   --train-seeds LIST   comma-separated seeds of the training drives (default 1-24)
 #   --val-seeds LIST     validation drives (default 201)
 #   --test-seeds LIST    held-out drives (default 101,102,103)
 #   --frames N           frames per training drive (default 64; val/test drives: --test-frames, 48)
@@ -30,6 +31,9 @@
 #   --a-size W H         front image size of the pairs (bipm pairs --a-size; default 320 240,
 #                        the raw size: at half of it, 160x112, the generator stays 2 dB below
 #                        the IPM in the far band, docs/generator.md)
+#   --percep W           train the in-house perceptual network first (scripts/ist_gan/perceptual.py,
+#                        a paint finder on the training drives) and use it in place of VGG16 with
+#                        weight W (train.py --percep-net OUT/percep.pt --lambda-vgg W)
 #   --resume             keep the data and continue training from OUT/run/latest.pt
 #   -- ARGS              the rest goes to train.py
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3,
@@ -44,7 +48,7 @@ THREADS="${THREADS:-2}"
 QUICK=0
 RESUME=0
 OUT=""
-TRAIN_SEEDS="1,2,3,4,5,6"
+TRAIN_SEEDS=$(seq -s, 1 24)
 VAL_SEEDS="201"
 TEST_SEEDS="101,102,103"
 FRAMES=64
@@ -53,6 +57,7 @@ STRIDE=2
 RECIPE="$ROOT/scripts/ist_gan/recipes/cpu_small.yaml"
 MAX_MINUTES=""
 A_SIZE=(--a-size 320 240)
+PERCEP=""
 EXTRA=()
 while [ $# -gt 0 ]; do
   case "$1" in
@@ -68,8 +73,9 @@ while [ $# -gt 0 ]; do
     --recipe) RECIPE="$2"; shift ;;
     --max-minutes) MAX_MINUTES="$2"; shift ;;
     --a-size) A_SIZE=(--a-size "$2" "$3"); shift 2 ;;
+    --percep) PERCEP="$2"; shift ;;
     --) shift; EXTRA=("$@"); break ;;
-    -h|--help) sed -n '2,36p' "$0"; exit 0 ;;
+    -h|--help) sed -n '2,41p' "$0"; exit 0 ;;
     *) echo "train_cpu.sh: unknown option $1 (see --help)" >&2; exit 2 ;;
   esac
   shift
@@ -120,8 +126,11 @@ make_split() {  # SPLIT SEEDS FRAMES
 }
 
 DATASET="$OUT/dataset"
-if [ "$RESUME" = 1 ] && [ -f "$DATASET/.complete" ]; then
-  step "data: kept $DATASET"
+# The data's parameters: a dataset built with the same ones is kept, so a
+# second run in OUT with other train.py flags skips the data step.
+DATA_STAMP="seeds $TRAIN_SEEDS / $VAL_SEEDS / $TEST_SEEDS, frames $FRAMES / $TEST_FRAMES, stride $STRIDE, ${A_SIZE[*]}"
+if [ -f "$DATASET/.complete" ] && [ "$(cat "$DATASET/.complete")" = "$DATA_STAMP" ]; then
+  step "data: kept $DATASET ($DATA_STAMP)"
 else
   step "bipm synth + bipm pairs: train seeds $TRAIN_SEEDS, val seeds $VAL_SEEDS, held-out test seeds $TEST_SEEDS"
   mkdir -p "$OUT/drives"
@@ -145,14 +154,28 @@ PY
   for split in train val test; do
     for d in "$OUT/pairs_$split/${split}_"*; do cp -r "$d" "$DATASET/"; done
   done
-  touch "$DATASET/.complete"
+  echo "$DATA_STAMP" >"$DATASET/.complete"
 fi
 for split in train val test; do
   echo "$split: $(ls "$DATASET/${split}_A" | wc -l) pairs"
 done
 
-step "train (recipe $(basename "$RECIPE"))"
 TRAIN_ARGS=(--recipe "$RECIPE" --dataset "$DATASET" --out "$OUT/run")
+if [ -n "$PERCEP" ]; then
+  if [ "$RESUME" = 1 ] && [ -f "$OUT/percep.pt" ]; then
+    step "in-house perceptual network: kept $OUT/percep.pt"
+  else
+    step "in-house perceptual network (paint finder on the train split)"
+    PERCEP_ARGS=(--dataset "$DATASET" --out "$OUT/percep.pt" --val-split val --threads 2)
+    [ "$QUICK" = 1 ] && PERCEP_ARGS+=(--epochs 1 --width 4)
+    T0=$(date +%s)
+    "$PYTHON" scripts/ist_gan/perceptual.py "${PERCEP_ARGS[@]}"
+    echo "perceptual network: $(( $(date +%s) - T0 )) s"
+  fi
+  TRAIN_ARGS+=(--percep-net "$OUT/percep.pt" --lambda-vgg "$PERCEP")
+fi
+
+step "train (recipe $(basename "$RECIPE"))"
 [ -n "$MAX_MINUTES" ] && TRAIN_ARGS+=(--max-minutes "$MAX_MINUTES")
 [ "$QUICK" = 1 ] && TRAIN_ARGS+=(--ngf 4 --ndf 8 --loc-channels 8 --epochs 2 --decay-epochs 1 --max-iters 30
   --val-max 4)

@@ -26,22 +26,24 @@ d_layers: 3
 d_condition: none
 fm_layers: 4
 lambda_fm: 5.0
-# Losses without pretrained weights.
+# Losses without pretrained weights: masked L1 + gradient. L1 150 rather than
+# 50 or 10 keeps the adversarial terms from trading PSNR for edges (+0.08 dB
+# far, -0.014 recall); the in-house perceptual network (train_cpu.sh --percep)
+# and no pixel term were measured too (docs/generator.md, "Which loss").
 lambda_vgg: 0.0
-# L1 50 rather than 10: +0.1-0.5 dB per band at the cost of some
-# sharpness (docs/generator.md, "CPU recipe").
-lambda_l1: 50.0
+lambda_l1: 150.0
 lambda_grad: 10.0
-# Optimisation: Adam as pix2pixHD; the epochs are few, the last half decays.
-# scripts/train_cpu.sh's data: 192 training pairs, so 20 epochs = 3840
-# iterations; measured 603 s for all of them alone on the 2 cores (0.16 s
-# each, 320x240 front -> 128x64 BEV; at 160x112 0.15 s).
+# Optimisation: Adam as pix2pixHD; the epochs are few, the last ones decay.
+# scripts/train_cpu.sh's data: 768 training pairs (24 drives), so 5 epochs =
+# 3840 iterations, about 600 s alone on the 2 cores (0.16 s each, 320x240
+# front -> 128x64 BEV). The same iterations over 6 drives (20 epochs)
+# memorise them: -0.13 dB in the far band.
 batch_size: 1
 lr: 0.0002
 beta1: 0.5
 beta2: 0.999
-epochs: 20
-decay_epochs: 10
+epochs: 5
+decay_epochs: 3
 # Time budget: stop (and checkpoint) after 40 minutes of training, whichever
 # comes first; --resume continues the clock.
 max_minutes: 40
@@ -54,5 +56,5 @@ device: cpu
 val_split: val
 val_max: 16
 val_every: 1
-save_every: 4
+save_every: 1
 seed: 0
