@@ -14,7 +14,7 @@
 #   scripts/train_cpu.sh                 # full run: 24 train + 1 val + 3 test drives,
 #                                        # training stops after 40 minutes at most
 #   scripts/train_cpu.sh --quick         # the whole chain in a few minutes (tiny model)
-#   scripts/train_cpu.sh --resume        # continue an interrupted run (data kept)
+#   scripts/train_cpu.sh --resume        # continue an interrupted run
 #   scripts/train_cpu.sh --out DIR --max-minutes 20 -- --lambda-grad 0   # extra train.py flags
 #
 # Options:
@@ -34,7 +34,7 @@
 #   --percep W           train the in-house perceptual network first (scripts/ist_gan/perceptual.py,
 #                        a paint finder on the training drives) and use it in place of VGG16 with
 #                        weight W (train.py --percep-net OUT/percep.pt --lambda-vgg W)
-#   --resume             keep the data and continue training from OUT/run/latest.pt
+#   --resume             continue training from OUT/run/latest.pt (data kept as for --out)
 #   -- ARGS              the rest goes to train.py
 # Environment: BIPM (default build/apps/bipm), PYTHON (default /usr/bin/python3,
 # the interpreter with Debian's python3-torch), THREADS (bipm --threads,
