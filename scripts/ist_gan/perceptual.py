@@ -16,7 +16,6 @@ import os
 import sys
 import time
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -120,6 +119,7 @@ def train(args):
     frac = float(targets.mean())
     pos_weight = torch.tensor((1.0 - frac) / max(frac, 1e-6))
     t0 = time.time()
+    scores = None
     for epoch in range(args.epochs):
         order = torch.randperm(len(images), generator=torch.Generator().manual_seed(args.seed * 1000 + epoch))
         total = 0.0
@@ -135,9 +135,9 @@ def train(args):
             total += float(loss) * len(idx)
         line = f"epoch {epoch}: loss {total / len(images):.4f}, {time.time() - t0:.1f} s"
         if val is not None:
-            line += ", val paint precision {:.3f} recall {:.3f} F1 {:.3f}".format(*paint_scores(net, *val))
+            scores = paint_scores(net, *val)
+            line += ", val paint precision {:.3f} recall {:.3f} F1 {:.3f}".format(*scores)
         print(line, flush=True)
-    scores = paint_scores(net, *val) if val is not None else None
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     tmp = args.out + ".tmp"
     torch.save({"kind": KIND, "width": args.width, "state_dict": net.state_dict(), "split": args.split,
@@ -166,9 +166,7 @@ def parse_args(argv=None):
 
 
 def main(argv=None):
-    args = parse_args(argv)
-    np.random.seed(args.seed)
-    train(args)
+    train(parse_args(argv))
 
 
 if __name__ == "__main__":
