@@ -88,20 +88,33 @@ bool CorrectionChain::Measure(const Eigen::Vector3d& correction, const Eigen::Ma
 }
 
 std::vector<Eigen::Vector3d> CorrectionChain::Smoothed() const {
-  std::vector<Eigen::Vector3d> out(steps_.size());
+  std::vector<Eigen::Vector3d> out;
+  for (const Posterior& p : SmoothedPosteriors()) out.push_back(p.x);
+  return out;
+}
+
+std::vector<CorrectionChain::Posterior> CorrectionChain::SmoothedPosteriors() const {
+  std::vector<Posterior> out(steps_.size());
   if (steps_.empty()) return out;
-  Vector4 next_s = steps_.back().x;
-  out.back() = next_s.head<3>();
+  Vector4 next_x = steps_.back().x;
+  Matrix4 next_p = steps_.back().p;
+  out.back() = {next_x.head<3>(), next_p.topLeftCorner<3, 3>()};
   for (size_t k = steps_.size() - 1; k-- > 0;) {
     const Entry& next = steps_[k + 1];
     Vector4 x = steps_[k].x;
+    Matrix4 p = steps_[k].p;
     if (!next.restarted) {  // nothing carries back over a jump
-      // x_s = x + P F^T (P_pred,next)^-1 (x_s,next - x_pred,next).
+      // C = P F^T (P_pred,next)^-1; x_s = x + C (x_s,next - x_pred,next),
+      // P_s = P + C (P_s,next - P_pred,next) C^T.
       const Matrix4 reg = next.p_pred + 1e-18 * Matrix4::Identity();
-      x += steps_[k].p * next.f.transpose() * reg.ldlt().solve(next_s - next.x_pred);
+      const Matrix4 gain = reg.ldlt().solve(next.f * steps_[k].p).transpose();
+      x += gain * (next_x - next.x_pred);
+      p += gain * (next_p - next.p_pred) * gain.transpose();
+      p = 0.5 * (p + p.transpose()).eval();
     }
-    next_s = x;
-    out[k] = x.head<3>();
+    next_x = x;
+    next_p = p;
+    out[k] = {x.head<3>(), p.topLeftCorner<3, 3>()};
   }
   return out;
 }

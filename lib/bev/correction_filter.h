@@ -54,6 +54,12 @@ class CorrectionChain {
   double CurrentScale() const { return steps_.back().x[3]; }
   // The smoothed corrections of the views, in Step order.
   std::vector<Eigen::Vector3d> Smoothed() const;
+  // The same with their posterior covariances (Rauch-Tung-Striebel).
+  struct Posterior {
+    Eigen::Vector3d x;
+    Eigen::Matrix3d p;
+  };
+  std::vector<Posterior> SmoothedPosteriors() const;
 
  private:
   using Vector4 = Eigen::Matrix<double, 4, 1>;

@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <opencv2/imgproc.hpp>
 
@@ -609,21 +610,65 @@ struct ChainLink {
   Eigen::Vector2d centre;
 };
 
-// The chain's smoothed corrections onto the views: the refined ones, and
-// (fallback_follows_chain) those that kept VO for want of texture or a
-// plausible fit; a view beyond its bound keeps VO (its VO step is off, not
-// the chain).
+// Whether the chain applies its smoothed correction to a view: the refined
+// ones, and (fallback_follows_chain) those that kept VO for want of texture
+// or a plausible fit; a view beyond its bound keeps VO (its VO step is off,
+// not the chain).
+bool FollowsChain(const LabelCandidate& candidate, const ViewCorrection& vc,
+                  const PoseRefineOptions& options) {
+  if (candidate.pyramid == nullptr) return false;
+  return vc.refined || (options.fallback_follows_chain && vc.fallback != kOnTheBound);
+}
+
+// Squared Mahalanobis distance of a smoothed correction from zero.
+double Significance(const CorrectionChain::Posterior& posterior) {
+  if (posterior.x.isZero(0.0)) return 0.0;
+  const Eigen::LDLT<Eigen::Matrix3d> ldlt(posterior.p);
+  // An uncertainty the solve cannot use: never taken as insignificant.
+  if (ldlt.info() != Eigen::Success || !ldlt.isPositive()) {
+    return std::numeric_limits<double>::infinity();
+  }
+  const double d = posterior.x.dot(ldlt.solve(posterior.x));
+  return std::isfinite(d) ? d : std::numeric_limits<double>::infinity();
+}
+
+// The window keeps VO (vo_gate): every view back at its VO pose. A view
+// left out on its bound stays out: its alignment found VO off by more than
+// the bound, which a glitch does among exact steps.
+void KeepVo(const std::vector<Pose>& vo, std::vector<LabelCandidate>* candidates,
+            PoseRefineStats* stats) {
+  for (size_t k = 1; k < candidates->size(); ++k) {
+    (*candidates)[k].vehicle_j_from_vehicle_i = vo[k];
+  }
+  for (ViewCorrection& vc : stats->views) {
+    vc.yaw = 0.0;
+    vc.shift = 0.0;
+  }
+  stats->kept_vo = true;
+}
+
+// The chain's smoothed corrections onto the views that follow it, or VO
+// throughout when none of them is significant (vo_gate).
 void ApplySmoothed(const RoadPlane& plane, const CorrectionChain& chain,
                    const std::vector<ChainLink>& links, const std::vector<Pose>& vo,
                    const PoseRefineOptions& options, std::vector<LabelCandidate>* candidates,
                    PoseRefineStats* stats) {
-  const std::vector<Eigen::Vector3d> smoothed = chain.Smoothed();
+  const std::vector<CorrectionChain::Posterior> smoothed = chain.SmoothedPosteriors();
+  for (size_t s = 0; s < links.size(); ++s) {
+    if (!FollowsChain((*candidates)[links[s].candidate], stats->views[links[s].view], options)) {
+      continue;
+    }
+    stats->significance = std::max(stats->significance, Significance(smoothed[s]));
+  }
+  if (options.vo_gate > 0 && stats->significance <= options.vo_gate) {
+    KeepVo(vo, candidates, stats);
+    return;
+  }
   for (size_t s = 0; s < links.size(); ++s) {
     LabelCandidate& candidate = (*candidates)[links[s].candidate];
     ViewCorrection& vc = stats->views[links[s].view];
-    if (candidate.pyramid == nullptr) continue;
-    if (!vc.refined && (!options.fallback_follows_chain || vc.fallback == kOnTheBound)) continue;
-    const Eigen::Vector3d x = Bounded(smoothed[s], vc, links[s].centre);
+    if (!FollowsChain(candidate, vc, options)) continue;
+    const Eigen::Vector3d x = Bounded(smoothed[s].x, vc, links[s].centre);
     if (x.isZero(0.0)) continue;  // nothing measured: exactly VO
     candidate.vehicle_j_from_vehicle_i =
         ApplyRoadCorrection(vo[links[s].candidate], plane, x[0], x[1], x[2]);
@@ -709,7 +754,9 @@ PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandid
     if (!options.chain) prediction = m;
     ++stats.refined;
   }
-  if (options.chain) ApplySmoothed(coarse.plane(), chain, links, vo, options, candidates, &stats);
+  if (options.chain) {
+    ApplySmoothed(coarse.plane(), chain, links, vo, options, candidates, &stats);
+  }
   Summarise(&stats);
   return stats;
 }

@@ -94,6 +94,13 @@ struct PoseRefineOptions {
   // A view that could not be aligned follows the chain (VO's steps from its
   // aligned neighbours) instead of its own VO pose. Default true.
   bool fallback_follows_chain = true;
+  // VO that holds: when every view's smoothed correction lies within this
+  // squared Mahalanobis distance of zero (its posterior covariance), the
+  // whole window keeps VO. On exact VO the corrections are the alignments'
+  // own bias, 1-2 cm at the far views and up to ~60 here, yet they cost
+  // 0.1-0.3 dB; on realistic VO they reach 800 and more (docs/pairs.md,
+  // "VO that holds"). 0 = off. Default 100.
+  double vo_gate = 100.0;
   void Validate() const;
   template <typename V>
   void VisitFields(V&& visit) {
@@ -156,6 +163,10 @@ struct PoseRefineOptions {
     visit(Field("refine_fallback_follows_chain", fallback_follows_chain,
                 "Pose refinement: a view that keeps VO follows the chain's steps")
               .Flag("--no-refine-fallback-follows-chain"));
+    visit(Field("refine_vo_gate", vo_gate,
+                "Pose refinement: the window keeps VO when every smoothed correction is within "
+                "this squared Mahalanobis distance of zero (0 = off)")
+              .Range(0, 1e6));
   }
 };
 
@@ -180,6 +191,10 @@ struct PoseRefineStats {
   double mean_shift = 0.0, max_shift = 0.0;  // over refined views (m)
   double max_yaw = 0.0;                      // radians
   double mean_final_cost = 0.0;              // per cell, over refined views
+  // The largest squared Mahalanobis distance of a view's smoothed correction
+  // from zero, and whether the window kept VO for it (vo_gate).
+  double significance = 0.0;
+  bool kept_vo = false;
 };
 
 // The coarse grid of a label grid.

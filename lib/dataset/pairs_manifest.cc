@@ -65,6 +65,8 @@ std::string FormatRecordJson(const PairRecord& r) {
       ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
       ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
       ",\"refine_final_cost\":", Number(r.refine_final_cost, 9),
+      ",\"refine_significance\":", Number(r.refine_significance, 6),
+      ",\"refine_kept_vo\":", r.refine_kept_vo ? "true" : "false",
       ",\"source_gap_m\":", Number(r.source_gap_m, 6),
       ",\"source_scale\":", Number(r.source_scale, 6),
       ",\"has_position\":", r.has_position ? "true" : "false",
@@ -95,6 +97,10 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
       r.refine_views = node["refine_views"].as<int>();
       r.refine_fallbacks = node["refine_fallbacks"].as<int>();
       if (node["refine_dropped"]) r.refine_dropped = node["refine_dropped"].as<int>();
+      if (node["refine_significance"]) {
+        r.refine_significance = node["refine_significance"].as<double>();
+        r.refine_kept_vo = node["refine_kept_vo"].as<bool>();
+      }
       r.refine_mean_shift = node["refine_mean_shift"].as<double>();
       r.refine_max_shift = node["refine_max_shift"].as<double>();
       r.refine_max_yaw_deg = node["refine_max_yaw_deg"].as<double>();
@@ -143,7 +149,7 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
       "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
       "refine_dropped,refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,"
-      "source_gap_m,"
+      "refine_significance,refine_kept_vo,source_gap_m,"
       "source_scale,files\n";
   for (const auto& r : records) {
     out += Concat(CsvField(r.id), ",", CsvField(r.traversal), ",", r.timestamp, ",", r.split, ",",
@@ -154,6 +160,7 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
                   ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",", r.refine_dropped,
                   ",", Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
                   Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), ",",
+                  Number(r.refine_significance, 6), ",", r.refine_kept_vo ? 1 : 0, ",",
                   Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), ",",
                   CsvField(JoinStrings(r.files, ";")), "\n");
   }

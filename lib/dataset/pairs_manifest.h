@@ -36,6 +36,10 @@ struct PairRecord {
   int refine_dropped = 0;  // of the fallbacks, views left out of the label (on the bound)
   double refine_mean_shift = 0.0, refine_max_shift = 0.0, refine_max_yaw_deg = 0.0;
   double refine_final_cost = 0.0;
+  // The largest squared Mahalanobis distance of a view's smoothed correction
+  // from zero, and whether the window kept VO for that (--refine-vo-gate).
+  double refine_significance = 0.0;
+  bool refine_kept_vo = false;
   // Where gps/ins.csv and VO both cover the window: how the other pose
   // source disagrees with the one used, over the candidates (origin's frame):
   // the largest distance between a candidate's two positions (m), and the

@@ -100,7 +100,8 @@ std::string PairsSummary::ToString() const {
     std::snprintf(time, sizeof(time), "%.4f", refine_max_shift);
     out << "\n  pose refinement: " << refine_views << " views refined, "
         << refine_fallbacks - refine_dropped << " kept VO, " << refine_dropped
-        << " left out (VO beyond the bound); largest shift " << time << " m";
+        << " left out (VO beyond the bound); largest shift " << time << " m; "
+        << refine_windows_kept_vo << " labels kept VO (no significant correction)";
   }
   if (source_compared > 0) {
     char figures[128];
@@ -738,6 +739,9 @@ void PairsRun::RefinePoses(const Item& item, std::vector<LabelCandidate>* views,
   record->refine_max_shift = refine.max_shift;
   record->refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
   record->refine_final_cost = refine.mean_final_cost;
+  record->refine_significance = std::min(refine.significance, 1e12);  // JSON has no inf
+  record->refine_kept_vo = refine.kept_vo;
+  if (refine.kept_vo) LogDebug(item.id, ": no correction significant, the window keeps VO");
   for (const ViewCorrection& v : refine.views) {
     if (!v.refined) {
       LogDebug(item.id, ": view +", v.frame_offset,
@@ -1071,6 +1075,7 @@ void PairsRun::CountWritten() {
     summary_.refine_views += item.record.refine_views;
     summary_.refine_fallbacks += item.record.refine_fallbacks;
     summary_.refine_dropped += item.record.refine_dropped;
+    summary_.refine_windows_kept_vo += item.record.refine_kept_vo ? 1 : 0;
     summary_.refine_max_shift = std::max(summary_.refine_max_shift, item.record.refine_max_shift);
     if (item.record.source_gap_m >= 0.0) {
       const double scale = item.record.source_scale;

@@ -33,6 +33,9 @@ LEVELS = {
     "realistic": {"level": "realistic"},
     "strong": {"level": "strong"},
     # 5 % of the frames carry a 10 cm / 0.5 deg jump, on top of realistic VO.
+    # A fifth of realistic: VO an alignment can barely improve on.
+    "mild": {"level": "custom", "scale_drift": 0.001, "translation_noise": 0.0002,
+             "rotation_noise": math.radians(0.002)},
     "glitch": {"level": "realistic", "glitch_probability": 0.05, "glitch_translation": 0.10,
                "glitch_rotation": math.radians(0.5)},
 }
@@ -100,8 +103,10 @@ def refine_stats(scored):
         return None
     f = lambda k: [float(r[k]) for r in rows]  # noqa: E731
     views, falls = sum(int(r["refine_views"]) for r in rows), sum(int(r["refine_fallbacks"]) for r in rows)
+    # Labels whose corrections were all insignificant (--refine-vo-gate): kept VO.
+    kept = sum(1 for r in rows if str(r.get("refine_kept_vo")) in ("1", "true"))
     return dict(views=views, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
-                max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")))
+                max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")), kept_vo=kept)
 
 
 def main():
@@ -148,7 +153,8 @@ def main():
                     st = refine_stats(scored)
                     if st:
                         acc = stats.setdefault((res, row), dict(views=0, fallbacks=0, mean_shift=[], max_shift=0,
-                                                                max_yaw=0))
+                                                                max_yaw=0, kept_vo=0))
+                        acc["kept_vo"] += st["kept_vo"]
                         acc["views"] += st["views"]
                         acc["fallbacks"] += st["fallbacks"]
                         acc["mean_shift"].append(st["mean_shift"])
@@ -193,7 +199,7 @@ def report(a, table, stats, times, commands, ipm, wall):
          "to `exact vo` of the same labels; below IPM: labels below their own plain IPM in at "
          "least one band.", "",
          "| res | row | labels | " + " | ".join(bands) + " | below IPM | refined / kept VO | mean / max shift (m) "
-         "| max yaw (deg) | refine / label s per label |", "|" + "---|" * (8 + len(bands))]
+         "| max yaw (deg) | refine / label s per label | labels kept VO |", "|" + "---|" * (9 + len(bands))]
     for (res, row), entries in table.items():
         P = np.array([e[2] for e in entries], float)
         D = np.array([np.array(e[2], float) - np.array(e[3], float) for e in entries if e[3] is not None], float)
@@ -207,11 +213,11 @@ def report(a, table, stats, times, commands, ipm, wall):
         st = stats.get((res, row))
         tt = times.get((res, row))
         sc = ("%d / %d" % (st["views"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
-              "%.3f" % st["max_yaw"]) if st else ("", "", "")
+              "%.3f" % st["max_yaw"], "%d" % st["kept_vo"]) if st else ("", "", "", "")
         tm = ("%.3f / %.3f" % (tt["refine"] / tt["labels"], tt["label"] / tt["labels"])) if tt and tt["labels"] else ""
         below = "" if row == "plain IPM" else "%d" % below_ipm(res, entries, ipm)
-        L.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells), below,
-                                                                    sc[0], sc[1], sc[2], tm))
+        L.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells),
+                                                                         below, sc[0], sc[1], sc[2], tm, sc[3]))
     L += ["", "Commands (first traversal):", "", "```"] + commands[:2] + ["```", ""]
     return "\n".join(L)
 

@@ -107,6 +107,46 @@ TEST(CorrectionFilter, AJumpRestartsTheChainAndNothingCarriesBackOverIt) {
   EXPECT_GT(smoothed[2][1], 0.2);
 }
 
+// The smoother's posteriors against the batch solution of the same linear
+// problem: a walk in ty from the anchor (x_0 = 0, steps of variance q),
+// each view measured with variance r (one view unmeasured). Normal
+// equations H x = b with H tridiagonal; the posterior covariance is H^-1.
+TEST(CorrectionFilter, SmoothedPosteriorsAreTheBatchSolution) {
+  const double q = 0.003 * 0.003, r = 0.01 * 0.01;
+  const std::vector<double> z = {0.004, -0.002, 0.0, 0.011, 0.007, 0.015};
+  const int n = static_cast<int>(z.size()), unmeasured = 2;
+  CorrectionChain chain(StepNoise{0.0, 0.003, 0.0});
+  const Eigen::Matrix3d cov = Eigen::Vector3d(1e-6, 1e-6, r).asDiagonal();
+  Eigen::MatrixXd h = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
+  for (int k = 0; k < n; ++k) {
+    chain.Step(Eigen::Vector2d(k, 0), Eigen::Vector2d(k + 1, 0));
+    h(k, k) += 1 / q;  // the step into view k
+    if (k > 0) {
+      h(k - 1, k - 1) += 1 / q;
+      h(k - 1, k) -= 1 / q;
+      h(k, k - 1) -= 1 / q;
+    }
+    if (k == unmeasured) continue;
+    h(k, k) += 1 / r;
+    b[k] += z[k] / r;
+    // yaw and tx measured at 0 with their own variances: independent of ty.
+    EXPECT_TRUE(chain.Measure(Eigen::Vector3d(0, 0, z[k]), cov, 1e6));
+  }
+  const Eigen::MatrixXd posterior = h.inverse();
+  const Eigen::VectorXd mean = posterior * b;
+  const std::vector<CorrectionChain::Posterior> smoothed = chain.SmoothedPosteriors();
+  ASSERT_EQ(static_cast<int>(smoothed.size()), n);
+  for (int k = 0; k < n; ++k) {
+    EXPECT_NEAR(smoothed[k].x[2], mean[k], 1e-9) << "view " << k;
+    EXPECT_NEAR(smoothed[k].p(2, 2), posterior(k, k), 1e-12) << "view " << k;
+    EXPECT_NEAR(smoothed[k].p(1, 2), 0.0, 1e-15) << "view " << k;
+  }
+  // Smoothed() is the same means.
+  const std::vector<Eigen::Vector3d> means = chain.Smoothed();
+  for (int k = 0; k < n; ++k) EXPECT_EQ(means[k], smoothed[k].x);
+}
+
 // A view with no measurement of its own lies between its measured
 // neighbours after smoothing, and at the last one's estimate before.
 TEST(CorrectionFilter, AnUnmeasuredViewIsBridgedByItsNeighbours) {

@@ -143,6 +143,9 @@ TEST_F(ViewRefineTest, PlantedPoseErrorIsRecovered) {
   const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
   ASSERT_EQ(stats.views.size(), 4u);
   for (const ViewCorrection& v : stats.views) EXPECT_TRUE(v.refined) << v.fallback;
+  // A planted error is significant: the window does not keep VO.
+  EXPECT_FALSE(stats.kept_vo);
+  EXPECT_GT(stats.significance, TestOptions().vo_gate);
   // The planted view to 1 cm / 0.05 deg; the others (exact VO) stay within
   // 2 cm: the views disagree with their true poses by that much (see
   // docs/pairs.md, pose refinement).
@@ -159,12 +162,16 @@ TEST_F(ViewRefineTest, PlantedPoseErrorIsRecovered) {
 // and 0.125 m cells (docs/pairs.md, pose refinement). Measured over the 8
 // refined views: mean 1.94 cm, max 2.84 cm, max yaw 0.026 deg with matched
 // footprints (2.01 / 2.97 cm / 0.026 deg without).
+// The VO gate off: the alignments' own floor, not the gate, is measured.
 TEST_F(ViewRefineTest, ExactViewsStayPut) {
   const Scene& s = *scene_;
   std::vector<int> frames;
   for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
   std::vector<LabelCandidate> candidates = Candidates(s, frames);
-  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  PoseRefineOptions options = TestOptions();
+  options.vo_gate = 0.0;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
+  EXPECT_FALSE(stats.kept_vo);
   ASSERT_EQ(stats.views.size(), frames.size() - 1);
   double sum = 0, worst = 0, worst_yaw = 0;
   int refined = 0;
@@ -185,6 +192,31 @@ TEST_F(ViewRefineTest, ExactViewsStayPut) {
   EXPECT_LT(mean, 0.022);
   EXPECT_LT(worst, 0.032);
   EXPECT_LT(worst_yaw, 0.05 * kDeg);
+}
+
+// The same window with the VO gate: its corrections are that floor, none
+// significant, so every view keeps its VO pose exactly.
+TEST_F(ViewRefineTest, ExactVoWindowKeepsVo) {
+  const Scene& s = *scene_;
+  std::vector<int> frames;
+  for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
+  std::vector<LabelCandidate> candidates = Candidates(s, frames);
+  const std::vector<LabelCandidate> vo = candidates;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  std::printf("exact views: significance %.1f (gate %.0f)\n", stats.significance,
+              TestOptions().vo_gate);
+  EXPECT_GE(stats.refined, 6);  // aligned, then judged
+  EXPECT_GT(stats.significance, 0.0);
+  EXPECT_LE(stats.significance, TestOptions().vo_gate);
+  EXPECT_TRUE(stats.kept_vo);
+  EXPECT_EQ(stats.max_shift, 0.0);
+  for (size_t k = 0; k < candidates.size(); ++k) {
+    EXPECT_TRUE(candidates[k].vehicle_j_from_vehicle_i.matrix() ==
+                vo[k].vehicle_j_from_vehicle_i.matrix())
+        << "view " << k;
+    if (!stats.views.empty() && k > 0 && stats.views[k - 1].dropped) continue;
+    EXPECT_EQ(candidates[k].pyramid, vo[k].pyramid) << "view " << k;
+  }
 }
 
 // The view is left out of the label (its pyramid nulled) unless
@@ -209,6 +241,9 @@ TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
     EXPECT_EQ(stats.dropped, drop ? 1 : 0);
     EXPECT_EQ(candidates[2].pyramid == nullptr, drop);
     EXPECT_NE(candidates[1].pyramid, nullptr);  // the refined view stays
+    // The other view is exact: no correction significant, yet the view
+    // beyond its bound stays out (a glitch among exact steps).
+    EXPECT_TRUE(stats.kept_vo);
   }
 }
 
@@ -234,7 +269,9 @@ TEST(ViewRefineChainTest, StrongVoChainStaysWithinItsBounds) {
   for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
   std::vector<LabelCandidate> candidates = Candidates(s, frames);
   const std::vector<LabelCandidate> vo = candidates;
-  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, TestOptions());
+  PoseRefineOptions options = TestOptions();
+  options.vo_gate = 0.0;  // the corrections themselves, however small
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
   ASSERT_EQ(stats.views.size(), frames.size() - 1);
   EXPECT_GT(stats.refined, 0);
   for (size_t k = 1; k < candidates.size(); ++k) {
