@@ -213,43 +213,65 @@ struct CellFrame {
   }
 };
 
-inline double Value(double v) { return v; }
-template <typename J>
-double Value(const J& j) {
-  return j.a;
-}
+// r = exp(a) * V(D p) + b - L(p), D = yaw about the centre c, then shift;
+// its Jacobian in closed form from the interpolator's gradient.
+class AlignResidual : public ceres::SizedCostFunction<1, 3, 2> {
+ public:
+  AlignResidual(const Interpolator* view, const cv::Mat* usable, const CellFrame& frame,
+                double scale, const Eigen::Vector2d& offset, const Eigen::Vector2d& centre,
+                double reference)
+      : view_(view),
+        usable_(usable),
+        frame_(frame),
+        scale_(scale),
+        offset_(offset),
+        centre_(centre),
+        reference_(reference) {}
 
-// r = exp(a) * V(D p) + b - L(p), D = yaw about the centre c, then shift.
-struct AlignResidual {
-  const Interpolator* view;
-  const cv::Mat* usable;  // of the view, this level
-  CellFrame frame;
-  double scale;            // level-0 index -> this level's index
-  Eigen::Vector2d offset;  // p - c
-  Eigen::Vector2d centre;  // c
-  double reference;
-
-  template <typename T>
-  bool operator()(const T* motion, const T* exposure, T* residual) const {
-    using std::cos;
-    using std::exp;
-    using std::sin;
-    const T c = cos(motion[0]), s = sin(motion[0]);
-    const T x = c * offset.x() - s * offset.y() + centre.x() + motion[1];
-    const T y = s * offset.x() + c * offset.y() + centre.y() + motion[2];
-    const T row = ((frame.x_max - x) / frame.resolution - 0.5) * scale;
-    const T col = ((y - frame.y_min) / frame.resolution - 0.5) * scale;
-    const int r = static_cast<int>(std::lround(Value(row)));
-    const int k = static_cast<int>(std::lround(Value(col)));
-    if (r < 0 || k < 0 || r >= usable->rows || k >= usable->cols || !usable->at<uint8_t>(r, k)) {
-      residual[0] = T(0);  // left the view: drops out
-      return true;
+  bool Evaluate(double const* const* parameters, double* residual,
+                double** jacobians) const override {
+    const double* motion = parameters[0];
+    const double* exposure = parameters[1];
+    const double c = std::cos(motion[0]), s = std::sin(motion[0]);
+    const double x = c * offset_.x() - s * offset_.y() + centre_.x() + motion[1];
+    const double y = s * offset_.x() + c * offset_.y() + centre_.y() + motion[2];
+    const double k = scale_ / frame_.resolution;  // index per metre
+    const double row = ((frame_.x_max - x) / frame_.resolution - 0.5) * scale_;
+    const double col = ((y - frame_.y_min) / frame_.resolution - 0.5) * scale_;
+    const int r = static_cast<int>(std::lround(row));
+    const int q = static_cast<int>(std::lround(col));
+    double value = 0, d_row = 0, d_col = 0;
+    const bool inside =
+        r >= 0 && q >= 0 && r < usable_->rows && q < usable_->cols && usable_->at<uint8_t>(r, q);
+    if (inside) view_->Evaluate(row, col, &value, &d_row, &d_col);
+    const double gain = std::exp(exposure[0]);
+    // Left the view: drops out.
+    residual[0] = inside ? gain * value + exposure[1] - reference_ : 0.0;
+    if (jacobians == nullptr) return true;
+    // d row / dx = -k, d col / dy = k; dx / dyaw = -(y - cy - ty), dy / dyaw = x - cx - tx.
+    const double dv_dx = -k * d_row, dv_dy = k * d_col;
+    if (jacobians[0] != nullptr) {
+      const double dx_dyaw = -s * offset_.x() - c * offset_.y();
+      const double dy_dyaw = c * offset_.x() - s * offset_.y();
+      jacobians[0][0] = inside ? gain * (dv_dx * dx_dyaw + dv_dy * dy_dyaw) : 0.0;
+      jacobians[0][1] = inside ? gain * dv_dx : 0.0;
+      jacobians[0][2] = inside ? gain * dv_dy : 0.0;
     }
-    T value;
-    view->Evaluate(row, col, &value);
-    residual[0] = exp(exposure[0]) * value + exposure[1] - T(reference);
+    if (jacobians[1] != nullptr) {
+      jacobians[1][0] = inside ? gain * value : 0.0;
+      jacobians[1][1] = inside ? 1.0 : 0.0;
+    }
     return true;
   }
+
+ private:
+  const Interpolator* view_;
+  const cv::Mat* usable_;  // of the view, this level
+  CellFrame frame_;
+  double scale_;            // level-0 index -> this level's index
+  Eigen::Vector2d offset_;  // p - c
+  Eigen::Vector2d centre_;  // c
+  double reference_;
 };
 
 struct Cell {
@@ -494,9 +516,8 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
     const double scale = std::ldexp(1.0, -l);
     for (const Cell& cell : cells) {
       const Eigen::Vector2d p = frame.Road(cell.row / scale, cell.col / scale);
-      auto* cost = new ceres::AutoDiffCostFunction<AlignResidual, 1, 3, 2>(
-          new AlignResidual{&interpolator, &view[l].usable, frame, scale, p - centre, centre,
-                            label[l].grey.at<float>(cell.row, cell.col)});
+      auto* cost = new AlignResidual(&interpolator, &view[l].usable, frame, scale, p - centre,
+                                     centre, label[l].grey.at<float>(cell.row, cell.col));
       problem.AddResidualBlock(cost, loss.get(), motion, exposure);
     }
     BoundAlignment(&problem, motion, exposure, hi);

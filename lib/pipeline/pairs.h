@@ -261,7 +261,7 @@ struct PairsSummary {
   // their VO pose, the largest shift (m).
   int64_t refine_views = 0;
   int64_t refine_fallbacks = 0;
-  int64_t refine_dropped = 0;  // of the fallbacks, left out of the label (on the bound)
+  int64_t refine_dropped = 0;          // of the fallbacks, left out of the label (on the bound)
   int64_t refine_windows_kept_vo = 0;  // labels whose corrections were all insignificant
   double refine_max_shift = 0.0;
   // Where a second pose source exists (PairRecord::source_gap_m), over the

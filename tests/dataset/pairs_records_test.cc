@@ -80,6 +80,11 @@ PairRecord SampleRecord() {
   r.tile = "utm30N:6202:57349";
   r.hash = "abd1141e0feb9cc0";
   r.files = {"train_A/x.png", "train_B/x.png"};
+  r.poses = "refined";
+  r.refine_views = 17;
+  r.refine_fallbacks = 1;
+  r.refine_significance = 42.5;
+  r.refine_kept_vo = true;
   return r;
 }
 
@@ -90,6 +95,9 @@ TEST(PairsManifest, RecordRoundTripIsByteStable) {
   EXPECT_EQ(FormatRecordJson(back), json);
   EXPECT_EQ(back.files, r.files);
   EXPECT_NEAR(back.coverage, 0.912346, 1e-9);
+  EXPECT_EQ(back.refine_views, 17);
+  EXPECT_DOUBLE_EQ(back.refine_significance, 42.5);
+  EXPECT_TRUE(back.refine_kept_vo);
   EXPECT_THROW(ParseRecordJson("[1, 2]", "x"), InputError);
   EXPECT_THROW(ParseRecordJson("{\"id\": \"a\"}", "x"), InputError);
   const std::string csv = FormatManifestCsv({back});
