@@ -18,7 +18,7 @@
 #   speed          scripts/bench/speed.py: synth, ipm, bipm bench (both floors),
 #                  the SDK-style peer, calibrate, eval      (README, docs/pairs.md)
 #   vo-refine      scripts/bench/vo_refine.py, 640x480 seeds 1-2 and 1280x960 seed 1,
-#                  VO levels realistic, strong, glitch; issue 16's targets  (docs/pairs.md)
+#                  VO levels mild, realistic, strong, glitch; issue 16's targets  (docs/pairs.md)
 # Other figures of the docs name their own scripts (docs/demosaic.md:
 # scripts/bench/demosaic.sh) and the commit they were measured at, or are
 # marked as history.
@@ -108,14 +108,14 @@ job_speed() {
 }
 
 job_vo-refine() {
-  local dir="$WORK/vo-refine" levels=(--levels realistic,strong,glitch --labels 3 --threads "$THREADS")
+  local dir="$WORK/vo-refine" levels=(--levels mild,realistic,strong,glitch --labels 3 --threads "$THREADS")
   mkdir -p "$dir"
   BIPM="$BIPM" /usr/bin/python3 scripts/bench/vo_refine.py --seed-list 1,2 --resolutions 640x480 \
     "${levels[@]}" --out "$dir/work640" > "$dir/640x480.md" 2> "$WORK/vo-refine-640.log"
   BIPM="$BIPM" /usr/bin/python3 scripts/bench/vo_refine.py --seed-list 1 --resolutions 1280x960 \
     "${levels[@]}" --out "$dir/work1280" > "$dir/1280x960.md" 2> "$WORK/vo-refine-1280.log"
   block vo-refine "$dir" "scripts/bench/vo_refine.py --seed-list 1,2 --resolutions 640x480 \
---levels realistic,strong,glitch --labels 3; the same with --seed-list 1 --resolutions 1280x960"
+--levels mild,realistic,strong,glitch --labels 3; the same with --seed-list 1 --resolutions 1280x960"
 }
 
 for job in "${ONLY[@]}"; do

@@ -7,7 +7,7 @@ Built on label_quality.py (scenes, true calibration, scoring, plain IPM); the
 scene of a seed is the same at every VO level, only vo/vo.csv differs. Rows:
   exact vo        bipm pairs --poses vo on exact VO (the reference)
   exact refined   bipm pairs --poses refined on exact VO (must lose nothing)
-  L vo / refined  the same on VO error level L
+  L vo / refined  the same on VO error level L (mild: a fifth of realistic)
   plain IPM       frame i's own homography IPM
 Deltas are against "exact vo" of the same labels. Refinement statistics come
 from the manifests; times from the summary's seconds per step.
@@ -106,7 +106,8 @@ def refine_stats(scored):
     # Labels whose corrections were all insignificant (--refine-vo-gate): kept VO.
     kept = sum(1 for r in rows if str(r.get("refine_kept_vo")) in ("1", "true"))
     return dict(views=views, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
-                max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")), kept_vo=kept)
+                max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")), kept_vo=kept,
+                significance=f("refine_significance"))
 
 
 def main():
@@ -153,8 +154,9 @@ def main():
                     st = refine_stats(scored)
                     if st:
                         acc = stats.setdefault((res, row), dict(views=0, fallbacks=0, mean_shift=[], max_shift=0,
-                                                                max_yaw=0, kept_vo=0))
+                                                                max_yaw=0, kept_vo=0, significance=[]))
                         acc["kept_vo"] += st["kept_vo"]
+                        acc["significance"] += st["significance"]
                         acc["views"] += st["views"]
                         acc["fallbacks"] += st["fallbacks"]
                         acc["mean_shift"].append(st["mean_shift"])
@@ -197,9 +199,12 @@ def report(a, table, stats, times, commands, ipm, wall):
          "`scripts/bench/vo_refine.py %s`" % " ".join(sys.argv[1:]), "",
          "PSNR per band (dB, mean over labels), and in brackets the mean / worst difference "
          "to `exact vo` of the same labels; below IPM: labels below their own plain IPM in at "
-         "least one band.", "",
+         "least one band; labels kept VO and significance: per label the largest squared "
+         "Mahalanobis distance of a view's smoothed correction from zero, VO kept at or below "
+         "--refine-vo-gate.", "",
          "| res | row | labels | " + " | ".join(bands) + " | below IPM | refined / kept VO | mean / max shift (m) "
-         "| max yaw (deg) | refine / label s per label | labels kept VO |", "|" + "---|" * (9 + len(bands))]
+         "| max yaw (deg) | refine / label s per label | labels kept VO | significance min / max |",
+         "|" + "---|" * (10 + len(bands))]
     for (res, row), entries in table.items():
         P = np.array([e[2] for e in entries], float)
         D = np.array([np.array(e[2], float) - np.array(e[3], float) for e in entries if e[3] is not None], float)
@@ -213,11 +218,12 @@ def report(a, table, stats, times, commands, ipm, wall):
         st = stats.get((res, row))
         tt = times.get((res, row))
         sc = ("%d / %d" % (st["views"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
-              "%.3f" % st["max_yaw"], "%d" % st["kept_vo"]) if st else ("", "", "", "")
+              "%.3f" % st["max_yaw"], "%d" % st["kept_vo"],
+              "%.0f / %.0f" % (min(st["significance"]), max(st["significance"]))) if st else ("", "", "", "", "")
         tm = ("%.3f / %.3f" % (tt["refine"] / tt["labels"], tt["label"] / tt["labels"])) if tt and tt["labels"] else ""
         below = "" if row == "plain IPM" else "%d" % below_ipm(res, entries, ipm)
-        L.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s |" % (res, row, len(entries), " | ".join(cells),
-                                                                         below, sc[0], sc[1], sc[2], tm, sc[3]))
+        L.append("| %s | %s | %d | %s | %s | %s | %s | %s | %s | %s | %s |" % (
+            res, row, len(entries), " | ".join(cells), below, sc[0], sc[1], sc[2], tm, sc[3], sc[4]))
     L += ["", "Commands (first traversal):", "", "```"] + commands[:2] + ["```", ""]
     return "\n".join(L)
 
