@@ -74,18 +74,21 @@ std::vector<Layer> MakePyramid(const cv::Mat& grey, const cv::Mat& weight, int l
   return pyramid;
 }
 
-// View j sampled on the coarse grid at pose T (grey and weight).
+// View j sampled on the coarse grid at pose T (grey and weight); grey null:
+// the map and the weight alone (SampleMatched reads the grey instead).
 void SampleView(const BevMapper& coarse, const RawPyramid& raw, const Pose& pose, cv::Mat* grey,
                 cv::Mat* weight, BevSamplingMap* out_map = nullptr) {
   BevSamplingMap local;
   BevSamplingMap& map = out_map ? *out_map : local;
   coarse.MapPair(pose, &map);
-  cv::Mat bev;
-  SampleOptions options;
-  options.output_depth = CV_32F;
-  SampleBev(raw, map, &bev, options);
-  cv::cvtColor(bev, *grey, cv::COLOR_BGR2GRAY);
-  *grey *= 1.0 / 255.0;
+  if (grey != nullptr) {
+    cv::Mat bev;
+    SampleOptions options;
+    options.output_depth = CV_32F;
+    SampleBev(raw, map, &bev, options);
+    cv::cvtColor(bev, *grey, cv::COLOR_BGR2GRAY);
+    *grey *= 1.0 / 255.0;
+  }
   cv::min(map.density, 1.0f, *weight);
   weight->setTo(0.0f, map.valid == 0);
 }
@@ -589,7 +592,9 @@ Solve AlignCandidate(const BevMapper& coarse, const RunningLabel& running,
   bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
   cv::Mat grey, weight;
   BevSamplingMap map;
-  SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i, &grey, &weight, &map);
+  // Matched footprints: the grey comes from SampleMatched alone.
+  SampleView(coarse, *candidate.pyramid, candidate.vehicle_j_from_vehicle_i,
+             options.match_footprints ? nullptr : &grey, &weight, &map);
   if (options.match_footprints) {
     SampleMatched(coarse, *candidate.pyramid, map, running.kernel(), &grey);
   }
