@@ -125,13 +125,15 @@ def main():
     ap.add_argument("--flags", default="", help="extra bipm pairs flags for every run")
     ap.add_argument("--out", default=os.path.join(lq.REPO, "out", "vo_refine"))
     ap.add_argument("--keep", action="store_true", help="keep rendered traversals")
+    ap.add_argument("--per-label", action="store_true",
+                    help="also a table per label: its significance and the far bands of vo and refined")
     a = ap.parse_args()
     a.bipm = os.path.abspath(a.bipm)
     seeds = [int(s) for s in a.seed_list.split(",")]
     levels = a.levels.split(",")
     t0 = time.time()
     table = {}  # (res, row) -> list of (seed, ti, psnr list)
-    stats, times, commands = {}, {}, []
+    stats, times, commands, per_label = {}, {}, [], []
     ipm = {}  # (res, seed, ti) -> plain IPM PSNR per band
     for res in a.resolutions.split(","):
         w, h = [int(x) for x in res.split("x")]
@@ -151,6 +153,10 @@ def main():
                         base = {ti: s["psnr"] for ti, (s, _) in scored.items()}
                     for ti, (s, _) in scored.items():
                         table.setdefault((res, row), []).append((seed, ti, s["psnr"], base.get(ti)))
+                    if poses == "vo":
+                        vo_psnr = {ti: s["psnr"] for ti, (s, _) in scored.items()}
+                    else:
+                        per_label += label_rows(res, seed, level, scored, vo_psnr, base)
                     st = refine_stats(scored)
                     if st:
                         acc = stats.setdefault((res, row), dict(views=0, fallbacks=0, mean_shift=[], max_shift=0,
@@ -178,7 +184,35 @@ def main():
             if not a.keep:
                 shutil.rmtree(os.path.join(a.out, "work"), ignore_errors=True)
     print(report(a, table, stats, times, commands, ipm, time.time() - t0))
+    if a.per_label:
+        print(per_label_report(per_label))
     return 0
+
+
+def label_rows(res, seed, level, scored, vo_psnr, base):
+    """Per label of a refined run: its significance, whether it kept VO, and
+    the two far bands of the vo and refined labels against exact VO."""
+    rows = []
+    for ti, (s, r) in scored.items():
+        if ti not in base or ti not in vo_psnr:
+            continue
+        vo = [p - q for p, q in zip(vo_psnr[ti], base[ti])]
+        refined = [p - q for p, q in zip(s["psnr"], base[ti])]
+        rows.append((res, seed, level, ti, float(r.get("refine_significance") or 0),
+                     str(r.get("refine_kept_vo")) in ("1", "true"), vo, refined))
+    return rows
+
+
+def per_label_report(rows):
+    bands = ["%d-%d m" % b for b in lq.BANDS]
+    L = ["Per label, by significance; dB against exact VO of the same label (vo / refined):", "",
+         "| res | seed | level | label | significance | kept VO | " + " | ".join(bands[-2:]) + " |",
+         "|" + "---|" * 8]
+    for res, seed, level, ti, sig, kept, vo, refined in sorted(rows, key=lambda r: (r[0], r[2], r[4])):
+        cells = ["%+.2f / %+.2f" % (vo[b], refined[b]) for b in (len(bands) - 2, len(bands) - 1)]
+        L.append("| %s | %d | %s | %d | %.0f | %s | %s |" % (res, seed, level, ti, sig, "yes" if kept else "",
+                                                           " | ".join(cells)))
+    return "\n".join(L) + "\n"
 
 
 def below_ipm(res, entries, ipm):
