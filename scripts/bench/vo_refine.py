@@ -97,6 +97,11 @@ def score_run(d, label_ts, gt_dir):
     return out
 
 
+def kept_vo(record):
+    """Whether a manifest row's window kept VO (--refine-vo-gate): 1 in the CSV."""
+    return str(record.get("refine_kept_vo")) in ("1", "true")
+
+
 def refine_stats(scored):
     rows = [r for _, r in scored.values() if r.get("poses") == "refined"]
     if not rows:
@@ -104,7 +109,7 @@ def refine_stats(scored):
     f = lambda k: [float(r[k]) for r in rows]  # noqa: E731
     views, falls = sum(int(r["refine_views"]) for r in rows), sum(int(r["refine_fallbacks"]) for r in rows)
     # Labels whose corrections were all insignificant (--refine-vo-gate): kept VO.
-    kept = sum(1 for r in rows if str(r.get("refine_kept_vo")) in ("1", "true"))
+    kept = sum(1 for r in rows if kept_vo(r))
     return dict(views=views, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
                 max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")), kept_vo=kept,
                 significance=f("refine_significance"))
@@ -199,7 +204,7 @@ def label_rows(res, seed, level, scored, vo_psnr, base):
         vo = [p - q for p, q in zip(vo_psnr[ti], base[ti])]
         refined = [p - q for p, q in zip(s["psnr"], base[ti])]
         rows.append((res, seed, level, ti, float(r.get("refine_significance") or 0),
-                     str(r.get("refine_kept_vo")) in ("1", "true"), vo, refined))
+                     kept_vo(r), vo, refined))
     return rows
 
 
