@@ -579,17 +579,23 @@ Eigen::Vector3d Bounded(const Eigen::Vector3d& x, const ViewCorrection& vc,
   return CorrectionFromCentred(m, centre);
 }
 
+// A view's correction before it is solved: its bounds.
+ViewCorrection ViewBounds(const LabelCandidate& candidate, const PoseRefineOptions& options) {
+  const double travelled = candidate.vehicle_j_from_vehicle_i.translation().norm();
+  ViewCorrection bounds;
+  bounds.frame_offset = candidate.frame_offset;
+  bounds.max_shift = options.max_shift_floor + options.max_shift_share * travelled;
+  bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
+  return bounds;
+}
+
 // One view's pass: its bounds, its alignment against the running label.
 Solve AlignCandidate(const BevMapper& coarse, const RunningLabel& running,
                      const LabelCandidate& candidate, const Motion& prediction,
                      const PoseRefineOptions& options) {
   const BevGrid& grid = coarse.grid();
   const CellFrame frame{grid.x_max, grid.y_min, grid.resolution};
-  const double travelled = candidate.vehicle_j_from_vehicle_i.translation().norm();
-  ViewCorrection bounds;
-  bounds.frame_offset = candidate.frame_offset;
-  bounds.max_shift = options.max_shift_floor + options.max_shift_share * travelled;
-  bounds.max_yaw = (options.max_yaw_floor_deg + options.max_yaw_per_m_deg * travelled) * kDeg;
+  const ViewCorrection bounds = ViewBounds(candidate, options);
   cv::Mat grey, weight;
   BevSamplingMap map;
   // Matched footprints: the grey comes from SampleMatched alone.
@@ -643,7 +649,8 @@ struct ChainLink {
 bool FollowsChain(const LabelCandidate& candidate, const ViewCorrection& vc,
                   const PoseRefineOptions& options) {
   if (candidate.pyramid == nullptr) return false;
-  return vc.refined || (options.fallback_follows_chain && vc.fallback != kOnTheBound);
+  return vc.refined || vc.followed ||
+         (options.fallback_follows_chain && vc.fallback != kOnTheBound);
 }
 
 // Squared Mahalanobis distance of a smoothed correction from zero.
@@ -718,73 +725,217 @@ void Summarise(PoseRefineStats* stats) {
   }
 }
 
+// The last candidate with an image (the window's far end: always aligned).
+size_t LastSeen(const std::vector<LabelCandidate>& candidates) {
+  size_t last = 0;
+  for (size_t k = 0; k < candidates.size(); ++k) {
+    if (candidates[k].pyramid != nullptr) last = k;
+  }
+  return last;
+}
+
+// One label window's refinement, view by view along the window. With the
+// chain and align_spacing, views between keyframes are deferred: a keyframe
+// whose alignment holds places them by the chain; one that finds VO jumped
+// (the chain restarts, or it runs into its bound) has them aligned first,
+// one by one, so that a glitch between keyframes is found where it is.
+class WindowRefiner {
+ public:
+  WindowRefiner(const BevMapper& coarse, std::vector<LabelCandidate>* candidates,
+                const PoseRefineOptions& options)
+      : coarse_(coarse),
+        candidates_(*candidates),
+        options_(options),
+        running_(coarse.grid().rows(), coarse.grid().cols()),
+        chain_(StepNoise{options.step_noise_share, options.step_noise_floor,
+                         options.step_noise_yaw_deg * kDeg, options.scale_prior,
+                         options.scale_step}) {
+    for (const LabelCandidate& c : candidates_) vo_.push_back(c.vehicle_j_from_vehicle_i);
+  }
+
+  PoseRefineStats Run() {
+    AddAnchor();
+    std::vector<size_t> pending;                            // views since the last keyframe
+    Eigen::Vector2d keyframe_at = Eigen::Vector2d::Zero();  // frame i
+    const size_t last = LastSeen(candidates_);
+    for (size_t k = 1; k < candidates_.size(); ++k) {
+      if (candidates_[k].pyramid == nullptr) continue;
+      if (!options_.chain) {
+        Commit(k, Align(k));
+        continue;
+      }
+      const Eigen::Vector2d position = Position(k);
+      if (k != last && (position - keyframe_at).norm() < options_.align_spacing) {
+        pending.push_back(k);
+        continue;
+      }
+      keyframe_at = position;
+      Keyframe(pending, k);
+      pending.clear();
+    }
+    if (options_.chain) {
+      ApplySmoothed(coarse_.plane(), chain_, links_, vo_, options_, &candidates_, &stats_);
+    }
+    Summarise(&stats_);
+    return stats_;
+  }
+
+ private:
+  void AddAnchor() {
+    cv::Mat grey, weight;
+    BevSamplingMap map;
+    SampleView(coarse_, *candidates_[0].pyramid, candidates_[0].vehicle_j_from_vehicle_i, &grey,
+               &weight, &map);
+    running_.Add(grey, weight, options_.match_footprints ? MapKernels(map) : cv::Mat());
+  }
+
+  Eigen::Vector2d Position(size_t k) const { return RoadPosition(coarse_.plane(), vo_[k]); }
+
+  // The chain's step to view k; its prediction for view k.
+  static Motion StepTo(CorrectionChain* chain, Eigen::Vector2d* previous,
+                       const Eigen::Vector2d& position) {
+    chain->Step(*previous, position);
+    *previous = position;
+    return ToMotion(chain->Current());
+  }
+
+  // Keyframe k after the pending views: tried at the chain's prediction
+  // over them; where VO held, they follow the chain, else each is aligned.
+  void Keyframe(const std::vector<size_t>& pending, size_t k) {
+    if (!pending.empty()) {
+      CorrectionChain trial = chain_;
+      Eigen::Vector2d previous = previous_;
+      for (size_t p : pending) StepTo(&trial, &previous, Position(p));
+      Solve solve = Align(k, StepTo(&trial, &previous, Position(k)));
+      if (!Jumped(solve, &trial)) {
+        for (size_t p : pending) {
+          prediction_ = StepTo(&chain_, &previous_, Position(p));
+          Follow(p);
+        }
+        prediction_ = StepTo(&chain_, &previous_, Position(k));
+        Commit(k, std::move(solve));
+        return;
+      }
+      if (OnTheBound(solve.correction) && last_on_the_bound_) {
+        // VO beyond the bound on both sides (after a glitch it stays so):
+        // the views between are, too.
+        for (size_t p : pending) {
+          prediction_ = StepTo(&chain_, &previous_, Position(p));
+          Commit(p, BeyondTheBound(p));
+        }
+        prediction_ = StepTo(&chain_, &previous_, Position(k));
+        Commit(k, std::move(solve));
+        return;
+      }
+      for (size_t p : pending) {
+        prediction_ = StepTo(&chain_, &previous_, Position(p));
+        Commit(p, Align(p));
+      }
+      // A keyframe that converged keeps its solve (the glitch is before it);
+      // one on its bound is tried again from the chain's new prediction.
+      prediction_ = StepTo(&chain_, &previous_, Position(k));
+      Commit(k, solve.correction.refined ? std::move(solve) : Align(k));
+      return;
+    }
+    prediction_ = StepTo(&chain_, &previous_, Position(k));
+    Commit(k, Align(k));
+  }
+
+  static bool OnTheBound(const ViewCorrection& vc) {
+    return !vc.refined && vc.fallback == kOnTheBound;
+  }
+
+  // View k between two keyframes beyond their bounds, not aligned.
+  Solve BeyondTheBound(size_t k) const {
+    Solve solve;
+    solve.correction = ViewBounds(candidates_[k], options_);
+    solve.correction.fallback = kOnTheBound;
+    solve.centre = keyframe_centre_;
+    return solve;
+  }
+
+  // Whether the alignment found VO off beyond the chain's walk: on its
+  // bound, or a measurement that restarts the chain (measured on *trial).
+  bool Jumped(const Solve& solve, CorrectionChain* trial) const {
+    const ViewCorrection& vc = solve.correction;
+    if (!vc.refined) return OnTheBound(vc);
+    return !trial->Measure(Measurement(solve), MeasurementCovariance(solve), options_.jump_gate);
+  }
+
+  Solve Align(size_t k, const Motion& prediction) const {
+    return AlignCandidate(coarse_, running_, candidates_[k], prediction, options_);
+  }
+  Solve Align(size_t k) const { return Align(k, prediction_); }
+
+  static Eigen::Vector3d Measurement(const Solve& solve) {
+    return {solve.motion.yaw, solve.motion.tx, solve.motion.ty};
+  }
+  Eigen::Matrix3d MeasurementCovariance(const Solve& solve) const {
+    return options_.measurement_inflation *
+           CovarianceFromCentred(solve.covariance, solve.motion.yaw, solve.centre);
+  }
+
+  // View k between keyframes: placed by the chain (ApplySmoothed).
+  void Follow(size_t k) {
+    ViewCorrection vc = ViewBounds(candidates_[k], options_);
+    vc.followed = true;
+    links_.push_back({k, stats_.views.size(), keyframe_centre_});
+    stats_.views.push_back(vc);
+    ++stats_.followed;
+  }
+
+  // View k's alignment taken: recorded, fused into the chain and, refined,
+  // into the running label at its corrected pose.
+  void Commit(size_t k, Solve solve) {
+    LabelCandidate& candidate = candidates_[k];
+    ViewCorrection& vc = solve.correction;
+    if (!vc.refined && options_.drop_on_bound && vc.fallback == kOnTheBound) {
+      vc.dropped = true;
+      candidate.pyramid = nullptr;
+      ++stats_.dropped;
+    }
+    if (options_.chain) links_.push_back({k, stats_.views.size(), solve.centre});
+    keyframe_centre_ = solve.centre;
+    last_on_the_bound_ = OnTheBound(vc);
+    stats_.views.push_back(vc);
+    if (!vc.refined) {
+      ++stats_.fallbacks;
+      return;  // stays out of the running label (and keeps VO unless it follows the chain)
+    }
+    Motion m = solve.motion;
+    if (options_.chain) {
+      chain_.Measure(Measurement(solve), MeasurementCovariance(solve), options_.jump_gate);
+      m = ToMotion(Bounded(chain_.Current(), vc, solve.centre));
+    }
+    candidate.vehicle_j_from_vehicle_i =
+        ApplyRoadCorrection(vo_[k], coarse_.plane(), m.yaw, m.tx, m.ty);
+    AddToRunning(coarse_, candidate, m, solve, options_.match_footprints, &running_);
+    if (!options_.chain) prediction_ = m;
+    ++stats_.refined;
+  }
+
+  const BevMapper& coarse_;
+  std::vector<LabelCandidate>& candidates_;
+  const PoseRefineOptions& options_;
+  RunningLabel running_;
+  std::vector<Pose> vo_;
+  CorrectionChain chain_;
+  std::vector<ChainLink> links_;  // one per chain step
+  PoseRefineStats stats_;
+  Eigen::Vector2d previous_ = Eigen::Vector2d::Zero();  // frame i
+  // VO errors grow smoothly along the window: the last correction predicts the next.
+  Motion prediction_;
+  Eigen::Vector2d keyframe_centre_ = Eigen::Vector2d::Zero();
+  bool last_on_the_bound_ = false;  // the last view committed
+};
+
 }  // namespace
 
 PoseRefineStats RefineViewPoses(const BevMapper& coarse, std::vector<LabelCandidate>* candidates,
                                 const PoseRefineOptions& options) {
   options.Validate();
-  PoseRefineStats stats;
-  if (candidates->empty() || (*candidates)[0].pyramid == nullptr) return stats;
-  const BevGrid& grid = coarse.grid();
-  const bool match = options.match_footprints;
-  RunningLabel running(grid.rows(), grid.cols());
-  {
-    cv::Mat grey, weight;
-    BevSamplingMap map;
-    SampleView(coarse, *(*candidates)[0].pyramid, (*candidates)[0].vehicle_j_from_vehicle_i, &grey,
-               &weight, &map);
-    running.Add(grey, weight, match ? MapKernels(map) : cv::Mat());
-  }
-  std::vector<Pose> vo;
-  for (const LabelCandidate& c : *candidates) vo.push_back(c.vehicle_j_from_vehicle_i);
-  CorrectionChain chain(StepNoise{options.step_noise_share, options.step_noise_floor,
-                                  options.step_noise_yaw_deg * kDeg, options.scale_prior,
-                                  options.scale_step});
-  std::vector<ChainLink> links;                        // one per chain step
-  Eigen::Vector2d previous = Eigen::Vector2d::Zero();  // frame i
-  // VO errors grow smoothly along the window: the last correction predicts the next.
-  Motion prediction;
-  for (size_t k = 1; k < candidates->size(); ++k) {
-    LabelCandidate& candidate = (*candidates)[k];
-    if (candidate.pyramid == nullptr) continue;
-    if (options.chain) {
-      const Eigen::Vector2d position = RoadPosition(coarse.plane(), vo[k]);
-      chain.Step(previous, position);
-      previous = position;
-      prediction = ToMotion(chain.Current());
-    }
-    Solve solve = AlignCandidate(coarse, running, candidate, prediction, options);
-    ViewCorrection& vc = solve.correction;
-    if (!vc.refined && options.drop_on_bound && vc.fallback == kOnTheBound) {
-      vc.dropped = true;
-      candidate.pyramid = nullptr;
-      ++stats.dropped;
-    }
-    if (options.chain) links.push_back({k, stats.views.size(), solve.centre});
-    stats.views.push_back(vc);
-    if (!vc.refined) {
-      ++stats.fallbacks;
-      continue;  // stays out of the running label (and keeps VO unless it follows the chain)
-    }
-    Motion m = solve.motion;
-    if (options.chain) {
-      const Eigen::Matrix3d covariance =
-          options.measurement_inflation *
-          CovarianceFromCentred(solve.covariance, m.yaw, solve.centre);
-      chain.Measure(Eigen::Vector3d(m.yaw, m.tx, m.ty), covariance, options.jump_gate);
-      m = ToMotion(Bounded(chain.Current(), vc, solve.centre));
-    }
-    candidate.vehicle_j_from_vehicle_i =
-        ApplyRoadCorrection(vo[k], coarse.plane(), m.yaw, m.tx, m.ty);
-    AddToRunning(coarse, candidate, m, solve, match, &running);
-    if (!options.chain) prediction = m;
-    ++stats.refined;
-  }
-  if (options.chain) {
-    ApplySmoothed(coarse.plane(), chain, links, vo, options, candidates, &stats);
-  }
-  Summarise(&stats);
-  return stats;
+  if (candidates->empty() || (*candidates)[0].pyramid == nullptr) return {};
+  return WindowRefiner(coarse, candidates, options).Run();
 }
 
 }  // namespace bipm

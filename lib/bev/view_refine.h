@@ -101,6 +101,15 @@ struct PoseRefineOptions {
   // 0.1-0.3 dB; on realistic VO they reach 800 and more (docs/pairs.md,
   // "VO that holds"). 0 = off. Default 100.
   double vo_gate = 100.0;
+  // Keyframes (with chain): a view is aligned once VO has moved it this far
+  // (m) from the last aligned view, and the window's last view always; the
+  // views between follow the chain (VO's steps, corrected by the smoothed
+  // walk). Between views a few decimetres apart VO's own error is a few
+  // millimetres, and most of the refinement's time is the alignments. A
+  // keyframe that finds VO jumped (a restart of the chain, or its bound) has
+  // the views before it aligned after all. 0 = align every view. Default
+  // 0.5 (every second view at 10 m/s and 16 Hz; docs/pairs.md, "Keyframes").
+  double align_spacing = 0.5;
   void Validate() const;
   template <typename V>
   void VisitFields(V&& visit) {
@@ -167,14 +176,19 @@ struct PoseRefineOptions {
                 "Pose refinement: the window keeps VO when every smoothed correction is within "
                 "this squared Mahalanobis distance of zero (0 = off)")
               .Range(0, 1e6));
+    visit(Field("refine_align_spacing", align_spacing,
+                "Pose refinement: align a view once VO has moved this far (m) from the last "
+                "aligned one; those between follow the chain (0 = every view)")
+              .Range(0, 20));
   }
 };
 
 // The correction of one view (the anchor, frame i, has none).
 struct ViewCorrection {
   int frame_offset = 0;
-  bool refined = false;  // false: kept its VO pose (fallback non-empty)
-  bool dropped = false;  // left out of the label (on the bound, drop_on_bound)
+  bool refined = false;   // false: kept its VO pose (fallback non-empty) or followed
+  bool followed = false;  // between keyframes (align_spacing): placed by the chain, not aligned
+  bool dropped = false;   // left out of the label (on the bound, drop_on_bound)
   std::string fallback;
   double shift = 0.0;                           // |shift| at the centroid of the cells used (m)
   double yaw = 0.0;                             // radians
@@ -186,6 +200,7 @@ struct ViewCorrection {
 struct PoseRefineStats {
   std::vector<ViewCorrection> views;  // views 1.. of the label
   int refined = 0;
+  int followed = 0;                          // between keyframes, placed by the chain
   int fallbacks = 0;                         // not refined, dropped ones included
   int dropped = 0;                           // of them, left out of the label (pyramid set to null)
   double mean_shift = 0.0, max_shift = 0.0;  // over refined views (m)

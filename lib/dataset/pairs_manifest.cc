@@ -61,6 +61,7 @@ std::string FormatRecordJson(const PairRecord& r) {
       ",\"coverage\":", Number(r.coverage, 6), ",\"mean_density\":", Number(r.mean_density, 6),
       ",\"poses\":", Quote(r.poses), ",\"refine_views\":", r.refine_views,
       ",\"refine_fallbacks\":", r.refine_fallbacks, ",\"refine_dropped\":", r.refine_dropped,
+      ",\"refine_followed\":", r.refine_followed,
       ",\"refine_mean_shift\":", Number(r.refine_mean_shift, 6),
       ",\"refine_max_shift\":", Number(r.refine_max_shift, 6),
       ",\"refine_max_yaw_deg\":", Number(r.refine_max_yaw_deg, 6),
@@ -97,6 +98,7 @@ PairRecord ParseRecordJson(const std::string& text, const std::string& source) {
       r.refine_views = node["refine_views"].as<int>();
       r.refine_fallbacks = node["refine_fallbacks"].as<int>();
       if (node["refine_dropped"]) r.refine_dropped = node["refine_dropped"].as<int>();
+      if (node["refine_followed"]) r.refine_followed = node["refine_followed"].as<int>();
       if (node["refine_significance"]) {
         r.refine_significance = node["refine_significance"].as<double>();
         r.refine_kept_vo = node["refine_kept_vo"].as<bool>();
@@ -148,7 +150,8 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
   std::string out =
       "id,traversal,timestamp,split,status,reason,frames_considered,frames_used,frames_missing,"
       "coverage,mean_density,latitude,longitude,tile,hash,poses,refine_views,refine_fallbacks,"
-      "refine_dropped,refine_mean_shift,refine_max_shift,refine_max_yaw_deg,refine_final_cost,"
+      "refine_dropped,refine_followed,refine_mean_shift,refine_max_shift,refine_max_yaw_deg,"
+      "refine_final_cost,"
       "refine_significance,refine_kept_vo,source_gap_m,"
       "source_scale,files\n";
   for (const auto& r : records) {
@@ -158,11 +161,11 @@ std::string FormatManifestCsv(const std::vector<PairRecord>& records) {
                   ",", r.has_position ? Number(r.latitude, 9) : "", ",",
                   r.has_position ? Number(r.longitude, 9) : "", ",", CsvField(r.tile), ",", r.hash,
                   ",", r.poses, ",", r.refine_views, ",", r.refine_fallbacks, ",", r.refine_dropped,
-                  ",", Number(r.refine_mean_shift, 6), ",", Number(r.refine_max_shift, 6), ",",
-                  Number(r.refine_max_yaw_deg, 6), ",", Number(r.refine_final_cost, 9), ",",
-                  Number(r.refine_significance, 6), ",", r.refine_kept_vo ? 1 : 0, ",",
-                  Number(r.source_gap_m, 6), ",", Number(r.source_scale, 6), ",",
-                  CsvField(JoinStrings(r.files, ";")), "\n");
+                  ",", r.refine_followed, ",", Number(r.refine_mean_shift, 6), ",",
+                  Number(r.refine_max_shift, 6), ",", Number(r.refine_max_yaw_deg, 6), ",",
+                  Number(r.refine_final_cost, 9), ",", Number(r.refine_significance, 6), ",",
+                  r.refine_kept_vo ? 1 : 0, ",", Number(r.source_gap_m, 6), ",",
+                  Number(r.source_scale, 6), ",", CsvField(JoinStrings(r.files, ";")), "\n");
   }
   return out;
 }

@@ -33,7 +33,8 @@ struct PairRecord {
   std::string poses;
   int refine_views = 0;
   int refine_fallbacks = 0;
-  int refine_dropped = 0;  // of the fallbacks, views left out of the label (on the bound)
+  int refine_dropped = 0;   // of the fallbacks, views left out of the label (on the bound)
+  int refine_followed = 0;  // views between keyframes, placed by the chain (not aligned)
   double refine_mean_shift = 0.0, refine_max_shift = 0.0, refine_max_yaw_deg = 0.0;
   double refine_final_cost = 0.0;
   // The largest squared Mahalanobis distance of a view's smoothed correction

@@ -98,10 +98,11 @@ std::string PairsSummary::ToString() const {
       << ", cache peak " << cache_peak << " frames; " << time << " s";
   if (refine_views + refine_fallbacks > 0) {
     std::snprintf(time, sizeof(time), "%.4f", refine_max_shift);
-    out << "\n  pose refinement: " << refine_views << " views refined, "
-        << refine_fallbacks - refine_dropped << " kept VO, " << refine_dropped
-        << " left out (VO beyond the bound); largest shift " << time << " m; "
-        << refine_windows_kept_vo << " labels kept VO (no significant correction)";
+    out << "\n  pose refinement: " << refine_views << " views aligned, " << refine_followed
+        << " between them placed by the chain, " << refine_fallbacks - refine_dropped
+        << " kept VO, " << refine_dropped << " left out (VO beyond the bound); largest shift "
+        << time << " m; " << refine_windows_kept_vo
+        << " labels kept VO (no significant correction)";
   }
   if (source_compared > 0) {
     char figures[128];
@@ -735,6 +736,7 @@ void PairsRun::RefinePoses(const Item& item, std::vector<LabelCandidate>* views,
   record->refine_views = refine.refined;
   record->refine_fallbacks = refine.fallbacks;
   record->refine_dropped = refine.dropped;
+  record->refine_followed = refine.followed;
   record->refine_mean_shift = refine.mean_shift;
   record->refine_max_shift = refine.max_shift;
   record->refine_max_yaw_deg = refine.max_yaw * 180.0 / M_PI;
@@ -1075,6 +1077,7 @@ void PairsRun::CountWritten() {
     summary_.refine_views += item.record.refine_views;
     summary_.refine_fallbacks += item.record.refine_fallbacks;
     summary_.refine_dropped += item.record.refine_dropped;
+    summary_.refine_followed += item.record.refine_followed;
     summary_.refine_windows_kept_vo += item.record.refine_kept_vo ? 1 : 0;
     summary_.refine_max_shift = std::max(summary_.refine_max_shift, item.record.refine_max_shift);
     if (item.record.source_gap_m >= 0.0) {

@@ -70,9 +70,9 @@ struct PairsOptions {
   // Poses of the candidate views relative to the label frame: "vo" (the VO
   // chain as it is), "ins" (gps/ins.csv), "refined" (VO, then each view
   // aligned photometrically on the road plane, lib/bev/view_refine.h).
-  // Default vo until refinement measures better than VO on exact VO too
-  // (docs/pairs.md, "Pose refinement": it does not yet).
-  std::string poses = "vo";
+  // Default refined: on realistic VO error it recovers the far band (+4.8
+  // dB) and on exact VO the window keeps VO (the VO gate, docs/pairs.md).
+  std::string poses = "refined";
   // How a relative pose places view j: "planar" (along the road plane only:
   // x, y and yaw, with the calibration's height, pitch and roll for every
   // frame; geometry/road_plane.h PlanarMotion) or "full" (the source's six
@@ -262,6 +262,7 @@ struct PairsSummary {
   int64_t refine_views = 0;
   int64_t refine_fallbacks = 0;
   int64_t refine_dropped = 0;          // of the fallbacks, left out of the label (on the bound)
+  int64_t refine_followed = 0;         // between keyframes, placed by the chain
   int64_t refine_windows_kept_vo = 0;  // labels whose corrections were all insignificant
   double refine_max_shift = 0.0;
   // Where a second pose source exists (PairRecord::source_gap_m), over the

@@ -26,11 +26,14 @@ PairsOptions BenchPairsDefaults() {
   pairs.stitch.policy = FusionPolicy::kLatest;
   pairs.progress = false;
   pairs.write_ground_truth = false;
+  // The floors' ratio times the label builder (issue 17); the refinement's
+  // share is vo_refine.py's (refine / label seconds). --poses refined times both.
+  pairs.poses = "vo";
   return pairs;
 }
 
 bool PairsBenchOptions::IsBenchPairsField(const std::string& key) {
-  return key == "policy" || key == "stride" || key == "outputs";
+  return key == "policy" || key == "stride" || key == "outputs" || key == "poses";
 }
 
 void PairsBenchOptions::Validate() const { ValidateFields(*this, "bench"); }

@@ -60,7 +60,7 @@ struct PairsBenchOptions {
       if (IsBenchPairsField(f.key)) visit(f);
     });
   }
-  // The pairs fields bench exposes: policy, stride, outputs.
+  // The pairs fields bench exposes: policy, stride, outputs, poses.
   static bool IsBenchPairsField(const std::string& key);
   // Throws Error naming the option.
   void Validate() const;

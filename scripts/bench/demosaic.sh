@@ -72,8 +72,9 @@ PY
         --every "$DEMOSAIC_EVERY" --out "$d/front" > "$d/demosaic.txt"
       "$BIPM" --threads "$THREADS" --log-level warning ipm "$t/traversal" --calib "$d/calib.yaml" \
         --every "$IPM_EVERY" --out "$d/ipm" --no-progress
+      # --poses vo: the demosaicing's effect, at the poses it was measured with
       "$BIPM" --threads "$THREADS" --log-level warning pairs "$t/traversal" --calib "$d/calib.yaml" \
-        --stride "$PAIRS_STRIDE" --out "$d/pairs" --no-progress > "$d/pairs.txt"
+        --stride "$PAIRS_STRIDE" --out "$d/pairs" --no-progress --poses vo > "$d/pairs.txt"
       touch "$d/.complete"
     done
   done

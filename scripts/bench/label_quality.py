@@ -336,8 +336,11 @@ def bench_traversal(a, bipm, name, seed, variant, width, height, policies, traff
     cmds = {}
     for m, extra in runs.items():
         d = os.path.join(work, "runs", m.replace(" ", "_"))
+        # --poses vo: the scenes' VO is exact and this bench measures the
+        # fusion; the default pose refinement keeps exact VO (vo_refine.py's
+        # "exact refined" rows) at twice and more the time per label
         cmds[m] = [bipm, "--threads", str(a.threads), "pairs", trav, "--calib", calib, "--out", d,
-                   "--stride", str(stride), "--no-progress"] + extra
+                   "--stride", str(stride), "--no-progress", "--poses", "vo"] + extra
     ipm_dir = os.path.join(work, "runs", "bipm_ipm")
     cmds["bipm ipm"] = [bipm, "--threads", str(a.threads), "ipm", trav, "--calib", calib, "--out", ipm_dir,
                         "--every", str(stride), "--no-progress"]

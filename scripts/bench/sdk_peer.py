@@ -273,8 +273,11 @@ def children_cpu():
 
 def run_bipm(a, extra, out_dir):
     shutil.rmtree(out_dir, ignore_errors=True)
+    # --poses vo: the peer places its views by VO too (pose refinement's
+    # time is vo_refine.py's)
     cmd = [a.bipm, "--threads", "1", "pairs", a.traversal, "--calib", a.calib, "--out", out_dir,
-           "--no-ground-truth", "--no-progress", "--min-coverage", "0", "--stride", str(a.stride)] + extra
+           "--no-ground-truth", "--no-progress", "--min-coverage", "0", "--stride", str(a.stride),
+           "--poses", "vo"] + extra
     t0, c0 = time.perf_counter(), children_cpu()
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     dt, cpu = time.perf_counter() - t0, children_cpu() - c0

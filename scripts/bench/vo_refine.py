@@ -108,9 +108,11 @@ def refine_stats(scored):
         return None
     f = lambda k: [float(r[k]) for r in rows]  # noqa: E731
     views, falls = sum(int(r["refine_views"]) for r in rows), sum(int(r["refine_fallbacks"]) for r in rows)
+    # Views between keyframes (--refine-align-spacing), placed by the chain; absent before.
+    followed = sum(int(r.get("refine_followed") or 0) for r in rows)
     # Labels whose corrections were all insignificant (--refine-vo-gate): kept VO.
     kept = sum(1 for r in rows if kept_vo(r))
-    return dict(views=views, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
+    return dict(views=views, followed=followed, fallbacks=falls, mean_shift=float(np.mean(f("refine_mean_shift"))),
                 max_shift=max(f("refine_max_shift")), max_yaw=max(f("refine_max_yaw_deg")), kept_vo=kept,
                 significance=f("refine_significance"))
 
@@ -164,12 +166,13 @@ def main():
                         per_label += label_rows(res, seed, level, scored, vo_psnr, base)
                     st = refine_stats(scored)
                     if st:
-                        acc = stats.setdefault((res, row), dict(views=0, fallbacks=0, mean_shift=[], max_shift=0,
+                        acc = stats.setdefault((res, row), dict(views=0, followed=0, fallbacks=0, mean_shift=[], max_shift=0,
                                                                 max_yaw=0, kept_vo=0, significance=[]))
                         acc["kept_vo"] += st["kept_vo"]
                         acc["significance"] += st["significance"]
                         acc["views"] += st["views"]
                         acc["fallbacks"] += st["fallbacks"]
+                        acc["followed"] += st["followed"]
                         acc["mean_shift"].append(st["mean_shift"])
                         acc["max_shift"] = max(acc["max_shift"], st["max_shift"])
                         acc["max_yaw"] = max(acc["max_yaw"], st["max_yaw"])
@@ -241,7 +244,7 @@ def report(a, table, stats, times, commands, ipm, wall):
          "least one band; labels kept VO and significance: per label the largest squared "
          "Mahalanobis distance of a view's smoothed correction from zero, VO kept at or below "
          "--refine-vo-gate.", "",
-         "| res | row | labels | " + " | ".join(bands) + " | below IPM | refined / kept VO | mean / max shift (m) "
+         "| res | row | labels | " + " | ".join(bands) + " | below IPM | aligned / followed / kept VO | mean / max shift (m) "
          "| max yaw (deg) | refine / label s per label | labels kept VO | significance min / max |",
          "|" + "---|" * (10 + len(bands))]
     for (res, row), entries in table.items():
@@ -256,7 +259,7 @@ def report(a, table, stats, times, commands, ipm, wall):
                 cells.append("%.2f (%+.2f / %+.2f)" % (m, np.nanmean(D[:, b]), np.nanmin(D[:, b])))
         st = stats.get((res, row))
         tt = times.get((res, row))
-        sc = ("%d / %d" % (st["views"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
+        sc = ("%d / %d / %d" % (st["views"], st["followed"], st["fallbacks"]), "%.3f / %.3f" % (np.mean(st["mean_shift"]), st["max_shift"]),
               "%.3f" % st["max_yaw"], "%d" % st["kept_vo"],
               "%.0f / %.0f" % (min(st["significance"]), max(st["significance"]))) if st else ("", "", "", "", "")
         tm = ("%.3f / %.3f" % (tt["refine"] / tt["labels"], tt["label"] / tt["labels"])) if tt and tt["labels"] else ""

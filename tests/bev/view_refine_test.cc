@@ -78,6 +78,9 @@ PoseRefineOptions TestOptions() {
   // The test grid's cells are 0.125 m, 2.5 times the bench's: the default
   // blur of 1 cell would be 12.5 cm of road on 320x240 images.
   o.blur = 0.5;
+  // Every view aligned: these tests measure the alignments; keyframes have
+  // their own test.
+  o.align_spacing = 0.0;
   return o;
 }
 
@@ -245,6 +248,90 @@ TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
     // beyond its bound stays out (a glitch among exact steps).
     EXPECT_TRUE(stats.kept_vo);
   }
+}
+
+// Keyframes: with a smooth VO drift (1.5 % scale, a yaw walk) on the whole
+// window, only views ~0.8 m apart are aligned; the chain places each view
+// between as close to the truth as the aligned ones on either side, a third
+// of VO's error or less.
+TEST_F(ViewRefineTest, KeyframesPlaceTheViewsBetween) {
+  const Scene& s = *scene_;
+  std::vector<int> frames;
+  for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
+  std::vector<LabelCandidate> candidates = Candidates(s, frames);
+  const auto drift = [&](const Pose& pose, size_t k) {
+    return ApplyRoadCorrection(pose, s.calib.road_plane, 0.02 * kDeg * static_cast<double>(k),
+                               0.015 * pose.translation().norm(), 0.0);
+  };
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    candidates[k].vehicle_j_from_vehicle_i = drift(candidates[k].vehicle_j_from_vehicle_i, k);
+  }
+  PoseRefineOptions options = TestOptions();
+  options.align_spacing = 0.8;
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
+  ASSERT_EQ(stats.views.size(), frames.size() - 1);
+  EXPECT_GE(stats.followed, 4);
+  EXPECT_GE(stats.refined, 4);
+  EXPECT_FALSE(stats.kept_vo);
+  // Per view: position and yaw off the truth, after refinement and on VO.
+  std::vector<double> position(candidates.size()), yaw(candidates.size());
+  std::vector<double> vo_position(candidates.size()), vo_yaw(candidates.size());
+  for (size_t k = 1; k < candidates.size(); ++k) {
+    const Pose truth = Relative(s, frames[0], frames[0] + candidates[k].frame_offset);
+    PoseError(s, candidates[k].vehicle_j_from_vehicle_i, truth, &position[k], &yaw[k]);
+    PoseError(s, drift(truth, k), truth, &vo_position[k], &vo_yaw[k]);
+    const ViewCorrection& v = stats.views[k - 1];
+    EXPECT_FALSE(v.refined && v.followed) << "view " << k;
+    std::printf("%s view %zu: VO off %.4f m %.4f deg, placed %.4f m, %.4f deg off\n",
+                v.followed ? "followed" : "aligned", k, vo_position[k], vo_yaw[k] / kDeg,
+                position[k], yaw[k] / kDeg);
+  }
+  int checked = 0;
+  for (size_t k = 2; k + 1 < candidates.size(); ++k) {
+    if (!stats.views[k - 1].followed || !stats.views[k - 2].refined || !stats.views[k].refined) {
+      continue;
+    }
+    ++checked;
+    EXPECT_LE(position[k], std::max(position[k - 1], position[k + 1]) + 0.003) << "view " << k;
+    EXPECT_LE(yaw[k], std::max(yaw[k - 1], yaw[k + 1]) + 0.01 * kDeg) << "view " << k;
+    EXPECT_LT(position[k], vo_position[k] / 3) << "view " << k;
+    EXPECT_LT(yaw[k], vo_yaw[k] / 3) << "view " << k;
+  }
+  EXPECT_GE(checked, 3);
+}
+
+// A VO jump between keyframes: the keyframe after it restarts the chain and
+// the views it skipped are aligned after all, the one at the jump included.
+TEST_F(ViewRefineTest, AJumpBetweenKeyframesHasTheViewsBeforeItAligned) {
+  const Scene& s = *scene_;
+  std::vector<int> frames;
+  for (int j = 4; j < static_cast<int>(s.pyramids.size()); ++j) frames.push_back(j);
+  PoseRefineOptions options = TestOptions();
+  options.align_spacing = 0.8;
+  // Where keyframes fall on exact VO: the jump goes onto a followed view.
+  size_t jump = 0;
+  {
+    std::vector<LabelCandidate> candidates = Candidates(s, frames);
+    const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
+    for (size_t k = 3; k < stats.views.size() && jump == 0; ++k) {
+      if (stats.views[k].followed) jump = k + 1;
+    }
+  }
+  ASSERT_GT(jump, 0u);
+  std::vector<LabelCandidate> candidates = Candidates(s, frames);
+  for (size_t k = jump; k < candidates.size(); ++k) {  // every view from the jump on
+    candidates[k].vehicle_j_from_vehicle_i = ApplyRoadCorrection(
+        candidates[k].vehicle_j_from_vehicle_i, s.calib.road_plane, 0.2 * kDeg, 0.08, 0.04);
+  }
+  const PoseRefineStats stats = RefineViewPoses(*s.coarse, &candidates, options);
+  ASSERT_EQ(stats.views.size(), frames.size() - 1);
+  EXPECT_FALSE(stats.views[jump - 1].followed);
+  EXPECT_TRUE(stats.views[jump - 1].refined) << stats.views[jump - 1].fallback;
+  double position = 0, yaw = 0;
+  PoseError(s, candidates[jump].vehicle_j_from_vehicle_i,
+            Relative(s, frames[0], frames[0] + candidates[jump].frame_offset), &position, &yaw);
+  EXPECT_LT(position, 0.02);
+  EXPECT_LT(yaw, 0.05 * kDeg);
 }
 
 TEST_F(ViewRefineTest, SameResultWhateverTheThreadCount) {

@@ -83,6 +83,7 @@ PairRecord SampleRecord() {
   r.poses = "refined";
   r.refine_views = 17;
   r.refine_fallbacks = 1;
+  r.refine_followed = 16;
   r.refine_significance = 42.5;
   r.refine_kept_vo = true;
   return r;
@@ -96,6 +97,7 @@ TEST(PairsManifest, RecordRoundTripIsByteStable) {
   EXPECT_EQ(back.files, r.files);
   EXPECT_NEAR(back.coverage, 0.912346, 1e-9);
   EXPECT_EQ(back.refine_views, 17);
+  EXPECT_EQ(back.refine_followed, 16);
   EXPECT_DOUBLE_EQ(back.refine_significance, 42.5);
   EXPECT_TRUE(back.refine_kept_vo);
   EXPECT_THROW(ParseRecordJson("[1, 2]", "x"), InputError);

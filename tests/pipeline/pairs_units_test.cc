@@ -108,7 +108,7 @@ TEST(PairsOptions, EveryFieldDrivesTheHashExactlyWhenItAffectsOutputsAndRoundTri
   // --list and --root only go together (a cross-field rule of Validate).
   testing::ExpectEveryFieldDefinedOnce(base,
                                        {{"policy", "latest"},
-                                        {"poses", "refined"},
+                                        {"poses", "vo"},
                                         {"pose_model", "full"},
                                         {"outputs", "B,mask"},
                                         {"splits", "train=0.5,test=0.5"}},

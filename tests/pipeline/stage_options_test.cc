@@ -186,16 +186,17 @@ PairsBenchOptions ValidBench() {
 }
 
 TEST(PairsBenchOptions, EveryFieldDefinedOnceWithThePairsFieldsFromPairsOwnList) {
-  ExpectEveryFieldDefinedOnce(ValidBench(), {{"policy", "robust"}, {"outputs", "B,mask"}});
+  ExpectEveryFieldDefinedOnce(ValidBench(),
+                              {{"policy", "robust"}, {"outputs", "B,mask"}, {"poses", "refined"}});
   // The pairs fields bench binds are PairsOptions' own: its keys, flags and checks.
   PairsBenchOptions o = ValidBench();
   std::vector<std::string> keys;
   o.VisitFields([&](const auto& f) { keys.push_back(FieldFlag(f)); });
   EXPECT_EQ(keys, (std::vector<std::string>{"TRAVERSAL", "--calib", "--work-dir", "--bench-threads",
-                                            "--policy", "--stride", "--outputs"}));
-  EXPECT_EQ(FieldsDescribe(o), "policy=latest;");
+                                            "--policy", "--poses", "--stride", "--outputs"}));
+  EXPECT_EQ(FieldsDescribe(o), "policy=latest;poses=\"vo\";");
   EXPECT_EQ(FieldsToYaml(o),
-            "  threads: [1, 2]\n  policy: latest\n  stride: 1\n"
+            "  threads: [1, 2]\n  policy: latest\n  poses: \"vo\"\n  stride: 1\n"
             "  outputs: \"A,B,ipm,mask,provenance,gt,gtmark,gtfree\"\n");
 }
 
@@ -205,6 +206,9 @@ TEST(PairsBenchOptions, DefaultsAreTheTimedRunsOfTheBench) {
   EXPECT_EQ(PairsOptions().stitch.policy, FusionPolicy::kRobust);
   EXPECT_FALSE(o.pairs.write_ground_truth);
   EXPECT_FALSE(o.pairs.progress);
+  // The floors time the label builder; pairs' own default refines the poses.
+  EXPECT_EQ(o.pairs.poses, "vo");
+  EXPECT_EQ(PairsOptions().poses, "refined");
   EXPECT_EQ(o.threads, (std::vector<int>{1, 2}));
 }
 
