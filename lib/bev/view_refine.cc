@@ -827,14 +827,17 @@ class WindowRefiner {
         Commit(k, std::move(solve));
         return;
       }
+      const int refined = stats_.refined;
       for (size_t p : pending) {
         prediction_ = StepTo(&chain_, &previous_, Position(p));
         Commit(p, Align(p));
       }
       // A keyframe that converged keeps its solve (the glitch is before it);
-      // one on its bound is tried again from the chain's new prediction.
+      // one on its bound is tried again where the views before it moved the
+      // chain's prediction.
       prediction_ = StepTo(&chain_, &previous_, Position(k));
-      Commit(k, solve.correction.refined ? std::move(solve) : Align(k));
+      const bool again = !solve.correction.refined && stats_.refined > refined;
+      Commit(k, again ? Align(k) : std::move(solve));
       return;
     }
     prediction_ = StepTo(&chain_, &previous_, Position(k));
