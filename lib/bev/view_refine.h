@@ -108,7 +108,8 @@ struct PoseRefineOptions {
   // millimetres, and most of the refinement's time is the alignments. A
   // keyframe that finds VO jumped (a restart of the chain, or its bound) has
   // the views before it aligned after all. 0 = align every view. Default
-  // 0.5 (every second view at 10 m/s and 16 Hz; docs/pairs.md, "Keyframes").
+  // 0.5: every second view of the VO bench (0.33 m apart); at 16 Hz and 8
+  // m/s or more every view is a keyframe (docs/pairs.md, "Keyframes").
   double align_spacing = 0.5;
   void Validate() const;
   template <typename V>
