@@ -799,50 +799,42 @@ class WindowRefiner {
     return ToMotion(chain->Current());
   }
 
+  // What becomes of the views between two keyframes.
+  enum class Between { kFollow, kBeyondTheBound, kAlign };
+
   // Keyframe k after the pending views: tried at the chain's prediction
   // over them; where VO held, they follow the chain, else each is aligned.
   void Keyframe(const std::vector<size_t>& pending, size_t k) {
-    if (!pending.empty()) {
-      CorrectionChain trial = chain_;
-      Eigen::Vector2d previous = previous_;
-      for (size_t p : pending) StepTo(&trial, &previous, Position(p));
-      Solve solve = Align(k, StepTo(&trial, &previous, Position(k)));
-      if (!Jumped(solve, &trial)) {
-        for (size_t p : pending) {
-          prediction_ = StepTo(&chain_, &previous_, Position(p));
-          Follow(p);
-        }
-        prediction_ = StepTo(&chain_, &previous_, Position(k));
-        Commit(k, std::move(solve));
-        return;
+    CorrectionChain trial = chain_;
+    Eigen::Vector2d previous = previous_;
+    for (size_t p : pending) StepTo(&trial, &previous, Position(p));
+    Solve solve = Align(k, StepTo(&trial, &previous, Position(k)));
+    // VO beyond the bound on both sides (after a glitch it stays so): the
+    // views between are, too.
+    const Between between = !Jumped(solve, &trial) ? Between::kFollow
+                            : OnTheBound(solve.correction) && LastOnTheBound()
+                                ? Between::kBeyondTheBound
+                                : Between::kAlign;
+    const int refined = stats_.refined;
+    for (size_t p : pending) {
+      prediction_ = StepTo(&chain_, &previous_, Position(p));
+      switch (between) {
+        case Between::kFollow: Follow(p); break;
+        case Between::kBeyondTheBound: Commit(p, BeyondTheBound(p)); break;
+        case Between::kAlign: Commit(p, Align(p)); break;
       }
-      if (OnTheBound(solve.correction) && last_on_the_bound_) {
-        // VO beyond the bound on both sides (after a glitch it stays so):
-        // the views between are, too.
-        for (size_t p : pending) {
-          prediction_ = StepTo(&chain_, &previous_, Position(p));
-          Commit(p, BeyondTheBound(p));
-        }
-        prediction_ = StepTo(&chain_, &previous_, Position(k));
-        Commit(k, std::move(solve));
-        return;
-      }
-      const int refined = stats_.refined;
-      for (size_t p : pending) {
-        prediction_ = StepTo(&chain_, &previous_, Position(p));
-        Commit(p, Align(p));
-      }
-      // A keyframe that converged keeps its solve (the glitch is before it);
-      // one on its bound is tried again where the views before it moved the
-      // chain's prediction.
-      prediction_ = StepTo(&chain_, &previous_, Position(k));
-      const bool again = !solve.correction.refined && stats_.refined > refined;
-      Commit(k, again ? Align(k) : std::move(solve));
-      return;
     }
+    // A keyframe that converged keeps its solve (a glitch is before it); one
+    // on its bound is tried again where the views before it moved the
+    // chain's prediction.
     prediction_ = StepTo(&chain_, &previous_, Position(k));
-    Commit(k, Align(k));
+    const bool again = !solve.correction.refined && stats_.refined > refined;
+    Commit(k, again ? Align(k) : std::move(solve));
   }
+
+  // Whether the last view committed was left on its bound (a followed view
+  // is always followed by its committed keyframe).
+  bool LastOnTheBound() const { return !stats_.views.empty() && OnTheBound(stats_.views.back()); }
 
   static bool OnTheBound(const ViewCorrection& vc) {
     return !vc.refined && vc.fallback == kOnTheBound;
@@ -899,7 +891,6 @@ class WindowRefiner {
     }
     if (options_.chain) links_.push_back({k, stats_.views.size(), solve.centre});
     keyframe_centre_ = solve.centre;
-    last_on_the_bound_ = OnTheBound(vc);
     stats_.views.push_back(vc);
     if (!vc.refined) {
       ++stats_.fallbacks;
@@ -929,7 +920,6 @@ class WindowRefiner {
   // VO errors grow smoothly along the window: the last correction predicts the next.
   Motion prediction_;
   Eigen::Vector2d keyframe_centre_ = Eigen::Vector2d::Zero();
-  bool last_on_the_bound_ = false;  // the last view committed
 };
 
 }  // namespace
