@@ -419,12 +419,44 @@ void BoundAlignment(ceres::Problem* problem, double* motion, double* exposure, c
   problem->SetParameterUpperBound(exposure, 1, 0.5);
 }
 
-ceres::Solver::Summary SolveQuietly(ceres::Problem* problem) {
+bool OnItsBound(const double motion[3], const double hi[3]) {
+  for (int i = 0; i < 3; ++i) {
+    if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) return true;
+  }
+  return false;
+}
+
+// Stops a solve whose motion has sat on its bound for `patience` successful
+// iterations: converging along the bound takes the iteration cap, and the
+// view is judged on the bound all the same.
+class BoundPatience : public ceres::IterationCallback {
+ public:
+  BoundPatience(const double* motion, const double* hi, int patience)
+      : motion_(motion), hi_(hi), patience_(patience) {}
+  ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
+    if (!summary.step_is_successful) return ceres::SOLVER_CONTINUE;
+    pinned_ = OnItsBound(motion_, hi_) ? pinned_ + 1 : 0;
+    return pinned_ >= patience_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY : ceres::SOLVER_CONTINUE;
+  }
+
+ private:
+  const double* motion_;
+  const double* hi_;
+  int patience_, pinned_ = 0;
+};
+
+ceres::Solver::Summary SolveQuietly(ceres::Problem* problem, const double* motion,
+                                    const double* hi, int bound_patience) {
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
   solver_options.max_num_iterations = kIterations;
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
+  BoundPatience patience(motion, hi, bound_patience);
+  if (bound_patience > 0) {
+    solver_options.update_state_every_iteration = true;  // the callback reads the motion
+    solver_options.callbacks.push_back(&patience);
+  }
   ceres::Solver::Summary summary;
   ceres::Solve(solver_options, problem, &summary);
   return summary;
@@ -475,9 +507,7 @@ const char* JudgeFinest(ceres::Problem* problem, const ceres::Solver::Summary& s
   std::fill(motion, motion + 3, 0.0);
   vc->initial_cost = RobustCost(problem) / n;
   std::copy(keep, keep + 3, motion);
-  for (int i = 0; i < 3; ++i) {
-    if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) return kOnTheBound;
-  }
+  if (OnItsBound(motion, hi)) return kOnTheBound;
   if (!(RawRms(problem) <= kMaxResidualShare * GreySpread(label, cells))) return "textureless";
   if (!(vc->final_cost <= vc->initial_cost)) return "cost did not drop";
   if (!WellDetermined(problem, motion, summary.final_cost, n, options, covariance)) {
@@ -524,7 +554,9 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
       problem.AddResidualBlock(cost, loss.get(), motion, exposure);
     }
     BoundAlignment(&problem, motion, exposure, hi);
-    const ceres::Solver::Summary summary = SolveQuietly(&problem);
+    const ceres::Solver::Summary summary =
+        SolveQuietly(&problem, motion, hi, options.bound_patience);
+    vc.iterations += static_cast<int>(summary.iterations.size());
     if (!summary.IsSolutionUsable()) {
       vc.fallback = "solver failed";
       return out;

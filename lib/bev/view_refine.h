@@ -111,6 +111,12 @@ struct PoseRefineOptions {
   // 0.5: every second view of the VO bench (0.33 m apart); at 16 Hz and 8
   // m/s or more every view is a keyframe (docs/pairs.md, "Keyframes").
   double align_spacing = 0.5;
+  // A solve whose estimate has sat on its bound for this many successful
+  // iterations stops there. It ends on the bound (VO off by more than the
+  // bound) and keeps VO either way; on glitch VO such solves, each running
+  // into the iteration cap, took half of the solver's iterations. 0 = off.
+  // Default 3.
+  int bound_patience = 3;
   void Validate() const;
   template <typename V>
   void VisitFields(V&& visit) {
@@ -181,6 +187,9 @@ struct PoseRefineOptions {
                 "Pose refinement: align a view once VO has moved this far (m) from the last "
                 "aligned one; those between follow the chain (0 = every view)")
               .Range(0, 20));
+    visit(Field("refine_bound_patience", bound_patience,
+                "Pose refinement: stop a solve after this many iterations on its bound (0 = off)")
+              .Range(0, 100));
   }
 };
 
@@ -196,6 +205,7 @@ struct ViewCorrection {
   double max_shift = 0.0, max_yaw = 0.0;        // the bounds it was solved under
   double initial_cost = 0.0, final_cost = 0.0;  // per cell, finest level
   int cells = 0;
+  int iterations = 0;  // the solver's, all levels
 };
 
 struct PoseRefineStats {

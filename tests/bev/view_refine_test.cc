@@ -250,6 +250,46 @@ TEST_F(ViewRefineTest, ErrorBeyondTheBoundKeepsVoAndNeverMovesFurther) {
   }
 }
 
+// bound_patience: a solve that sits on its bound stops early; the view is
+// judged on the bound all the same, and the others are untouched.
+TEST_F(ViewRefineTest, ASolveOnItsBoundStopsEarlyWithTheSameVerdict) {
+  const Scene& s = *scene_;
+  std::vector<PoseRefineStats> runs;
+  std::vector<std::vector<LabelCandidate>> placed;
+  for (const int patience : {0, 3}) {
+    std::vector<LabelCandidate> candidates = Candidates(s, {4, 6, 8, 10});
+    for (size_t k : {2, 3}) {  // a glitch before view 2: VO off by 0.4 m from there on
+      candidates[k].vehicle_j_from_vehicle_i = ApplyRoadCorrection(
+          candidates[k].vehicle_j_from_vehicle_i, s.calib.road_plane, 0.0, 0.0, 0.4);
+    }
+    PoseRefineOptions options = TestOptions();
+    options.bound_patience = patience;
+    runs.push_back(RefineViewPoses(*s.coarse, &candidates, options));
+    placed.push_back(candidates);
+  }
+  ASSERT_EQ(runs[0].views.size(), 3u);
+  ASSERT_EQ(runs[1].views.size(), 3u);
+  EXPECT_TRUE(runs[0].views[0].refined);
+  for (size_t v = 0; v < 3; ++v) {
+    const ViewCorrection &before = runs[0].views[v], &after = runs[1].views[v];
+    std::printf("view %zu: %s, %d iterations without patience, %d with\n", v + 1,
+                before.refined ? "refined" : before.fallback.c_str(), before.iterations,
+                after.iterations);
+    EXPECT_EQ(after.refined, before.refined) << "view " << v + 1;
+    EXPECT_EQ(after.fallback, before.fallback) << "view " << v + 1;
+    EXPECT_TRUE(placed[1][v + 1].vehicle_j_from_vehicle_i.isApprox(
+        placed[0][v + 1].vehicle_j_from_vehicle_i, 1e-9))
+        << "view " << v + 1;
+    if (before.fallback == "on the bound") {
+      EXPECT_LT(after.iterations, before.iterations) << "view " << v + 1;
+    } else {
+      EXPECT_EQ(after.iterations, before.iterations) << "view " << v + 1;
+    }
+  }
+  EXPECT_EQ(runs[0].views[1].fallback, "on the bound");
+  EXPECT_EQ(runs[0].views[2].fallback, "on the bound");
+}
+
 // Keyframes: with a smooth VO drift (1.5 % scale, a yaw walk) on the whole
 // window, only views ~0.8 m apart are aligned; the chain places each view
 // between as close to the truth as the aligned ones on either side, a third
