@@ -450,6 +450,10 @@ ceres::Solver::Summary SolveQuietly(ceres::Problem* problem, const double* motio
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
   solver_options.max_num_iterations = kIterations;
+  // No projected line search after each step (Ceres' default with bounds):
+  // the step is projected onto the bounds all the same, and the search
+  // evaluated the residuals and their Jacobians a second time per iteration.
+  solver_options.max_num_line_search_step_size_iterations = 0;
   solver_options.num_threads = 1;
   solver_options.logging_type = ceres::SILENT;
   BoundPatience patience(motion, hi, bound_patience);
