@@ -6,6 +6,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 #include <memory>
 #include <opencv2/imgproc.hpp>
@@ -282,6 +283,32 @@ struct Cell {
   float gradient;
 };
 
+// The n cells of the largest gradient, strongest first, ties in their
+// order: the first n of a stable sort, without sorting all of them.
+std::vector<Cell> Strongest(const std::vector<Cell>& cells, size_t n) {
+  std::vector<float> gradients(cells.size());
+  for (size_t i = 0; i < cells.size(); ++i) gradients[i] = cells[i].gradient;
+  std::nth_element(gradients.begin(), gradients.begin() + (n - 1), gradients.end(),
+                   std::greater<float>());
+  const float nth = gradients[n - 1];
+  size_t ties =
+      n - static_cast<size_t>(std::count_if(cells.begin(), cells.end(),
+                                            [&](const Cell& c) { return c.gradient > nth; }));
+  std::vector<Cell> out;
+  out.reserve(n);
+  for (const Cell& c : cells) {
+    if (c.gradient > nth) {
+      out.push_back(c);
+    } else if (c.gradient == nth && ties > 0) {
+      out.push_back(c);
+      --ties;
+    }
+  }
+  std::stable_sort(out.begin(), out.end(),
+                   [](const Cell& a, const Cell& b) { return a.gradient > b.gradient; });
+  return out;
+}
+
 // The textured cells of the label seen by the view, strongest per block.
 std::vector<Cell> SelectCells(const Layer& label, const Layer& view) {
   const cv::Mat gradient = GradientMagnitude(label.grey);
@@ -304,12 +331,7 @@ std::vector<Cell> SelectCells(const Layer& label, const Layer& view) {
       if (best.row >= 0) cells.push_back(best);
     }
   }
-  if (cells.size() > kMaxCells) {
-    std::stable_sort(cells.begin(), cells.end(),
-                     [](const Cell& a, const Cell& b) { return a.gradient > b.gradient; });
-    cells.resize(kMaxCells);
-  }
-  return cells;
+  return cells.size() > kMaxCells ? Strongest(cells, kMaxCells) : cells;
 }
 
 // Centroid (road frame) of the cells both see, level 0.
@@ -445,8 +467,8 @@ class BoundPatience : public ceres::IterationCallback {
   int patience_, pinned_ = 0;
 };
 
-ceres::Solver::Summary SolveQuietly(ceres::Problem* problem, const double* motion,
-                                    const double* hi, int bound_patience) {
+ceres::Solver::Summary SolveQuietly(ceres::Problem* problem, const double* motion, const double* hi,
+                                    int bound_patience) {
   ceres::Solver::Options solver_options;
   solver_options.linear_solver_type = ceres::DENSE_QR;
   solver_options.max_num_iterations = kIterations;
@@ -855,9 +877,15 @@ class WindowRefiner {
     for (size_t p : pending) {
       prediction_ = StepTo(&chain_, &previous_, Position(p));
       switch (between) {
-        case Between::kFollow: Follow(p); break;
-        case Between::kBeyondTheBound: Commit(p, BeyondTheBound(p)); break;
-        case Between::kAlign: Commit(p, Align(p)); break;
+        case Between::kFollow:
+          Follow(p);
+          break;
+        case Between::kBeyondTheBound:
+          Commit(p, BeyondTheBound(p));
+          break;
+        case Between::kAlign:
+          Commit(p, Align(p));
+          break;
       }
     }
     // A keyframe that converged keeps its solve (a glitch is before it); one
