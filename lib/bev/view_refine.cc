@@ -9,6 +9,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <utility>
 #include <opencv2/imgproc.hpp>
 
 #include "bev/correction_filter.h"
@@ -547,7 +548,7 @@ Solve AlignView(const std::vector<Layer>& label, const std::vector<Layer>& view,
                 const CellFrame& frame, const Motion& prediction, ViewCorrection bounds,
                 const PoseRefineOptions& options) {
   Solve out;
-  out.correction = bounds;
+  out.correction = std::move(bounds);
   ViewCorrection& vc = out.correction;
   const Eigen::Vector2d centre = OverlapCentre(label[0], view[0], frame);
   out.centre = centre;
