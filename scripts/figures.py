@@ -221,11 +221,18 @@ def speed_bench(run_dir, command):
     speed = json.load(open(os.path.join(run_dir, "speed.json")))
     r = speed["bench"]
     text = open(os.path.join(run_dir, "bench.md")).read().strip()
-    steps = {}
-    for line in text.splitlines():  # the 1-thread step table: | 1 | step | ms | x floor |
+    steps, per_label = {}, {"1": {}, "2": {}}
+    not_steps = ("floor", "io floor", "...", "sum", "whole", "workers outside", "before the workers",
+                 "after the workers")
+    for line in text.splitlines():  # the step table: | threads | step | ms | x floor |
         cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if len(cells) == 4 and cells[0] == "1" and not cells[1].startswith(("floor", "io floor", "...", "sum",
-                                                                          "whole")):
+        if len(cells) != 4 or cells[0] not in per_label:
+            continue
+        try:
+            per_label[cells[0]][cells[1]] = float(cells[2])
+        except ValueError:
+            continue
+        if cells[0] == "1" and not cells[1].startswith(not_steps):
             steps[cells[1]] = float(cells[3])
     worst = max(steps, key=steps.get)
     scaling = r["2"]["labels/s"] / r["1"]["labels/s"]
@@ -252,7 +259,23 @@ def speed_bench(run_dir, command):
                       "met" if abs(growth) <= 0.05 else "missed by %.1f %%" % (100 * abs(growth) - 5)))
     out += ["", "The step that holds it: `%s`, %.2f decode floors per label of the run's %.2f."
            % (worst, steps[worst], r["1"]["x decode floor"])]
+    out += scaling_loss(per_label)
     return "\n".join(out) + "\n"
+
+
+def scaling_loss(per_label):
+    """Where 2 threads lose against 1: worker-ms per label more at 2 threads, by part of the run."""
+    one, two = per_label["1"], per_label["2"]
+    parts = [("the steps", "sum of the steps"),
+             ("the workers outside the steps", "workers outside the steps (build wall x threads - sum)"),
+             ("the serial part before the workers", "before the workers: plan, decisions (wall x threads)"),
+             ("the serial part after them", "after the workers: manifests, dataset.yaml (wall x threads)")]
+    if not all(key in one and key in two for _, key in parts):
+        return []  # a report from before the run's parts were printed
+    rows = ["| %s | %.1f | %.1f | %+.1f |" % (name, one[key], two[key], two[key] - one[key])
+            for name, key in parts]
+    return ["", "1 -> 2 threads: worker-ms per label at 1 and at 2 threads (what 2 threads add is what "
+            "holds the scaling):", "", "| part of the run | 1 thread | 2 threads | 2 - 1 |", "|---|---|---|---|"] + rows
 
 
 def verbatim(name):

@@ -96,6 +96,11 @@ std::string PairsSummary::ToString() const {
   std::snprintf(time, sizeof(time), "%.2f", seconds);
   out << "\n  frames decoded " << frames_decoded << ", unreadable " << frames_failed
       << ", cache peak " << cache_peak << " frames; " << time << " s";
+  if (build_seconds > 0) {
+    std::snprintf(time, sizeof(time), " (%.2f s before the workers, %.2f s after)", setup_seconds,
+                  finish_seconds);
+    out << time;
+  }
   if (refine_views + refine_fallbacks > 0) {
     std::snprintf(time, sizeof(time), "%.4f", refine_max_shift);
     out << "\n  pose refinement: " << refine_views << " views aligned, " << refine_followed
@@ -1117,11 +1122,14 @@ PairsSummary PairsRun::Run() {
     return summary_;
   }
   MakeCache();
+  summary_.setup_seconds = seconds();
   Build(*writer);
+  summary_.build_seconds = seconds() - summary_.setup_seconds;
   CountWritten();
   Finish(writer.get());
   CountWork();
   summary_.seconds = seconds();
+  summary_.finish_seconds = summary_.seconds - summary_.setup_seconds - summary_.build_seconds;
   return summary_;
 }
 

@@ -253,6 +253,10 @@ struct PairsSummary {
   int64_t frames_failed = 0;                      // frames that could not be read
   int64_t cache_peak = 0;                         // most frames resident at once
   double seconds = 0.0;
+  // Its wall-clock parts: before the workers start (plan, decisions, cache),
+  // while they build the labels, and after (manifests, dataset.yaml). The
+  // first and last are serial whatever the thread count.
+  double setup_seconds = 0.0, build_seconds = 0.0, finish_seconds = 0.0;
   // Seconds spent in each step of building the labels, summed over the
   // workers ("decode", "pyramid", "ipm baseline", "front image", "label",
   // "ground truth", "png + write"); `bipm bench` sets them against the floor.

@@ -133,6 +133,9 @@ PairsBenchResult RunPairsBench(const PairsBenchOptions& options) {
     fs::remove_all(pairs.out, ec);
     row.labels = summary.items;
     row.pairs_seconds = summary.seconds;
+    row.setup_seconds = summary.setup_seconds;
+    row.build_seconds = summary.build_seconds;
+    row.finish_seconds = summary.finish_seconds;
     row.labels_per_second = summary.seconds > 0 ? summary.items / summary.seconds : 0;
     row.ratio = row.floor_seconds > 0 ? summary.seconds / row.floor_seconds : 0;
     row.io_ratio = row.io_floor_seconds > 0 ? summary.seconds / row.io_floor_seconds : 0;
@@ -193,6 +196,14 @@ std::string PairsBenchResult::ToString() const {
       if (seconds > 0) print(step, ms);
     }
     print("sum of the steps", total_ms);
+    // The rest of the whole run: the workers' time outside the steps
+    // (waiting for a frame another decodes, the last labels' tail), and
+    // the serial parts before and after them.
+    print("workers outside the steps (build wall x threads - sum)",
+          r.build_seconds * per_label - total_ms);
+    print("before the workers: plan, decisions (wall x threads)", r.setup_seconds * per_label);
+    print("after the workers: manifests, dataset.yaml (wall x threads)",
+          r.finish_seconds * per_label);
     print("whole run (wall x threads)", r.pairs_seconds * per_label);
   }
   return out.str();

@@ -78,6 +78,9 @@ struct PairsBenchRow {
   double io_floor_seconds = 0;  // floor_seconds + encode_seconds
   int64_t labels = 0;           // labels processed (written + skipped)
   double pairs_seconds = 0;     // the whole RunPairs
+  // ... its wall-clock parts (PairsSummary): before, while and after the
+  // workers build the labels.
+  double setup_seconds = 0, build_seconds = 0, finish_seconds = 0;
   double labels_per_second = 0;
   double ratio = 0;            // pairs_seconds / floor_seconds
   double io_ratio = 0;         // pairs_seconds / io_floor_seconds

@@ -750,8 +750,14 @@ TEST_F(PairsSynthTest, BenchAccountsForTheRunStepByStep) {
          {"decode", "ipm baseline", "front image", "label", "ground truth", "png + write"}) {
       EXPECT_GT(row.phase_seconds.at(step), 0) << step;
     }
-    // The steps are disjoint stretches of the workers' time.
-    EXPECT_LE(steps, row.pairs_seconds * row.threads);
+    // The run's wall-clock parts add up to it; the steps are disjoint
+    // stretches of the workers' time while they build.
+    EXPECT_GE(row.setup_seconds, 0);
+    EXPECT_GT(row.build_seconds, 0);
+    EXPECT_GE(row.finish_seconds, 0);
+    EXPECT_NEAR(row.setup_seconds + row.build_seconds + row.finish_seconds, row.pairs_seconds,
+                1e-9 * row.pairs_seconds);
+    EXPECT_LE(steps, row.build_seconds * row.threads);
     // The I/O floor encodes every output of the run once: 8 per written
     // label (A, B, ipm, mask, provenance and the three ground truths).
     EXPECT_GT(row.outputs, 0);
@@ -783,8 +789,11 @@ TEST_F(PairsSynthTest, BenchCommandPrintsBothFloorsStepsAndPeakRss) {
         "| cache peak frames | peak RSS MiB |", "| 1 | floor (read + demosaic one frame) |",
         "| 1 | io floor: encode + write the outputs of one label |",
         "| 1 | ... of which encode (core/png.h) |", "| 1 | ... of which atomic write |",
-        "| 1 | label |", "| 1 | png + write |", "| 1 | whole run (wall x threads) |",
-        "ru_maxrss"}) {
+        "| 1 | label |", "| 1 | png + write |",
+        "| 1 | workers outside the steps (build wall x threads - sum) |",
+        "| 1 | before the workers: plan, decisions (wall x threads) |",
+        "| 1 | after the workers: manifests, dataset.yaml (wall x threads) |",
+        "| 1 | whole run (wall x threads) |", "ru_maxrss"}) {
     EXPECT_NE(log.find(text), std::string::npos) << text << "\n" << log;
   }
   // One row of the first table: 36 frames, 6 labels; 5 outputs per written
