@@ -62,20 +62,26 @@ class FrameCache {
       }
     }
     // Not resident (never decoded, or evicted): decode it here.
-    entry.loading = true;
-    ++stats_.decodes;
-    lock.unlock();
-    std::shared_ptr<const Value> value;
-    tbb::this_task_arena::isolate([&] { value = loader_(key); });
-    lock.lock();
-    entry.value = value;
-    entry.loading = false;
+    std::shared_ptr<const Value> value = Load(key, &entry, &lock);
     --entry.readers;
-    ++resident_;
-    stats_.peak_resident = std::max<int64_t>(stats_.peak_resident, resident_);
     EnforceCapacity();
     changed_.notify_all();
     return value;
+  }
+
+  // Decodes key now unless it is resident or being decoded by another
+  // thread, in which case it returns at once. A worker that prefetches its
+  // window's frames in order, then Gets them, decodes beside the workers
+  // whose windows overlap its own instead of waiting for each of their
+  // decodes in turn (the first windows of a run, a window's newest frames).
+  void Prefetch(int64_t key) {
+    std::unique_lock<std::mutex> lock(mutex_);
+    Entry& entry = entries_[key];
+    if (entry.value || entry.loading) return;
+    Touch(key, &entry);
+    Load(key, &entry, &lock);
+    EnforceCapacity();
+    changed_.notify_all();
   }
 
   // One use of key is over; the frame is dropped after its last one.
@@ -108,6 +114,22 @@ class FrameCache {
     bool in_lru = false;
     typename std::list<int64_t>::iterator lru_position;
   };
+
+  // Decodes key into *entry, the lock released meanwhile (the entry stays:
+  // Release keeps an entry that is loading).
+  std::shared_ptr<const Value> Load(int64_t key, Entry* entry, std::unique_lock<std::mutex>* lock) {
+    entry->loading = true;
+    ++stats_.decodes;
+    lock->unlock();
+    std::shared_ptr<const Value> value;
+    tbb::this_task_arena::isolate([&] { value = loader_(key); });
+    lock->lock();
+    entry->value = value;
+    entry->loading = false;
+    ++resident_;
+    stats_.peak_resident = std::max<int64_t>(stats_.peak_resident, resident_);
+    return value;
+  }
 
   void Touch(int64_t key, Entry* entry) {
     if (entry->in_lru) lru_.erase(entry->lru_position);

@@ -693,6 +693,9 @@ bool PairsRun::GatherViews(const Item& item, const std::vector<int64_t>& keys,
                            std::vector<std::shared_ptr<const DecodedFrame>>* frames,
                            std::vector<LabelCandidate>* views, int* missing) {
   const TraversalContext& context = contexts_[item.traversal];
+  // The window's frames no other worker is decoding, decoded first; then
+  // every frame, waiting only for those.
+  for (int64_t key : keys) cache_->Prefetch(key);
   frames->resize(item.candidates.size());
   for (size_t k = 0; k < item.candidates.size(); ++k) {
     const Candidate& c = item.candidates[k];

@@ -5,6 +5,8 @@
 #include <yaml-cpp/yaml.h>
 
 #include <atomic>
+#include <chrono>
+#include <future>
 #include <set>
 #include <thread>
 
@@ -36,6 +38,45 @@ TEST(FrameCache, DecodesEachFrameOnceUnderConcurrency) {
   EXPECT_EQ(decodes.load(), kFrames);
   EXPECT_EQ(cache.stats().decodes, kFrames);
   EXPECT_EQ(cache.resident(), 0);  // all uses released: nothing kept
+}
+
+// Prefetch decodes what nobody else is decoding and returns at once where
+// another thread is (a Get would wait for it): workers whose windows
+// overlap decode side by side.
+TEST(FrameCache, PrefetchSkipsAFrameAnotherThreadIsDecoding) {
+  std::promise<void> started, go;
+  std::shared_future<void> go_future = go.get_future().share();
+  std::atomic<int> decodes{0};
+  FrameCache<int> cache(10, [&](int64_t key) {
+    ++decodes;
+    if (key == 5) {
+      started.set_value();
+      go_future.wait();
+    }
+    return std::make_shared<const int>(static_cast<int>(key));
+  });
+  cache.AddUses(5, 2);
+  cache.AddUses(6, 1);
+  std::thread other([&] {
+    cache.Get(5);
+    cache.Release(5);
+  });
+  started.get_future().wait();  // the other thread is decoding frame 5
+  auto prefetched = std::async(std::launch::async, [&] {
+    cache.Prefetch(5);
+    cache.Prefetch(6);
+  });
+  EXPECT_EQ(prefetched.wait_for(std::chrono::seconds(20)), std::future_status::ready);
+  EXPECT_EQ(decodes.load(), 2);  // 5 by the other thread, 6 by the prefetch
+  go.set_value();
+  other.join();
+  prefetched.wait();
+  EXPECT_EQ(*cache.Get(5), 5);
+  cache.Release(5);
+  EXPECT_EQ(*cache.Get(6), 6);
+  cache.Release(6);
+  EXPECT_EQ(cache.stats().decodes, 2);
+  EXPECT_EQ(cache.resident(), 0);
 }
 
 TEST(FrameCache, ReleasesAfterLastUseAndBoundsMemory) {
