@@ -442,7 +442,7 @@ void BoundAlignment(ceres::Problem* problem, double* motion, double* exposure, c
   problem->SetParameterUpperBound(exposure, 1, 0.5);
 }
 
-bool OnItsBound(const double motion[3], const double hi[3]) {
+bool MotionAtBound(const double motion[3], const double hi[3]) {
   for (int i = 0; i < 3; ++i) {
     if (std::abs(motion[i]) >= hi[i] * (1 - 1e-3)) return true;
   }
@@ -458,7 +458,7 @@ class BoundPatience : public ceres::IterationCallback {
       : motion_(motion), hi_(hi), patience_(patience) {}
   ceres::CallbackReturnType operator()(const ceres::IterationSummary& summary) override {
     if (!summary.step_is_successful) return ceres::SOLVER_CONTINUE;
-    pinned_ = OnItsBound(motion_, hi_) ? pinned_ + 1 : 0;
+    pinned_ = MotionAtBound(motion_, hi_) ? pinned_ + 1 : 0;
     return pinned_ >= patience_ ? ceres::SOLVER_TERMINATE_SUCCESSFULLY : ceres::SOLVER_CONTINUE;
   }
 
@@ -534,7 +534,7 @@ const char* JudgeFinest(ceres::Problem* problem, const ceres::Solver::Summary& s
   std::fill(motion, motion + 3, 0.0);
   vc->initial_cost = RobustCost(problem) / n;
   std::copy(keep, keep + 3, motion);
-  if (OnItsBound(motion, hi)) return kOnTheBound;
+  if (MotionAtBound(motion, hi)) return kOnTheBound;
   if (!(RawRms(problem) <= kMaxResidualShare * GreySpread(label, cells))) return "textureless";
   if (!(vc->final_cost <= vc->initial_cost)) return "cost did not drop";
   if (!WellDetermined(problem, motion, summary.final_cost, n, options, covariance)) {
