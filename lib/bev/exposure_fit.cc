@@ -71,6 +71,13 @@ struct Layout {
   int Size() const { return 3 * (views - 1) + (vignetting ? 2 : 0) + (haze ? 3 : 0); }
 };
 
+// out[i] -= (u[i] * ub) / weight for i < n, in Eigen's SIMD packets. The
+// division stays a division (IEEE: the same bits in every lane), so the
+// result is exactly the scalar loop's, faster.
+void SubtractScaledRun(const double* u, double ub, double weight, int n, double* out) {
+  Eigen::Map<Eigen::ArrayXd>(out, n) -= Eigen::Map<const Eigen::ArrayXd>(u, n) * ub / weight;
+}
+
 // One channel's unknowns, numbered contiguously: the gains of views 1..
 // (0..views-2), then b1, b2 and beta_k. A cell's views are mostly a run of
 // consecutive frames, so its downdate runs over contiguous memory. The
@@ -83,17 +90,41 @@ class ChannelNormal {
     normal_ = Eigen::MatrixXd::Zero(size_, size_);
     u_ = Eigen::VectorXd::Zero(size_);
   }
-  // The sparse design row of observation o, (index, value) pairs in local
-  // numbering, ascending: gain 1, b1 r2, b2 r2^2, beta range (where present).
-  int Row(const Obs& o, int* idx, double* val) const {
-    int n = 0;
-    if (o.view > 0) idx[n] = o.view - 1, val[n++] = 1.0;
-    if (layout_.vignetting) {
-      idx[n] = gains_, val[n++] = o.r2;
-      idx[n] = gains_ + 1, val[n++] = static_cast<double>(o.r2) * o.r2;
+  // Adds observation o of this channel (weight w, log sample y): its design
+  // row (gain 1, b1 r2, b2 r2^2, beta range, where present) times itself and
+  // w to the normal matrix, times w y to rhs and times w to u. Written out
+  // for the row's fixed pattern; every entry gets the product and the order
+  // of the generic outer product (row entries ascending).
+  void Accumulate(const Obs& o, double w, double y, Eigen::VectorXd* rhs, Eigen::Matrix2d* shared,
+                  std::vector<int>* touched) {
+    const int g = o.view - 1;  // -1: the reference view has no gain
+    const double r2 = o.r2, r4 = static_cast<double>(o.r2) * o.r2, d = o.range;
+    if (g >= 0) {
+      normal_(g, g) += w;
+      (*rhs)(3 * g + k_) += w * y;
+      if (u_(g) == 0.0) touched->push_back(g);
+      u_(g) += w;
     }
-    if (layout_.haze) idx[n] = size_ - 1, val[n++] = o.range;
-    return n;
+    if (layout_.vignetting) {
+      const double w1 = w * r2, w2 = w * r4;
+      if (g >= 0) normal_(gains_, g) += w1, normal_(gains_ + 1, g) += w2;
+      (*shared)(0, 0) += w1 * r2;
+      (*shared)(1, 0) += w2 * r2;
+      (*shared)(1, 1) += w2 * r4;
+      (*rhs)(layout_.B1()) += w1 * y;
+      (*rhs)(layout_.B2()) += w2 * y;
+      u_(gains_) += w1;
+      u_(gains_ + 1) += w2;
+    }
+    if (layout_.haze) {
+      const int l = size_ - 1;
+      const double wb = w * d;
+      if (g >= 0) normal_(l, g) += wb;
+      if (layout_.vignetting) normal_(l, gains_) += wb * r2, normal_(l, gains_ + 1) += wb * r4;
+      normal_(l, l) += wb * d;
+      (*rhs)(layout_.Beta(k_)) += wb * y;
+      u_(l) += wb;
+    }
   }
   int Global(int l) const {
     if (l < gains_) return 3 * l + k_;
@@ -102,8 +133,6 @@ class ChannelNormal {
     return layout_.Beta(k_);
   }
   bool Shared(int l) const { return layout_.vignetting && (l == gains_ || l == gains_ + 1); }
-  // Not a view's gain: b1, b2 or beta_k, which every observation's row has.
-  bool IsShared(int l) const { return l >= gains_; }
   void AppendShared(std::vector<int>* touched) const {
     for (int l = gains_; l < size_; ++l) touched->push_back(l);
   }
@@ -114,24 +143,27 @@ class ChannelNormal {
   }
   Eigen::VectorXd& u() { return u_; }
   // normal(a, b) -= u(a) u(b) / weight for a >= b in `touched` (sorted).
+  // The runs of consecutive unknowns are found once per cell: run_end_[i]
+  // is where the run holding touched[i] ends.
   void Downdate(const std::vector<int>& touched, double weight, Eigen::Matrix2d* shared) {
     const double* u = u_.data();
-    for (size_t j = 0; j < touched.size(); ++j) {
+    const size_t m = touched.size();
+    run_end_.resize(m);
+    for (size_t i = m; i-- > 0;)
+      run_end_[i] = i + 1 < m && touched[i + 1] == touched[i] + 1 ? run_end_[i + 1] : i + 1;
+    for (size_t j = 0; j < m; ++j) {
       const int b = touched[j];
       if (Shared(b)) {
-        for (size_t i = j; i < touched.size(); ++i) {
+        for (size_t i = j; i < m; ++i) {
           const int a = touched[i];
           At(a, b, shared) -= u[a] * u[b] / weight;
         }
         continue;
       }
       double* column = normal_.col(b).data();
-      const double ub = u[b];
-      for (size_t i = j; i < touched.size();) {
-        size_t e = i + 1;  // the run touched[i..e) of consecutive unknowns
-        while (e < touched.size() && touched[e] == touched[e - 1] + 1) ++e;
-        for (int a = touched[i]; a <= touched[e - 1]; ++a) column[a] -= u[a] * ub / weight;
-        i = e;
+      for (size_t i = j; i < m; i = run_end_[i]) {
+        SubtractScaledRun(u + touched[i], u[b], weight, static_cast<int>(run_end_[i] - i),
+                          column + touched[i]);
       }
     }
   }
@@ -147,6 +179,7 @@ class ChannelNormal {
   int k_, gains_, size_ = 0;
   Eigen::MatrixXd normal_;
   Eigen::VectorXd u_;
+  std::vector<size_t> run_end_;
 };
 
 // Weighted least squares of the linear model for fixed weights, the cell
@@ -166,8 +199,6 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
   for (int k = 0; k < 3; ++k) channels.emplace_back(layout, k);
   Eigen::Matrix2d shared = Eigen::Matrix2d::Zero();  // b1 and b2 (lower)
   std::vector<int> touched;
-  int idx[4];
-  double val[4];
   ForEachCell(obs, [&](size_t begin, size_t end) {
     for (int k = 0; k < 3; ++k) {
       ChannelNormal& channel = channels[k];
@@ -178,16 +209,7 @@ Eigen::VectorXd SolveShared(const std::vector<Obs>& obs, const Layout& layout, d
         const Obs& o = obs[i];
         const double w = o.w[k];
         if (w <= 0.0) continue;
-        // The row's unknowns ascend, so entry (idx[a], idx[b]) is lower for b <= a.
-        const int m = channel.Row(o, idx, val);
-        for (int a = 0; a < m; ++a) {
-          const double wa = w * val[a];
-          for (int b = 0; b <= a; ++b) channel.At(idx[a], idx[b], &shared) += wa * val[b];
-          rhs(channel.Global(idx[a])) += wa * o.y[k];
-          // The shared unknowns are in every row: added once, after the gains.
-          if (u(idx[a]) == 0.0 && !channel.IsShared(idx[a])) touched.push_back(idx[a]);
-          u(idx[a]) += wa;
-        }
+        channel.Accumulate(o, w, o.y[k], &rhs, &shared, &touched);
         weight += w;
         wy += w * o.y[k];
       }
