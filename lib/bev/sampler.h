@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <cstdint>
 #include <opencv2/core.hpp>
+#include <opencv2/core/hal/intrin.hpp>
 #include <vector>
 
 #include "bev/sampling_map.h"
@@ -42,6 +43,9 @@ class PyramidSampler {
   explicit PyramidSampler(const RawPyramid& pyramid);
   // acc += the anti-aliased BGR sample at raw (x, y) with a BevSamplingMap
   // footprint (mip level, step_x, step_y, taps); acc must start at zero.
+  // The three channels go through one SIMD register (OpenCV's universal
+  // intrinsics), each lane with the scalar formula's operations in its
+  // order: the same bits as channel by channel.
   void Sample(float x, float y, const cv::Vec4f& footprint, float acc[3]) const {
     int l0 = static_cast<int>(footprint[0]);
     float frac = footprint[0] - l0;
@@ -52,16 +56,22 @@ class PyramidSampler {
     const int taps = static_cast<int>(footprint[3]);
     const float first = -0.5f * (taps - 1);
     const float tap_weight = 1.f / taps;
+    cv::v_float32x4 sum(acc[0], acc[1], acc[2], 0.f);
     for (int k = 0; k < taps; ++k) {
       const float tx = x + (first + k) * footprint[1];
       const float ty = y + (first + k) * footprint[2];
       if (frac < 1e-3f) {
-        AddBilinear(levels_[l0], tx, ty, tap_weight, acc);
+        AddBilinear(levels_[l0], tx, ty, tap_weight, &sum);
       } else {
-        AddBilinear(levels_[l0], tx, ty, tap_weight * (1.f - frac), acc);
-        AddBilinear(levels_[l0 + 1], tx, ty, tap_weight * frac, acc);
+        AddBilinear(levels_[l0], tx, ty, tap_weight * (1.f - frac), &sum);
+        AddBilinear(levels_[l0 + 1], tx, ty, tap_weight * frac, &sum);
       }
     }
+    float lanes[4];
+    cv::v_store(lanes, sum);
+    acc[0] = lanes[0];
+    acc[1] = lanes[1];
+    acc[2] = lanes[2];
   }
 
  private:
@@ -71,8 +81,16 @@ class PyramidSampler {
     int width, height;
     float scale;  // level pixels per level-0 pixel
   };
+  // The B, G, R of the pixel at p and of the one after it, as floats (lane 3
+  // unused). Reads p[0..5] only: the second pixel's bytes come from p + 2,
+  // moved down a lane, so the image's very last pixel is never overrun.
+  static void LoadPair(const uint8_t* p, cv::v_float32x4* left, cv::v_float32x4* right) {
+    *left = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(p)));
+    *right =
+        cv::v_rotate_right<1>(cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(p + 2))));
+  }
   // Bilinear read of level l at level-0 position (x, y), pixel centres at integers.
-  static void AddBilinear(const Level& l, float x, float y, float weight, float* acc) {
+  static void AddBilinear(const Level& l, float x, float y, float weight, cv::v_float32x4* acc) {
     float lx = (x + 0.5f) * l.scale - 0.5f, ly = (y + 0.5f) * l.scale - 0.5f;
     lx = std::clamp(lx, 0.f, static_cast<float>(l.width - 1));
     ly = std::clamp(ly, 0.f, static_cast<float>(l.height - 1));
@@ -80,12 +98,13 @@ class PyramidSampler {
     const int y0 = std::min(static_cast<int>(ly), l.height - 2);
     const float ax = lx - x0, ay = ly - y0;
     const uint8_t* p0 = l.data + y0 * l.step + 3 * x0;
-    const uint8_t* p1 = p0 + l.step;
     const float w00 = (1 - ax) * (1 - ay) * weight, w01 = ax * (1 - ay) * weight;
     const float w10 = (1 - ax) * ay * weight, w11 = ax * ay * weight;
-    acc[0] += w00 * p0[0] + w01 * p0[3] + w10 * p1[0] + w11 * p1[3];
-    acc[1] += w00 * p0[1] + w01 * p0[4] + w10 * p1[1] + w11 * p1[4];
-    acc[2] += w00 * p0[2] + w01 * p0[5] + w10 * p1[2] + w11 * p1[5];
+    cv::v_float32x4 q00, q01, q10, q11;
+    LoadPair(p0, &q00, &q01);
+    LoadPair(p0 + l.step, &q10, &q11);
+    *acc += cv::v_setall_f32(w00) * q00 + cv::v_setall_f32(w01) * q01 +
+            cv::v_setall_f32(w10) * q10 + cv::v_setall_f32(w11) * q11;
   }
   std::vector<Level> levels_;
   int top_ = 0;
