@@ -4,6 +4,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "core/order_statistic.h"
+
 namespace bipm {
 
 cv::Vec3f ExposureModel::Correction(int view, float r2) const {
@@ -286,8 +288,7 @@ void Reweight(double floor, const ExposureFitOptions& options, std::vector<Obs>*
   a.reserve(obs->size() * 3);
   for (const Obs& o : *obs)
     for (int k = 0; k < 3; ++k) a.push_back(std::abs(o.r[k]));
-  std::nth_element(a.begin(), a.begin() + a.size() / 2, a.end());
-  const double c = std::max(options.tukey_sigmas * 1.4826 * a[a.size() / 2], floor);
+  const double c = std::max(options.tukey_sigmas * 1.4826 * KthSmallest(&a, a.size() / 2), floor);
   for (Obs& o : *obs) {
     for (int k = 0; k < 3; ++k) {
       const double r = std::abs(o.r[k]) / c;
