@@ -384,7 +384,6 @@ void LabelBuild::FuseLatest(LabelStitcher* stitcher) {
   for (size_t i = views_.size(); i-- > 0;) {
     const ViewMap& v = views_[i];
     const PyramidSampler sampler(*v.pyramid);
-    std::atomic<int64_t> sampled{0};
     VisitCells(
         v, false, [&](int r, int c) { return decided[static_cast<size_t>(r) * cols_ + c] == 0; },
         [&](int r, int c, float x, float y, float density, const cv::Vec4f& footprint,
@@ -394,10 +393,11 @@ void LabelBuild::FuseLatest(LabelStitcher* stitcher) {
           stitcher->InsertSample(r, c, Corrected(v, x, y, acc), density, v.frame_offset,
                                  v.time_offset);
           decided[static_cast<size_t>(r) * cols_ + c] = 1;
-          sampled.fetch_add(1, std::memory_order_relaxed);
         });
-    samples_total_ += sampled.load();
   }
+  // One sample per decided cell: counted once here, not by an atomic add per
+  // sample (a contended cache line at two threads).
+  samples_total_ += std::count(decided.begin(), decided.end(), uint8_t{1});
 }
 
 // Rank every visible cell's densities; sample only the kept ones.
