@@ -109,7 +109,10 @@ class ChannelNormal {
     }
     if (layout_.vignetting) {
       const double w1 = w * r2, w2 = w * r4;
-      if (g >= 0) normal_(gains_, g) += w1, normal_(gains_ + 1, g) += w2;
+      if (g >= 0) {
+        normal_(gains_, g) += w1;
+        normal_(gains_ + 1, g) += w2;
+      }
       (*shared)(0, 0) += w1 * r2;
       (*shared)(1, 0) += w2 * r2;
       (*shared)(1, 1) += w2 * r4;
@@ -122,7 +125,10 @@ class ChannelNormal {
       const int l = size_ - 1;
       const double wb = w * d;
       if (g >= 0) normal_(l, g) += wb;
-      if (layout_.vignetting) normal_(l, gains_) += wb * r2, normal_(l, gains_ + 1) += wb * r4;
+      if (layout_.vignetting) {
+        normal_(l, gains_) += wb * r2;
+        normal_(l, gains_ + 1) += wb * r4;
+      }
       normal_(l, l) += wb * d;
       (*rhs)(layout_.Beta(k_)) += wb * y;
       u_(l) += wb;

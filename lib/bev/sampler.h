@@ -97,7 +97,7 @@ class PyramidSampler {
     const int x0 = std::min(static_cast<int>(lx), l.width - 2);
     const int y0 = std::min(static_cast<int>(ly), l.height - 2);
     const float ax = lx - x0, ay = ly - y0;
-    const uint8_t* p0 = l.data + y0 * l.step + 3 * x0;
+    const uint8_t* p0 = l.data + y0 * l.step + 3 * static_cast<size_t>(x0);
     const float w00 = (1 - ax) * (1 - ay) * weight, w01 = ax * (1 - ay) * weight;
     const float w10 = (1 - ax) * ay * weight, w11 = ax * ay * weight;
     cv::v_float32x4 q00, q01, q10, q11;

@@ -30,7 +30,9 @@ double KthSmallest(std::vector<double>* a, size_t k) {
   }
   uint32_t bucket = 0;
   size_t below = 0;
-  while (below + count[bucket] <= k) below += count[bucket++];
+  while (below + count[bucket] <= k) {
+    below += count[bucket++];
+  }
   const auto end =
       std::partition(a->begin(), a->end(), [&](double v) { return TopBits(v) == bucket; });
   std::nth_element(a->begin(), a->begin() + static_cast<std::ptrdiff_t>(k - below), end);
