@@ -10,6 +10,7 @@
 
 #include <algorithm>
 #include <cstdint>
+#include <cstring>
 #include <opencv2/core.hpp>
 #include <opencv2/core/hal/intrin.hpp>
 #include <vector>
@@ -84,10 +85,15 @@ class PyramidSampler {
   // The B, G, R of the pixel at p and of the one after it, as floats (lane 3
   // unused). Reads p[0..5] only: the second pixel's bytes come from p + 2,
   // moved down a lane, so the image's very last pixel is never overrun.
+  // Copied to aligned words first: v_load_expand_q reads an int through the
+  // pointer, and a pixel is rarely 4-byte aligned.
   static void LoadPair(const uint8_t* p, cv::v_float32x4* left, cv::v_float32x4* right) {
-    *left = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(p)));
+    alignas(4) uint8_t first[4], second[4];
+    std::memcpy(first, p, 4);
+    std::memcpy(second, p + 2, 4);
+    *left = cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(first)));
     *right =
-        cv::v_rotate_right<1>(cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(p + 2))));
+        cv::v_rotate_right<1>(cv::v_cvt_f32(cv::v_reinterpret_as_s32(cv::v_load_expand_q(second))));
   }
   // Bilinear read of level l at level-0 position (x, y), pixel centres at integers.
   static void AddBilinear(const Level& l, float x, float y, float weight, cv::v_float32x4* acc) {
